@@ -1,0 +1,35 @@
+# trackkeeper: `make run` (main job) and `make test` (lint, types, tests) each work on a fresh machine.
+PY ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: run test lint typecheck pytest bench clean
+
+$(STAMP): requirements.lock pyproject.toml
+	@command -v $(PY) >/dev/null 2>&1 || { echo "need Python 3.11 ($(PY)); set PY=/path/to/python3.11"; exit 1; }
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -r requirements.lock
+	$(BIN)/pip install --quiet --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(BIN)/trackkeeper run --out-dir out
+
+lint: $(STAMP)
+	$(BIN)/ruff check models planner analytics api tests benchmarks
+
+typecheck: $(STAMP)
+	$(BIN)/mypy models planner analytics api
+
+pytest: $(STAMP)
+	NUMBA_CACHE_DIR=$(CURDIR)/.numba_cache $(BIN)/pytest -n 2 tests
+
+test: lint typecheck pytest
+
+bench: $(STAMP)
+	$(BIN)/python -m benchmarks.propagation
+
+clean:
+	rm -rf $(VENV) .numba_cache .mypy_cache .pytest_cache

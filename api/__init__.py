@@ -1,0 +1,1 @@
+"""HTTP (FastAPI), command line and persistence. Thin: validates, calls planner/analytics, stores."""

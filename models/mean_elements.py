@@ -1,0 +1,121 @@
+"""Fast mean-element propagator for planning and Monte Carlo.
+
+State (mean): a, e_x, e_y, i, RAAN, u (mean argument of latitude). Rates:
+  * J2 (+ J2^2, J4) secular rates of RAAN, w and M (models/reference.secular_rates);
+  * the eccentricity vector rotates about the J2/J3 frozen point at the rate w_dot (Cook 1966):
+    de_x/dt = -w_dot (e_y - e_f), de_y/dt = w_dot e_x;
+  * orbit-averaged drag: da/dt = -B rho_bar sqrt(mu a) (1 - omega_E cos i / n)^2, with rho_bar the
+    mean over 24 arguments of latitude of the same NRLMSIS table the truth model reads (altitude
+    from the e-vector and the ellipsoid);
+  * luni-solar secular drift of i and RAAN: the Gauss equations di/dt = r cos u a_N / h and
+    dRAAN/dt = r sin u a_N / (h sin i) averaged numerically over 24 points of a circular orbit,
+    with the analytic Sun and Moon positions of the day.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from models import forces as F
+from models.ephemeris import moon_position_m, sun_position_m
+from models.propagator import TruthPropagator
+from models.reference import frozen_eccentricity, secular_rates
+
+N_AVG = 24
+
+
+@numba.njit(cache=True)
+def _averaged_perturbations(t: float, x: np.ndarray, p: np.ndarray, logrho: np.ndarray,
+                            expo: np.ndarray) -> np.ndarray:
+    """Returns (rho_bar, di/dt, dRAAN/dt) from drag density and luni-solar attraction."""
+    a, ex, ey, inc, raan = x[0], x[1], x[2], x[3], x[4]
+    mu = p[F.P_MU]
+    n = math.sqrt(mu / a**3)
+    h = math.sqrt(mu * a)
+    ci, si = math.cos(inc), math.sin(inc)
+    cO, sO = math.cos(raan), math.sin(raan)
+    # orbit normal
+    hx, hy, hz = si * sO, -si * cO, ci
+    rho_sum = 0.0
+    di = 0.0
+    dO = 0.0
+    third = p[F.P_THIRD] > 0.0
+    if third:
+        jd = p[F.P_JD0] + t / 86400.0
+        rs = sun_position_m(jd)
+        rm = moon_position_m(jd)
+    r = np.empty(3)
+    v = np.empty(3)
+    for k in range(N_AVG):
+        u = 2.0 * math.pi * k / N_AVG
+        cu, su = math.cos(u), math.sin(u)
+        rr = a * (1.0 - ex * cu - ey * su)
+        r[0] = rr * (cO * cu - sO * su * ci)
+        r[1] = rr * (sO * cu + cO * su * ci)
+        r[2] = rr * su * si
+        vv = a * n
+        v[0] = vv * (-cO * su - sO * cu * ci)
+        v[1] = vv * (-sO * su + cO * cu * ci)
+        v[2] = vv * cu * si
+        if int(p[F.P_DRAG]) != F.DRAG_NONE:
+            rho_sum += F.density(t, r, v, p, logrho, expo)
+        if third:
+            aN = 0.0
+            for body, mub in ((rs, p[F.P_MUS]), (rm, p[F.P_MUM])):
+                d0, d1, d2 = body[0] - r[0], body[1] - r[1], body[2] - r[2]
+                dn3 = (d0 * d0 + d1 * d1 + d2 * d2) ** 1.5
+                bn3 = (body[0] ** 2 + body[1] ** 2 + body[2] ** 2) ** 1.5
+                aN += mub * ((d0 / dn3 - body[0] / bn3) * hx + (d1 / dn3 - body[1] / bn3) * hy
+                             + (d2 / dn3 - body[2] / bn3) * hz)
+            di += rr * cu * aN / h
+            dO += rr * su * aN / (h * si)
+    out = np.empty(3)
+    out[0] = rho_sum / N_AVG
+    out[1] = di / N_AVG
+    out[2] = dO / N_AVG
+    return out
+
+
+class MeanElementPropagator:
+    """Shares the truth propagator's configuration (force model switches, density table, satellite)."""
+
+    def __init__(self, truth: TruthPropagator, rtol: float = 1e-10) -> None:
+        self.truth = truth
+        self.p = truth.params.copy()
+        self.rtol = rtol
+
+    def rates(self, t: float, x: np.ndarray) -> np.ndarray:
+        a, ex, ey, inc = x[0], x[1], x[2], x[3]
+        e = math.hypot(ex, ey)
+        sec = secular_rates(a, e, inc)
+        pert = _averaged_perturbations(t, x, self.p, self.truth.density.logrho, self.truth.density.expo)
+        n = math.sqrt(self.p[F.P_MU] / a**3)
+        wind = (1.0 - self.p[F.P_OMEGA] * math.cos(inc) / n) ** 2
+        a_dot = -self.p[F.P_B] * pert[0] * math.sqrt(self.p[F.P_MU] * a) * wind
+        e_f = frozen_eccentricity(a, inc)
+        return np.array([
+            a_dot,
+            -sec.argp_dot * (ey - e_f),
+            sec.argp_dot * ex,
+            pert[1],
+            sec.raan_dot + pert[2],
+            sec.u_dot,
+        ])
+
+    def set_mass(self, mass_kg: float) -> None:
+        sat = self.truth.satellite
+        self.p[F.P_B] = sat.cd * sat.drag_area_m2 / mass_kg
+
+    def propagate(self, x0: np.ndarray, t_eval_s: np.ndarray, t0_s: float = 0.0) -> np.ndarray:
+        """Mean states (len(t_eval), 6) at the requested times (>= t0_s)."""
+        t_eval = np.asarray(t_eval_s, dtype=float)
+        atol = np.array([1e-4, 1e-12, 1e-12, 1e-12, 1e-11, 1e-10])
+        sol = solve_ivp(self.rates, (t0_s, float(t_eval[-1])), np.asarray(x0, dtype=float), method="DOP853",
+                        t_eval=t_eval, rtol=self.rtol, atol=atol, max_step=86400.0 / 4)
+        if not sol.success:
+            raise RuntimeError(f"mean-element integration failed: {sol.message}")
+        return np.asarray(sol.y.T)

@@ -1,0 +1,167 @@
+"""Assembling the truth model for a scenario: density table along the orbit, the reference track and
+the osculating initial state that sits on the reference (numerical averaging)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from datetime import datetime
+
+import numpy as np
+
+from models.constants import J2, MU_EARTH, R_EARTH
+from models.drift import ReferenceTrack
+from models.errors import InputError
+from models.elements import NonSingular, cartesian_from_nonsingular, nonsingular_arrays
+from models.ephemeris import sun_position_m
+from models.propagator import DensitySource, orbit_average, ForceModel, TruthPropagator, julian_date, vallado_exponential_table
+from models.reference import ReferenceOrbit
+from models.satellite import Satellite
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from models.spaceweather import SolarProfile
+
+U_GRID = np.linspace(0.0, 2 * math.pi, 24, endpoint=False)
+ALT_GRID_M = np.arange(500e3, 800e3 + 1.0, 25e3)
+
+
+def build_density_source(profile: "SolarProfile", ref: ReferenceOrbit, epoch: datetime,
+                         drag: str = "msis") -> DensitySource:
+    """Per-day NRLMSIS log-density on (u, altitude) along the sun-synchronous reference geometry."""
+    from models.atmosphere import build_density_table
+
+    version = 0 if drag == "msis00" else 2.1
+    table = build_density_table(profile, ref.i_rad, ref.ltan_h, U_GRID, ALT_GRID_M, version=version)
+    return DensitySource(
+        logrho=np.ascontiguousarray(table.log_rho, dtype=float),
+        expo=vallado_exponential_table(),
+        table_t0_s=(epoch - profile.start).total_seconds(),
+        du=float(U_GRID[1] - U_GRID[0]),
+        alt0_m=float(ALT_GRID_M[0]),
+        dalt_m=float(ALT_GRID_M[1] - ALT_GRID_M[0]),
+        provenance=dict(table.provenance),
+    )
+
+
+def node_raan_for_local_time(ref: ReferenceOrbit, epoch: datetime) -> float:
+    """RAAN putting the ascending node at local solar time LTAN: RA_node = RA_sun + (LTAN - 12 h)."""
+    s = sun_position_m(julian_date(epoch))
+    ra_sun = math.atan2(s[1], s[0])
+    return (ra_sun + (ref.ltan_h - 12.0) * math.pi / 12.0) % (2 * math.pi)
+
+
+@dataclass(frozen=True)
+class InitialState:
+    y0: np.ndarray
+    mean: NonSingular
+    track: ReferenceTrack
+
+
+def mean_elements_numerical(prop: TruthPropagator, y0: np.ndarray, n_samples: int = 97) -> NonSingular:
+    """Mean non-singular elements at t = 0 by averaging the osculating ones over one orbit centred on
+    t = 0 (propagated forwards and backwards with the conservative part of the force model)."""
+    period = 2 * math.pi * math.sqrt(nonsingular_arrays(y0[None, :])["a"][0] ** 3 / MU_EARTH)
+    half = np.linspace(0.0, period / 2, n_samples // 2 + 1)
+    fwd, _ = prop.propagate(y0, half)
+    bwd = _propagate_backwards(prop, y0, half)
+    states = np.vstack([bwd[::-1][:-1], fwd])
+    t = np.concatenate([-half[::-1][:-1], half])
+    el = nonsingular_arrays(states)
+    lin = {k: np.polyfit(t, el[k], 1)[1] for k in ("raan", "u")}  # value of the secular line at t=0
+    # trapezoid-free mean over a full period of samples (endpoints share a phase: drop one)
+    avg = {k: float(np.mean(el[k][:-1])) for k in ("a", "ex", "ey", "i")}
+    return NonSingular(avg["a"], avg["ex"], avg["ey"], avg["i"], float(lin["raan"] % (2 * math.pi)),
+                       float(lin["u"] % (2 * math.pi)))
+
+
+def _propagate_backwards(prop: TruthPropagator, y0: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Backward propagation by time reversal of a conservative system (flip velocity)."""
+    yr = y0.copy()
+    yr[3:] *= -1
+    out, _ = prop.propagate(yr, times)
+    out[:, 3:] *= -1
+    return out
+
+
+def initial_state_on_reference(ref: ReferenceOrbit, epoch: datetime, u0_rad: float = 0.0,
+                               zonal_degree: int = 6, iterations: int = 3) -> InitialState:
+    """Osculating state on the reference: orbit-averaged e, i as designed, and mean rates of node and
+    argument of latitude equal to the reference's, so D has no secular drift in the J2..J6 field.
+
+    Step 1: fixed-point iteration so the one-orbit averages of the osculating elements equal the
+    reference mean elements. Step 2: the averaged osculating a differs from Brouwer's mean a at
+    O(J2^2) (a few metres, i.e. tens of m/day of drift), and J3..J6 add small rate terms the design
+    omits, so a and i are corrected until the measured one-day mean rates match ref.u_dot and
+    ref.raan_dot (d u_dot/d a = -3n/2a, d raan_dot/d i = 3/2 n J2 (R/p)^2 sin i)."""
+    from models.satellite import preset
+
+    cons = TruthPropagator(ForceModel(zonal_degree=zonal_degree, drag="none", third_body=False),
+                           preset("cbers"), epoch)
+    raan0 = node_raan_for_local_time(ref, epoch)
+    target = NonSingular(ref.a_m, ref.ex, ref.ey, ref.i_rad, raan0, u0_rad)
+    guess = np.array(target.as_array())
+    for _ in range(iterations):
+        m = mean_elements_numerical(cons, np.concatenate(cartesian_from_nonsingular(NonSingular(*guess))))
+        d = np.array(target.as_array()) - np.array(m.as_array())
+        d[4:] = (d[4:] + math.pi) % (2 * math.pi) - math.pi
+        guess = guess + d
+    n = ref.u_dot
+    t = np.linspace(0.0, 86400.0, 1441)
+    for _ in range(iterations):
+        y = np.concatenate(cartesian_from_nonsingular(NonSingular(*guess)))
+        states, _ = cons.propagate(y, t)
+        el = nonsingular_arrays(states)
+        period = 2 * math.pi / n
+        inner = (t > period / 2) & (t < t[-1] - period / 2)  # windows not clipped at the ends
+        u_rate = np.polyfit(t[inner], orbit_average(t, el["u"], period)[inner], 1)[0]
+        raan_rate = np.polyfit(t[inner], orbit_average(t, el["raan"], period)[inner], 1)[0]
+        guess[0] += (u_rate - ref.u_dot) / (1.5 * n / ref.a_m)
+        guess[3] += (ref.raan_dot - raan_rate) / (1.5 * n * J2 * (R_EARTH / ref.a_m) ** 2 * math.sin(ref.i_rad))
+    y0 = np.concatenate(cartesian_from_nonsingular(NonSingular(*guess)))
+    return InitialState(y0, target, ReferenceTrack(ref, raan0, u0_rad))
+
+
+def default_truth(sat: Satellite, epoch: datetime, profile: "SolarProfile | None", ref: ReferenceOrbit,
+                  force_model: ForceModel | None = None) -> TruthPropagator:
+    fm = force_model or ForceModel()
+    density = None
+    if fm.drag in ("msis", "msis00"):
+        if profile is None:
+            raise InputError("profile: an NRLMSIS drag model needs a solar profile")
+        density = build_density_source(profile, ref, epoch, fm.drag)
+    return TruthPropagator(fm, sat, epoch, density)
+
+
+
+@dataclass(frozen=True)
+class NaturalRun:
+    """A free (uncontrolled) truth arc from the reference state, sampled uniformly."""
+
+    t_s: np.ndarray
+    drift_m: np.ndarray  # Galski D from orbit-averaged RAAN and u
+    mean_a_m: np.ndarray  # orbit-averaged osculating a
+    ex: np.ndarray
+    ey: np.ndarray
+    i_rad: np.ndarray
+    raw_drift_m: np.ndarray  # D from the osculating elements (with short-period ripple)
+    steps: int
+
+
+def natural_run(prop: TruthPropagator, ref: ReferenceOrbit, days: float, sample_s: float = 60.0) -> NaturalRun:
+    if not (0 < days <= 3660):
+        raise InputError(f"days: {days} is outside (0, 3660]")
+    ini = initial_state_on_reference(ref, prop.epoch)
+    t = np.arange(0.0, days * 86400.0 + 0.5 * sample_s, sample_s)
+    st = prop.stepper(ini.y0)
+    states = st.states_at(t)
+    el = nonsingular_arrays(states)
+    period = 2 * math.pi / ref.u_dot
+    avg = {k: orbit_average(t, el[k], period) for k in ("a", "ex", "ey", "i", "raan", "u")}
+    return NaturalRun(
+        t_s=t,
+        drift_m=ini.track.drift_m(t, avg["raan"], avg["u"]),
+        mean_a_m=avg["a"], ex=avg["ex"], ey=avg["ey"], i_rad=avg["i"],
+        raw_drift_m=ini.track.drift_m(t, el["raan"], el["u"]),
+        steps=st.n_steps,
+    )

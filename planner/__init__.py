@@ -1,0 +1,1 @@
+"""Decisions: analytic laws, the autonomous procedure, NLP and convex planners -> Plan."""
