@@ -5,8 +5,8 @@ State (mean): a, e_x, e_y, i, RAAN, u (mean argument of latitude). Rates:
   * the eccentricity vector rotates about the J2/J3 frozen point at the rate w_dot (Cook 1966):
     de_x/dt = -w_dot (e_y - e_f), de_y/dt = w_dot e_x;
   * orbit-averaged drag: da/dt = -B rho_bar sqrt(mu a) (1 - omega_E cos i / n)^2, with rho_bar the
-    mean over 24 arguments of latitude of the same NRLMSIS table the truth model reads (altitude
-    from the e-vector and the ellipsoid);
+    mean over 24 arguments of latitude of the same NRLMSIS table the truth model reads (radius from
+    a RadiusProfile taken off the truth model, altitude above the ellipsoid);
   * luni-solar secular drift of i and RAAN: the Gauss equations di/dt = r cos u a_N / h and
     dRAAN/dt = r sin u a_N / (h sin i) averaged numerically over 24 points of a circular orbit,
     with the analytic Sun and Moon positions of the day.
@@ -15,6 +15,7 @@ State (mean): a, e_x, e_y, i, RAAN, u (mean argument of latitude). Rates:
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -28,9 +29,23 @@ from models.reference import frozen_eccentricity, secular_rates
 N_AVG = 24
 
 
+@dataclass(frozen=True)
+class RadiusProfile:
+    """Orbit radius minus mean a at N_AVG arguments of latitude, read off one orbit of the truth model.
+
+    The J2 short-period terms give the osculating radius a constant offset of a few km and a
+    cos 2u shape; with a 60-90 km density scale height, ignoring them biases drag by ~4 %.
+    ``ex``, ``ey`` are the mean eccentricity components the profile was taken at; departures from
+    them are added as -a (de_x cos u + de_y sin u)."""
+
+    dr_m: np.ndarray
+    ex: float
+    ey: float
+
+
 @numba.njit(cache=True)
 def _averaged_perturbations(t: float, x: np.ndarray, p: np.ndarray, logrho: np.ndarray,
-                            expo: np.ndarray) -> np.ndarray:
+                            expo: np.ndarray, dr: np.ndarray, e0x: float, e0y: float) -> np.ndarray:
     """Returns (rho_bar, di/dt, dRAAN/dt) from drag density and luni-solar attraction."""
     a, ex, ey, inc, raan = x[0], x[1], x[2], x[3], x[4]
     mu = p[F.P_MU]
@@ -53,7 +68,7 @@ def _averaged_perturbations(t: float, x: np.ndarray, p: np.ndarray, logrho: np.n
     for k in range(N_AVG):
         u = 2.0 * math.pi * k / N_AVG
         cu, su = math.cos(u), math.sin(u)
-        rr = a * (1.0 - ex * cu - ey * su)
+        rr = a + dr[k] - a * ((ex - e0x) * cu + (ey - e0y) * su)
         r[0] = rr * (cO * cu - sO * su * ci)
         r[1] = rr * (sO * cu + cO * su * ci)
         r[2] = rr * su * si
@@ -83,16 +98,19 @@ def _averaged_perturbations(t: float, x: np.ndarray, p: np.ndarray, logrho: np.n
 class MeanElementPropagator:
     """Shares the truth propagator's configuration (force model switches, density table, satellite)."""
 
-    def __init__(self, truth: TruthPropagator, rtol: float = 1e-10) -> None:
+    def __init__(self, truth: TruthPropagator, radius: RadiusProfile, rtol: float = 1e-10) -> None:
         self.truth = truth
         self.p = truth.params.copy()
         self.rtol = rtol
+        self.radius = radius
 
     def rates(self, t: float, x: np.ndarray) -> np.ndarray:
         a, ex, ey, inc = x[0], x[1], x[2], x[3]
         e = math.hypot(ex, ey)
         sec = secular_rates(a, e, inc)
-        pert = _averaged_perturbations(t, x, self.p, self.truth.density.logrho, self.truth.density.expo)
+        rp = self.radius
+        pert = _averaged_perturbations(t, x, self.p, self.truth.density.logrho, self.truth.density.expo,
+                                       rp.dr_m, rp.ex, rp.ey)
         n = math.sqrt(self.p[F.P_MU] / a**3)
         wind = (1.0 - self.p[F.P_OMEGA] * math.cos(inc) / n) ** 2
         a_dot = -self.p[F.P_B] * pert[0] * math.sqrt(self.p[F.P_MU] * a) * wind

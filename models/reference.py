@@ -119,7 +119,8 @@ class ReferenceOrbit:
             "nodal_day_s": self.nodal_day_s,
             "revolutions_per_cycle": self.N * self.Q + self.P,
             "repeat_cycle_days": self.Q,
-            "equator_track_spacing_m": 2 * math.pi * R_EARTH / (self.N * self.Q + self.P),
+            # distance between adjacent tracks at the equator, perpendicular to the track (INPE: 106.25 km)
+            "equator_track_spacing_m": 2 * math.pi * R_EARTH / (self.N * self.Q + self.P) * math.sin(self.i_rad),
         }
 
 

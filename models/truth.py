@@ -15,6 +15,7 @@ from models.errors import InputError
 from models.elements import NonSingular, cartesian_from_nonsingular, nonsingular_arrays
 from models.ephemeris import sun_position_m
 from models.propagator import DensitySource, orbit_average, ForceModel, TruthPropagator, julian_date, vallado_exponential_table
+from models.mean_elements import MeanElementPropagator, RadiusProfile
 from models.reference import ReferenceOrbit
 from models.satellite import Satellite
 from typing import TYPE_CHECKING
@@ -40,7 +41,7 @@ def build_density_source(profile: "SolarProfile", ref: ReferenceOrbit, epoch: da
         du=float(U_GRID[1] - U_GRID[0]),
         alt0_m=float(ALT_GRID_M[0]),
         dalt_m=float(ALT_GRID_M[1] - ALT_GRID_M[0]),
-        provenance=dict(table.provenance),
+        provenance=table.provenance(),
     )
 
 
@@ -165,3 +166,26 @@ def natural_run(prop: TruthPropagator, ref: ReferenceOrbit, days: float, sample_
         raw_drift_m=ini.track.drift_m(t, el["raan"], el["u"]),
         steps=st.n_steps,
     )
+
+
+def radius_profile(ref: ReferenceOrbit, ini: InitialState, epoch: datetime, n_u: int = 24) -> RadiusProfile:
+    """Mean radius minus mean a versus argument of latitude, from one orbit of the J2..J6 field."""
+    from models.satellite import preset
+
+    cons = TruthPropagator(ForceModel(drag="none", third_body=False), preset("cbers"), epoch)
+    period = 2 * math.pi / ref.u_dot
+    t = np.linspace(0.0, period, 721)
+    states, _ = cons.propagate(ini.y0, t)
+    el = nonsingular_arrays(states)
+    r = np.linalg.norm(states[:, :3], axis=1)
+    u = np.mod(el["u"], 2 * math.pi)
+    grid = np.linspace(0.0, 2 * math.pi, n_u, endpoint=False)
+    order = np.argsort(u)
+    dr = np.interp(grid, u[order], r[order] - float(np.mean(el["a"][:-1])), period=2 * math.pi)
+    return RadiusProfile(np.ascontiguousarray(dr), ini.mean.ex, ini.mean.ey)
+
+
+def mean_element_model(prop: TruthPropagator, ref: ReferenceOrbit) -> tuple[MeanElementPropagator, InitialState]:
+    """The mean-element propagator sharing ``prop``'s configuration, and the reference initial state."""
+    ini = initial_state_on_reference(ref, prop.epoch)
+    return MeanElementPropagator(prop, radius_profile(ref, ini, prop.epoch)), ini
