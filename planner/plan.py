@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 from typing import Any
 
 
-class PlanStatus(str, Enum):
+class PlanStatus(StrEnum):
     """One status vocabulary, mapped from every backend (cvxpy-style)."""
 
     OPTIMAL = "optimal"
