@@ -178,7 +178,7 @@ class SolarProfile:
                           ("kp", np.float64), ("f107_flag", np.int8), ("ap_flag", np.int8)):
             try:
                 arr = _frozen(getattr(self, fname), dt)
-            except (TypeError, ValueError) as exc:
+            except (TypeError, ValueError, OverflowError) as exc:
                 raise InputError(f"{fname}: cannot be converted to a {np.dtype(dt).name} array") from exc
             object.__setattr__(self, fname, arr)
         n = self.f107_sfu.shape[0] if self.f107_sfu.ndim == 1 else -1

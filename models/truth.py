@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from models.spaceweather import SolarProfile
 
-U_GRID = np.linspace(0.0, 2 * math.pi, 24, endpoint=False)
+U_GRID = np.linspace(0.0, 2 * math.pi, 72, endpoint=False)  # 72: table within 0.35 % of direct NRLMSIS
 ALT_GRID_M = np.arange(500e3, 800e3 + 1.0, 25e3)
 
 
