@@ -99,6 +99,57 @@ def propagate(
     }, as_json)
 
 
+@law_app.command("kuga")
+def law_kuga(
+    decay_rate_m_per_day: float = typer.Option(..., help="mean decay rate of a (m/day, negative)"),
+    deadband_m: float = typer.Option(..., help="full dead-band width Delta L (m)"),
+    xi: float = typer.Option(0.0, help="relative accuracy of the predicted decay rate (0..1)"),
+    epsilon_m: float = typer.Option(0.0, help="accuracy of the maneuver correction (m)"),
+    min_cycle_days: float = typer.Option(1.0, help="shortest acceptable maneuver cycle (days)"),
+    a_ref_m: float = typer.Option(7148865.0, help="reference mean semi-major axis (m)"),
+    as_json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Kuga, Lopes & Rao 1996: optimal offset and interval, and with xi/epsilon the robust laws."""
+    from planner import kuga
+
+    try:
+        decay = decay_rate_m_per_day / 86400.0
+        opt = kuga.optimal(decay, deadband_m, a_ref_m)
+        out: dict[str, Any] = {"offset_m": opt.offset_m, "interval_days": opt.interval_s / 86400.0,
+                               "peak_time_days": opt.peak_time_s / 86400.0}
+        if xi > 0 or epsilon_m > 0:
+            sel = kuga.select_strategy(decay, deadband_m, xi, epsilon_m, a_ref_m, min_cycle_days * 86400.0)
+            chosen = sel.to_dict()
+            out["selected_strategy"] = chosen.pop("strategy")
+            out["selected_offset_m"] = chosen.pop("offset_m")
+            out.update({k: v for k, v in chosen.items() if k != "optimal"})
+    except InputError as exc:
+        _fail(exc)
+    _emit(out, as_json)
+
+
+@law_app.command("two-burn")
+def law_two_burn(
+    delta_a_m: float = typer.Option(..., help="requested change of mean a (m)"),
+    delta_ex: float = typer.Option(0.0, help="requested change of e cos w"),
+    delta_ey: float = typer.Option(0.0, help="requested change of e sin w"),
+    a_m: float = typer.Option(7148865.0, help="semi-major axis (m)"),
+    as_json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Kuga Eqs 46-53: the two tangential burns realising (Delta a, Delta e) at least cost."""
+    from planner.two_burn import two_burn
+
+    try:
+        if not (math.isfinite(a_m) and a_m > 6.4e6):
+            raise InputError(f"a_m: {a_m} must be a finite orbit radius > 6.4e6 m")
+        tb = two_burn(delta_a_m, delta_ex, delta_ey, a_m, math.sqrt(3.986004418e14 / a_m))
+    except InputError as exc:
+        _fail(exc)
+    d = tb.to_dict()
+    d["u1_deg"], d["u2_deg"] = math.degrees(tb.u1_rad), math.degrees(tb.u2_rad)
+    _emit(d, as_json)
+
+
 def main() -> None:
     app()
 

@@ -70,7 +70,7 @@ def exponential_density(alt_m: float, table: np.ndarray) -> float:
     for k in range(n):
         if alt_m >= table[k, 0]:
             j = k
-    return table[j, 1] * math.exp(-(alt_m - table[j, 0]) / table[j, 2])
+    return float(table[j, 1] * math.exp(-(alt_m - table[j, 0]) / table[j, 2]))
 
 
 @numba.njit(cache=True)
@@ -112,7 +112,7 @@ def geodetic_altitude_approx(r: np.ndarray, p: np.ndarray) -> float:
     """Height above the WGS-84 ellipsoid to first order in the flattening (error < 30 m in LEO)."""
     rn = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
     s = r[2] / rn
-    return rn - p[P_RE] * (1.0 - p[P_FLAT] * s * s)
+    return float(rn - p[P_RE] * (1.0 - p[P_FLAT] * s * s))
 
 
 @numba.njit(cache=True)

@@ -12,13 +12,22 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
+from typing import Any
 
 import numpy as np
 from scipy.integrate import DOP853
 
 from models import forces as F
 from models.constants import (
-    AU, FLATTENING, MU_EARTH, MU_MOON, MU_SUN, OMEGA_EARTH, R_EARTH, SOLAR_PRESSURE_1AU, ZONALS,
+    AU,
+    FLATTENING,
+    MU_EARTH,
+    MU_MOON,
+    MU_SUN,
+    OMEGA_EARTH,
+    R_EARTH,
+    SOLAR_PRESSURE_1AU,
+    ZONALS,
 )
 from models.errors import InputError
 from models.satellite import Satellite, propellant_for_dv
@@ -183,7 +192,8 @@ class Stepper:
             return F.rhs(tt, yy, p, logrho, expo)
 
         self._solver = DOP853(fun, t, y, t_bound=np.inf, rtol=self.prop.rtol, atol=self.prop.atol)
-        self._t_prev, self._dense = t, None
+        self._t_prev = t
+        self._dense: Any = None
         self.t, self.y = t, y.copy()
 
     def _step(self) -> None:
@@ -205,14 +215,14 @@ class Stepper:
             if t == self._solver.t:
                 out[k] = self._solver.y
             else:
-                if self._dense is None:
-                    self._dense = self._solver.dense_output()
-                out[k] = self._dense(t)
+                dense = self._dense or self._solver.dense_output()
+                self._dense = dense
+                out[k] = dense(t)
         return out
 
     def advance_to(self, t: float) -> np.ndarray:
         """Move the state to exactly t (dense output inside the last step, then restart there)."""
-        y = self.states_at(np.array([t]))[0]
+        y = np.asarray(self.states_at(np.array([t]))[0])
         self._restart(t, y)
         return y
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -105,7 +106,7 @@ class ReferenceOrbit:
     def speed_mps(self) -> float:
         return math.sqrt(MU_EARTH / self.a_m)
 
-    def to_dict(self) -> dict[str, float | int]:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "N": self.N, "P": self.P, "Q": self.Q,
             "ltdn": f"{int(self.ltdn_h):02d}:{round((self.ltdn_h % 1) * 60):02d}",
@@ -170,7 +171,7 @@ def design_reference(N: int, P: int, Q: int, ltdn_h: float, second_order: bool =
     for _ in range(50):
         x = np.array([a, i])
 
-        def resid(x: np.ndarray) -> np.ndarray:
+        def resid(x: np.ndarray, e: float = e) -> np.ndarray:
             r = secular_rates(x[0], e, x[1], second_order)
             return np.array([(r.u_dot - target_u_dot) / target_u_dot, (r.raan_dot - SUN_MEAN_MOTION) / SUN_MEAN_MOTION])
 

@@ -6,19 +6,26 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from datetime import datetime
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from models.constants import J2, MU_EARTH, R_EARTH
 from models.drift import ReferenceTrack
-from models.errors import InputError
 from models.elements import NonSingular, cartesian_from_nonsingular, nonsingular_arrays
 from models.ephemeris import sun_position_m
-from models.propagator import DensitySource, orbit_average, ForceModel, TruthPropagator, julian_date, vallado_exponential_table
+from models.errors import InputError
 from models.mean_elements import MeanElementPropagator, RadiusProfile
+from models.propagator import (
+    DensitySource,
+    ForceModel,
+    TruthPropagator,
+    julian_date,
+    orbit_average,
+    vallado_exponential_table,
+)
 from models.reference import ReferenceOrbit
 from models.satellite import Satellite
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from models.spaceweather import SolarProfile
@@ -27,7 +34,7 @@ U_GRID = np.linspace(0.0, 2 * math.pi, 72, endpoint=False)  # 72: table within 0
 ALT_GRID_M = np.arange(500e3, 800e3 + 1.0, 25e3)
 
 
-def build_density_source(profile: "SolarProfile", ref: ReferenceOrbit, epoch: datetime,
+def build_density_source(profile: SolarProfile, ref: ReferenceOrbit, epoch: datetime,
                          drag: str = "msis") -> DensitySource:
     """Per-day NRLMSIS log-density on (u, altitude) along the sun-synchronous reference geometry."""
     from models.atmosphere import build_density_table
@@ -123,7 +130,7 @@ def initial_state_on_reference(ref: ReferenceOrbit, epoch: datetime, u0_rad: flo
     return InitialState(y0, target, ReferenceTrack(ref, raan0, u0_rad))
 
 
-def default_truth(sat: Satellite, epoch: datetime, profile: "SolarProfile | None", ref: ReferenceOrbit,
+def default_truth(sat: Satellite, epoch: datetime, profile: SolarProfile | None, ref: ReferenceOrbit,
                   force_model: ForceModel | None = None) -> TruthPropagator:
     fm = force_model or ForceModel()
     density = None

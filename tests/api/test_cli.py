@@ -1,0 +1,57 @@
+"""The command line: JSON contract of `reference`, `law` and `propagate`, and clean errors."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from typer.testing import CliRunner
+
+from api.cli import app
+
+runner = CliRunner()
+
+
+def _json(args: list[str]) -> dict[str, object]:
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    return json.loads(res.stdout)
+
+
+def test_reference_json_contract() -> None:
+    d = _json(["reference", "--N", "14", "--P", "9", "--Q", "26", "--ltdn", "10:30", "--json"])
+    assert abs(float(d["semi_major_axis_m"]) - 7148865.0) < 200.0  # INPE
+    assert abs(float(d["inclination_deg"]) - 98.504) < 0.01
+    assert {"eccentricity_x", "eccentricity_y"} <= d.keys()
+
+
+def test_kuga_law_example() -> None:
+    # Kuga Eqs 11-12 by hand: da0 = sqrt(4/3 a |a_dot| dL / (Omega R)), dt = 2 da0 / |a_dot|
+    d = _json(["law", "kuga", "--decay-rate-m-per-day", "-5.7", "--deadband-m", "7800", "--json"])
+    omega_rel = 7.292115e-5 - 2 * math.pi / (365.2421897 * 86400)
+    da0 = math.sqrt(4 / 3 * 7148865.0 * (5.7 / 86400) * 7800 / (omega_rel * 6378137.0))
+    assert float(d["offset_m"]) == pytest.approx(da0, rel=1e-9)
+    assert float(d["interval_days"]) == pytest.approx(2 * da0 / 5.7, rel=1e-9)
+
+
+def test_two_burn_json() -> None:
+    d = _json(["law", "two-burn", "--delta-a-m", "100", "--delta-ex", "1e-5", "--delta-ey", "0", "--json"])
+    v = math.sqrt(3.986004418e14 / 7148865.0)
+    assert float(d["total_dv_mps"]) == pytest.approx(v * 100 / (2 * 7148865.0), rel=1e-12)
+    assert d["degenerate"] is False and {"dv1_mps", "dv2_mps", "u1_deg", "u2_deg"} <= d.keys()
+
+
+def test_bad_input_is_a_clear_error_not_a_trace() -> None:
+    res = runner.invoke(app, ["law", "kuga", "--decay-rate-m-per-day", "5.7", "--deadband-m", "7800"])
+    assert res.exit_code == 2 and "decay_rate" in res.output and "Traceback" not in res.output
+    res = runner.invoke(app, ["propagate", "--satellite", "hubble", "--days", "1"])
+    assert res.exit_code == 2 and "unknown preset" in res.output
+
+
+def test_propagate_json_contract() -> None:
+    d = _json(["propagate", "--satellite", "cbers", "--profile", "moderate", "--days", "2", "--json"])
+    assert {"days", "delta_mean_a_m", "final_drift_m", "max_abs_drift_m", "wall_s"} <= d.keys()
+    assert float(d["delta_mean_a_m"]) < 0  # drag lowers a
+    assert float(d["final_drift_m"]) > 0  # and drifts the track east (Galski's D grows)
