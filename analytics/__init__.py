@@ -1,0 +1,1 @@
+"""Closed-loop simulation, navigation (GPS + simplified Kalman navigator), comparisons and plots."""
