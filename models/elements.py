@@ -145,7 +145,7 @@ def cartesian_from_nonsingular(s: NonSingular) -> tuple[np.ndarray, np.ndarray]:
 
 
 def j2_short_period_a(a_m: float, e: float, i_rad: float, nu_rad: float, argp_rad: float) -> float:
-    """First-order J2 short-period term of a: a_osc - a_mean (Kozai 1959; Vallado Eq 9-... form).
+    """First-order J2 short-period term of a: a_osc - a_mean (Kozai 1959, Astron. J. 64, Eq for a_s).
 
     a_sp = (J2 R^2 / a) [ (1 - 3/2 sin^2 i) ((a/r)^3 - (1-e^2)^-3/2) + 3/2 sin^2 i (a/r)^3 cos 2(w+nu) ]
     """

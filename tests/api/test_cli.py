@@ -6,7 +6,6 @@ import json
 import math
 
 import pytest
-
 from typer.testing import CliRunner
 
 from api.cli import app
