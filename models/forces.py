@@ -108,11 +108,23 @@ def table_log_density(t: float, u: float, alt: float, logrho: np.ndarray, p: np.
 
 
 @numba.njit(cache=True)
-def geodetic_altitude_approx(r: np.ndarray, p: np.ndarray) -> float:
-    """Height above the WGS-84 ellipsoid to first order in the flattening (error < 30 m in LEO)."""
-    rn = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
-    s = r[2] / rn
-    return float(rn - p[P_RE] * (1.0 - p[P_FLAT] * s * s))
+def geodetic_altitude(r: np.ndarray, p: np.ndarray) -> float:
+    """Height above the WGS-84 ellipsoid (Bowring's method, two iterations: < 1 mm in LEO)."""
+    a = p[P_RE]
+    f = p[P_FLAT]
+    e2 = f * (2.0 - f)
+    rho = math.sqrt(r[0] * r[0] + r[1] * r[1])
+    z = r[2]
+    lat = math.atan2(z, rho * (1.0 - e2))
+    for _ in range(2):
+        s = math.sin(lat)
+        n = a / math.sqrt(1.0 - e2 * s * s)
+        lat = math.atan2(z + e2 * n * s, rho)
+    s, c = math.sin(lat), math.cos(lat)
+    n = a / math.sqrt(1.0 - e2 * s * s)
+    if c > 1e-3:
+        return float(rho / c - n)
+    return float(abs(z) / abs(s) - n * (1.0 - e2))
 
 
 @numba.njit(cache=True)
@@ -131,7 +143,7 @@ def argument_of_latitude(r: np.ndarray, v: np.ndarray) -> float:
 def density(t: float, r: np.ndarray, v: np.ndarray, p: np.ndarray, logrho: np.ndarray,
             expo: np.ndarray) -> float:
     mode = int(p[P_DRAG])
-    alt = geodetic_altitude_approx(r, p)
+    alt = geodetic_altitude(r, p)
     if mode == DRAG_EXPONENTIAL:
         return exponential_density(alt, expo)
     if mode == DRAG_TABLE:

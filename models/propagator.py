@@ -244,16 +244,16 @@ def orbit_average(t_s: np.ndarray, x: np.ndarray, period_s: float) -> np.ndarray
     """Centred running mean of x over exactly one period (numerical averaging of short-period terms).
 
     Integral of the trapezoid-interpolated series between t - T/2 and t + T/2; the window is shifted
-    inside the series at both ends (one-sided there); a linear trend is removed first so secular
-    angles (RAAN, u) are not biased by the one-sided windows."""
+    inside the series at both ends (one-sided there); a quadratic trend is removed first so secular
+    angles (RAAN, u) and the near-parabolic drift D are not biased by the one-sided windows."""
     t = np.asarray(t_s, dtype=float)
-    trend = np.polyfit(t, x, 1)
-    x = np.asarray(x, dtype=float) - np.polyval(trend, t)
+    trend = np.polyfit(t - t[0], x, 2)
+    x = np.asarray(x, dtype=float) - np.polyval(trend, t - t[0])
     c = np.concatenate(([0.0], np.cumsum(0.5 * (x[1:] + x[:-1]) * np.diff(t))))
     if t[-1] - t[0] < period_s:
         raise InputError(f"orbit_average: series spans {t[-1] - t[0]:.0f} s, less than one period {period_s:.0f} s")
     lo = np.clip(t - period_s / 2, t[0], t[-1] - period_s)
-    return (np.interp(lo + period_s, t, c) - np.interp(lo, t, c)) / period_s + np.polyval(trend, t)
+    return (np.interp(lo + period_s, t, c) - np.interp(lo, t, c)) / period_s + np.polyval(trend, t - t[0])
 
 
 def nodal_period_s(a_m: float) -> float:

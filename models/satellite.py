@@ -58,10 +58,10 @@ def burn_duration_s(mass_kg: float, dv_mps: float, satellite: Satellite) -> floa
 # the 6.3 x 2.6 m wing at its mean angle to the flow) is ~12-20 m^2; the *effective* area is
 # calibrated ONCE (benchmarks/calibrate_cbers.py) so the natural one-year
 # decay under the `moderate` profile equals 2092.4 m (Galski & Orlando, +-3.9 km row). Never retune.
-# The result, 47.56 m^2 (B = 0.072 m^2/kg), is ~3x the physical area: NRLMSIS 2.1 at ~630 km under
+# The result, 47.51 m^2 (B = 0.072 m^2/kg), is ~3x the physical area: NRLMSIS 2.1 at ~630 km under
 # the synthetic 165->115 sfu profile is less dense than the model behind the paper's simulations
 # (not stated there); the effective area absorbs that difference.
-CBERS_CALIBRATED_DRAG_AREA_M2 = 47.56  # m^2 (benchmarks/results/calibration.md, 2026-12-12)
+CBERS_CALIBRATED_DRAG_AREA_M2 = 47.51  # m^2 (benchmarks/results/calibration.md, 2026-12-12)
 CBERS_CALIBRATION = (
     "drag_area_m2 calibrated once: natural 1-year decay of mean a under the 'moderate' profile "
     "(NRLMSIS 2.1, start 2001-01-01) = 2092.4 m, Galski & Orlando sec. 3; see benchmarks/calibrate_cbers.py"

@@ -99,7 +99,8 @@ def initial_state_on_reference(ref: ReferenceOrbit, epoch: datetime, u0_rad: flo
 
     Step 1: fixed-point iteration so the one-orbit averages of the osculating elements equal the
     reference mean elements. Step 2: the averaged osculating a differs from Brouwer's mean a at
-    O(J2^2) (a few metres, i.e. tens of m/day of drift), and J3..J6 add small rate terms the design
+    O(J2^2) and through J3..J6 (measured: +19.2 m for CBERS, i.e. ~160 m/day of drift if ignored;
+    never difference truth mean a against ref.a_m), and J3..J6 add small rate terms the design
     omits, so a and i are corrected until the measured one-day mean rates match ref.u_dot and
     ref.raan_dot (d u_dot/d a = -3n/2a, d raan_dot/d i = 3/2 n J2 (R/p)^2 sin i)."""
     from models.satellite import preset
@@ -160,12 +161,16 @@ def natural_run(prop: TruthPropagator, ref: ReferenceOrbit, days: float, sample_
     if not (0 < days <= 3660):
         raise InputError(f"days: {days} is outside (0, 3660]")
     ini = initial_state_on_reference(ref, prop.epoch)
-    t = np.arange(0.0, days * 86400.0 + 0.5 * sample_s, sample_s)
-    st = prop.stepper(ini.y0)
-    states = st.states_at(t)
-    el = nonsingular_arrays(states)
     period = 2 * math.pi / ref.u_dot
-    avg = {k: orbit_average(t, el[k], period) for k in ("a", "ex", "ey", "i", "raan", "u")}
+    # one extra orbit past the end so the last averaging windows are centred
+    t_all = np.arange(0.0, days * 86400.0 + period + 0.5 * sample_s, sample_s)
+    st = prop.stepper(ini.y0)
+    states = st.states_at(t_all)
+    el_all = nonsingular_arrays(states)
+    keep = t_all <= days * 86400.0 + 0.5 * sample_s
+    t = t_all[keep]
+    el = {k: v[keep] for k, v in el_all.items()}
+    avg = {k: orbit_average(t_all, el_all[k], period)[keep] for k in ("a", "ex", "ey", "i", "raan", "u")}
     return NaturalRun(
         t_s=t,
         drift_m=ini.track.drift_m(t, avg["raan"], avg["u"]),

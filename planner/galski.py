@@ -47,6 +47,7 @@ behaviour, on the safe side.
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass
 from typing import Literal
@@ -334,8 +335,9 @@ class DriftEstimate:
 # --------------------------------------------------------------------------------------------------
 
 
-class _SmoothedTriggerController:
-    """Shared front end: Eqs 2-4 smoothing with restart, Eqs 5-7 triggers and rate limits."""
+class SmoothedTriggerController(ABC):
+    """Shared front end: Eqs 2-4 smoothing with restart, Eqs 5-7 triggers and rate limits.
+    Subclasses decide the size of the correction (``_command``)."""
 
     name: str = "smoothed-trigger"
 
@@ -455,11 +457,12 @@ class _SmoothedTriggerController:
             return False
         return t_s - self._last_cmd_t >= self.min_spacing_s
 
+    @abstractmethod
     def _command(self, t_s: float, est: DriftEstimate, why: str) -> ManeuverCommand | None:
-        raise NotImplementedError
+        """The command for a triggered maneuver, or None to skip it."""
 
 
-class GalskiController(_SmoothedTriggerController):
+class GalskiController(SmoothedTriggerController):
     """Variable-amplitude autonomous control (Galski & Orlando, Eqs 2-13)."""
 
     def __init__(self, settings: GalskiSettings, ref: ReferenceOrbit, ddot: DdotModel) -> None:
@@ -486,7 +489,7 @@ class GalskiController(_SmoothedTriggerController):
         return ManeuverCommand(t_s=t_s, delta_a_m=da, reason=reason)
 
 
-class ConstantAmplitudeController(_SmoothedTriggerController):
+class ConstantAmplitudeController(SmoothedTriggerController):
     """Constant-amplitude law (ref [1] of Galski & Orlando): same smoothing and triggers (Eqs 2-7),
     a fixed Delta a per maneuver. Without a DdotModel, Eq 7's prediction uses D-ddot = 0."""
 

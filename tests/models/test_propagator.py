@@ -133,3 +133,15 @@ def test_mean_element_model_tracks_truth_for_30_days() -> None:
     assert d_truth[-1] > 10e3  # drag: ~25 km of eastward drift after 30 days with the calibrated preset
     assert abs(d_mean[-1] - d_truth[-1]) < 0.02 * abs(d_truth[-1])
     assert (x[-1, 0] - x[0, 0]) == pytest.approx(run.mean_a_m[-1] - run.mean_a_m[0], rel=0.03)
+
+
+def test_geodetic_altitude_vallado_example_3_3() -> None:
+    """Vallado Example 3-3 (ECEF to lat/lon/h): r = (6524.834, 6862.875, 6448.296) km -> h = 5085.22 km."""
+    from models import forces as F
+    from models.constants import FLATTENING
+
+    p = np.zeros(F.N_PARAMS)
+    p[F.P_RE], p[F.P_FLAT] = R_EARTH, FLATTENING
+    assert F.geodetic_altitude(np.array([6524.834e3, 6862.875e3, 6448.296e3]), p) == pytest.approx(5085.22e3, abs=10)
+    # over the pole the height is measured from the polar radius b = a (1 - f)
+    assert F.geodetic_altitude(np.array([0.0, 0.0, 7000e3]), p) == pytest.approx(7000e3 - R_EARTH * (1 - FLATTENING))
