@@ -1,0 +1,390 @@
+"""Simplified GPS navigator (Galski & Orlando section 2; Galski 2001): a Kalman filter on the coarse GPS
+positions, with the state extended by the systematic position error of the GPS solution.
+
+State (9): ECI position r (3), velocity v (3), GPS position bias b (3).
+
+* Dynamics of (r, v): zonal gravity to ``zonal_degree`` (6 by default; 2 gives the simplest
+  on-board model: at the same cost it leaves a slowly varying 23 m error in the D the controller
+  sees, against 2.8 m with J2..J6 -- measured over 2 days of full truth; the truth has J2..J6,
+  drag, Sun and Moon), integrated between fixes by a numba-compiled RK4 with
+  steps <= ``max_step_s``, together with the 6x6 transition matrix (variational equations; the
+  gravity gradient by central differences of the compiled zonal acceleration of models/forces.py).
+* Unmodelled accelerations: white acceleration noise of power spectral density ``accel_psd``
+  (m^2/s^3), discretised with the kinematic (constant-velocity) model.
+* Bias: first-order Gauss-Markov process, time constant ``bias_tau_s`` and steady-state sigma
+  ``bias_sigma_m`` per axis, so it can follow the steps of the GPS solution (for
+  ``bias_tau_s`` much longer than the fix interval it is a random walk of PSD
+  2 sigma^2 / tau).
+* Measurement: z = r + b + white noise of ``sigma_pos_m`` per axis (positions only; the GPS velocity is
+  used only to initialise the filter). Joseph-form update.
+* Maneuvers: the navigator applies the *commanded* impulse at the commanded time and inflates the
+  velocity covariance by the execution uncertainty (it never sees the executed one).
+
+Output: estimate (r, v), its covariance, and the bias estimate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from analytics.gps import GpsSettings
+from models import forces as F
+from models.constants import MU_EARTH, R_EARTH, ZONALS
+from models.errors import InputError
+
+__all__ = ["Navigator", "NavigatorSettings", "osculating_drift"]
+
+_LIMITS = {
+    "sigma_pos_m": (1e-3, 1e4, "m"),
+    "bias_sigma_m": (0.0, 1e4, "m"),
+    "bias_tau_s": (1.0, 1e7, "s"),
+    "accel_psd": (0.0, 1e-2, "m^2/s^3"),
+    "init_sigma_vel_mps": (1e-4, 1e3, "m/s"),
+    "max_step_s": (0.5, 300.0, "s"),
+}
+
+
+@dataclass(frozen=True)
+class NavigatorSettings:
+    sigma_pos_m: float = 100.0  # assumed white noise of a GPS position, per axis
+    bias_sigma_m: float = 100.0 / math.sqrt(3.0)  # steady-state bias sigma, per axis
+    bias_tau_s: float = 480.0  # Gauss-Markov time constant (mean step duration of the GPS model)
+    accel_psd: float = 1.0e-10  # m^2/s^3, unmodelled acceleration (drag, Sun, Moon), tuned
+    init_sigma_vel_mps: float = 1.0
+    zonal_degree: int = 6
+    max_step_s: float = 60.0
+
+    def __post_init__(self) -> None:
+        for name, (lo, hi, unit) in _LIMITS.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not lo <= v <= hi:
+                raise InputError(f"navigator.{name}: {v!r} is outside the allowed range {lo:g}..{hi:g} {unit}")
+        if self.zonal_degree not in (0, 2, 3, 4, 5, 6):
+            raise InputError(f"navigator.zonal_degree: {self.zonal_degree!r} is outside 0, 2..6")
+
+    @classmethod
+    def matching(cls, gps: GpsSettings, **overrides: float) -> NavigatorSettings:
+        """Filter tuning matched to a GPS error model (white noise, step size and duration)."""
+        if gps.sigma_pos_m <= 0.0:
+            raise InputError(f"gps.sigma_pos_m: {gps.sigma_pos_m:g} m: the navigator needs GPS noise > 0 "
+                             "(allowed range (0, 1e4] m); run with navigation off for a noise-free loop")
+        kw: dict[str, float] = {
+            "sigma_pos_m": gps.sigma_pos_m,
+            "bias_sigma_m": gps.bias_step_m / math.sqrt(3.0) if gps.has_bias else 0.0,
+            "bias_tau_s": gps.mean_step_duration_s if gps.has_bias else 480.0,
+            "init_sigma_vel_mps": max(gps.sigma_vel_mps, 1e-3),
+        }
+        kw.update(overrides)
+        return cls(**kw)  # type: ignore[arg-type]
+
+    def to_dict(self) -> dict[str, float]:
+        d = {name: float(getattr(self, name)) for name in _LIMITS}
+        d["zonal_degree"] = float(self.zonal_degree)
+        return d
+
+
+def gravity_params(zonal_degree: int) -> np.ndarray:
+    """Parameter vector of models/forces.zonal_accel for a J2..J_n field."""
+    p = np.zeros(F.N_PARAMS)
+    p[F.P_MU], p[F.P_RE], p[F.P_NMAX] = MU_EARTH, R_EARTH, max(zonal_degree, 1)
+    for n, jn in enumerate(ZONALS):
+        p[F.P_J0 + n] = jn if n <= zonal_degree else 0.0
+    return p
+
+
+# ------------------------------------------------------------------------------------------------
+# compiled core
+# ------------------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def _accel_into(r0: float, r1: float, r2: float, p: np.ndarray, out: np.ndarray) -> None:
+    r = np.empty(3)
+    r[0], r[1], r[2] = r0, r1, r2
+    a = F.zonal_accel(r, p)
+    out[0], out[1], out[2] = a[0], a[1], a[2]
+
+
+@numba.njit(cache=True)
+def _gravity_gradient(r: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """d(acceleration)/d(position) by central differences of 1 m (truncation ~ h^2 |d3a/dr3|)."""
+    g = np.empty((3, 3))
+    ap, am = np.empty(3), np.empty(3)
+    h = 1.0
+    for j in range(3):
+        d0 = h if j == 0 else 0.0
+        d1 = h if j == 1 else 0.0
+        d2 = h if j == 2 else 0.0
+        _accel_into(r[0] + d0, r[1] + d1, r[2] + d2, p, ap)
+        _accel_into(r[0] - d0, r[1] - d1, r[2] - d2, p, am)
+        for i in range(3):
+            g[i, j] = (ap[i] - am[i]) / (2.0 * h)
+    return g
+
+
+@numba.njit(cache=True)
+def _rk4_stm(y0: np.ndarray, dt: float, p: np.ndarray, max_step: float) -> tuple[np.ndarray, np.ndarray]:
+    """State after ``dt`` (either sign) by fixed-step RK4, and the 6x6 transition matrix.
+
+    Per step the transition is exp(A h) to 4th order with A = [[0, I], [G, 0]] frozen at the step's
+    midpoint estimate (G the gravity gradient): the covariance needs Phi to ~1e-4, not the state's
+    accuracy."""
+    n = max(1, int(math.ceil(abs(dt) / max_step)))
+    h = dt / n
+    y = y0.copy()
+    phi = np.eye(6)
+    k1, k2, k3, k4 = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
+    a = np.empty(3)
+    m = np.empty((6, 6))
+    rm = np.empty(3)
+    for _ in range(n):
+        # RK4 stages of (r, v)' = (v, a(r))
+        _accel_into(y[0], y[1], y[2], p, a)
+        for i in range(3):
+            k1[i], k1[3 + i] = y[3 + i], a[i]
+        _accel_into(y[0] + 0.5 * h * k1[0], y[1] + 0.5 * h * k1[1], y[2] + 0.5 * h * k1[2], p, a)
+        for i in range(3):
+            k2[i], k2[3 + i] = y[3 + i] + 0.5 * h * k1[3 + i], a[i]
+        _accel_into(y[0] + 0.5 * h * k2[0], y[1] + 0.5 * h * k2[1], y[2] + 0.5 * h * k2[2], p, a)
+        for i in range(3):
+            k3[i], k3[3 + i] = y[3 + i] + 0.5 * h * k2[3 + i], a[i]
+        _accel_into(y[0] + h * k3[0], y[1] + h * k3[1], y[2] + h * k3[2], p, a)
+        for i in range(3):
+            k4[i], k4[3 + i] = y[3 + i] + h * k3[3 + i], a[i]
+        for i in range(3):
+            rm[i] = y[i] + 0.5 * h * k2[i]
+        for i in range(6):
+            y[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        # transition of the step: I + Ah + (Ah)^2/2 + (Ah)^3/6 + (Ah)^4/24
+        g = _gravity_gradient(rm, p)
+        g2 = g @ g
+        h2, h3, h4 = h * h, h * h * h, h * h * h * h
+        for i in range(3):
+            for j in range(3):
+                dia = (1.0 if i == j else 0.0) + g[i, j] * h2 / 2.0 + g2[i, j] * h4 / 24.0
+                m[i, j] = dia
+                m[3 + i, 3 + j] = dia
+                m[i, 3 + j] = (h if i == j else 0.0) + g[i, j] * h3 / 6.0
+                m[3 + i, j] = g[i, j] * h + g2[i, j] * h3 / 6.0
+        phi = m @ phi
+    return y, phi
+
+
+@numba.njit(cache=True)
+def _predict(x: np.ndarray, P: np.ndarray, dt: float, p: np.ndarray, max_step: float, q_acc: float,
+             tau_b: float, sig_b: float) -> None:
+    """Time update in place (x: 9, P: 9x9)."""
+    if dt == 0.0:
+        return
+    y, phi = _rk4_stm(x[0:6], dt, p, max_step)
+    f = np.eye(9)
+    f[0:6, 0:6] = phi
+    beta = math.exp(-abs(dt) / tau_b)
+    for i in range(6, 9):
+        f[i, i] = beta
+    x[0:6] = y
+    x[6:9] = beta * x[6:9]
+    Pn = f @ P @ f.T
+    adt = abs(dt)
+    qrr = q_acc * adt**3 / 3.0
+    qrv = q_acc * adt**2 / 2.0
+    qvv = q_acc * adt
+    qb = sig_b * sig_b * (1.0 - beta * beta)
+    for i in range(3):
+        Pn[i, i] += qrr
+        Pn[i, 3 + i] += qrv
+        Pn[3 + i, i] += qrv
+        Pn[3 + i, 3 + i] += qvv
+        Pn[6 + i, 6 + i] += qb
+    P[:, :] = 0.5 * (Pn + Pn.T)
+
+
+@numba.njit(cache=True)
+def _update(x: np.ndarray, P: np.ndarray, z: np.ndarray, sig_z: float) -> None:
+    """Measurement update in place: z = r + b + noise (Joseph form)."""
+    H = np.zeros((3, 9))
+    for i in range(3):
+        H[i, i] = 1.0
+        H[i, 6 + i] = 1.0
+    S = H @ P @ H.T
+    for i in range(3):
+        S[i, i] += sig_z * sig_z
+    K = P @ H.T @ np.linalg.inv(S)
+    innov = z - (x[0:3] + x[6:9])
+    x[:] = x + K @ innov
+    ikh = np.eye(9) - K @ H
+    Pn = ikh @ P @ ikh.T + (sig_z * sig_z) * (K @ K.T)
+    P[:, :] = 0.5 * (Pn + Pn.T)
+
+
+@numba.njit(cache=True)
+def _process(x: np.ndarray, P: np.ndarray, t0: float, times: np.ndarray, zs: np.ndarray, p: np.ndarray,
+             max_step: float, q_acc: float, tau_b: float, sig_b: float, sig_z: float) -> float:
+    t = t0
+    for k in range(times.shape[0]):
+        _predict(x, P, times[k] - t, p, max_step, q_acc, tau_b, sig_b)
+        t = times[k]
+        _update(x, P, zs[k], sig_z)
+    return t
+
+
+@numba.njit(cache=True)
+def _wrap_pi(x: float) -> float:
+    return (x + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@numba.njit(cache=True)
+def _elements(y: np.ndarray, mu: float) -> tuple[float, float, float, float, float, float]:
+    """Osculating (a, ex, ey, i, raan, u_mean) of one state: the formulas of
+    models.elements.nonsingular_arrays (raan and u wrapped to (-pi, pi])."""
+    rx, ry, rz, vx, vy, vz = y[0], y[1], y[2], y[3], y[4], y[5]
+    rn = math.sqrt(rx * rx + ry * ry + rz * rz)
+    vn2 = vx * vx + vy * vy + vz * vz
+    hx, hy, hz = ry * vz - rz * vy, rz * vx - rx * vz, rx * vy - ry * vx
+    hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+    a = 1.0 / (2.0 / rn - vn2 / mu)
+    inc = math.acos(min(1.0, max(-1.0, hz / hn)))
+    raan = math.atan2(hx, -hy)
+    rv = rx * vx + ry * vy + rz * vz
+    c1 = (vn2 - mu / rn) / mu
+    c2 = rv / mu
+    evx, evy, evz = c1 * rx - c2 * vx, c1 * ry - c2 * vy, c1 * rz - c2 * vz
+    nx, ny = math.cos(raan), math.sin(raan)
+    # q = (h / |h|) x node, node = (nx, ny, 0)
+    ux, uy, uz = hx / hn, hy / hn, hz / hn
+    qx, qy, qz = -uz * ny, uz * nx, ux * ny - uy * nx
+    ex = evx * nx + evy * ny
+    ey = evx * qx + evy * qy + evz * qz
+    u_true = math.atan2(rx * qx + ry * qy + rz * qz, rx * nx + ry * ny)
+    e = math.hypot(ex, ey)
+    argp = math.atan2(ey, ex)
+    nu = u_true - argp
+    E = 2.0 * math.atan2(math.sqrt(1.0 - e) * math.sin(nu / 2.0), math.sqrt(1.0 + e) * math.cos(nu / 2.0))
+    M = E - e * math.sin(E)
+    return a, ex, ey, inc, raan, _wrap_pi(argp + M)
+
+
+@numba.njit(cache=True)
+def _drift(y: np.ndarray, t: float, c: np.ndarray) -> float:
+    """Galski Eq 1 from the osculating RAAN and u; c = (mu, R_e, raan0, raan_dot, u0, u_dot, revs)."""
+    _, _, _, _, raan, u = _elements(y, c[0])
+    d_raan = _wrap_pi(raan - (c[2] + c[3] * t))
+    d_u = _wrap_pi(u - (c[4] + c[5] * t))
+    return float(c[1] * (d_raan + d_u / c[6]))
+
+
+@numba.njit(cache=True)
+def _observe(y: np.ndarray, P6: np.ndarray, t: float, c: np.ndarray) -> tuple[float, float, float, float,
+                                                                              float, float]:
+    """(D, sigma_D, a, ex, ey, u) of an estimate; sigma_D = sqrt(g P g^T) with g = dD/dy by central
+    differences (1 m, 1 mm/s). P6 all zero gives sigma_D = 0 without the differences."""
+    a, ex, ey, _, _, u = _elements(y, c[0])
+    d = _drift(y, t, c)
+    has_cov = False
+    for i in range(6):
+        if P6[i, i] > 0.0:
+            has_cov = True
+    sig = 0.0
+    if has_cov:
+        g = np.empty(6)
+        yp = y.copy()
+        for j in range(6):
+            h = 1.0 if j < 3 else 1e-3
+            yp[j] = y[j] + h
+            dp = _drift(yp, t, c)
+            yp[j] = y[j] - h
+            dm = _drift(yp, t, c)
+            yp[j] = y[j]
+            g[j] = (dp - dm) / (2.0 * h)
+        var = 0.0
+        for i in range(6):
+            for j in range(6):
+                var += g[i] * P6[i, j] * g[j]
+        sig = math.sqrt(max(var, 0.0))
+    return d, sig, a, ex, ey, u
+
+
+def osculating_drift(state: np.ndarray, t_s: float, track_constants: np.ndarray,
+                     cov6: np.ndarray | None = None) -> tuple[float, float, float, float, float, float]:
+    """(D, sigma_D, a, ex, ey, u_mean) of one Cartesian state; see ``track_constants`` in closed_loop."""
+    P6 = np.zeros((6, 6)) if cov6 is None else np.ascontiguousarray(cov6, dtype=float)
+    return _observe(np.ascontiguousarray(state, dtype=float), P6, float(t_s), track_constants)
+
+
+# ------------------------------------------------------------------------------------------------
+# the filter object
+# ------------------------------------------------------------------------------------------------
+
+
+class Navigator:
+    """Kalman filter on GPS positions with the GPS bias in the state (see module docstring)."""
+
+    def __init__(self, settings: NavigatorSettings) -> None:
+        self.settings = settings
+        self._p = gravity_params(settings.zonal_degree)
+        self.x = np.zeros(9)
+        self.P = np.zeros((9, 9))
+        self.t_s = math.nan
+        self.n_updates = 0
+
+    @property
+    def initialised(self) -> bool:
+        return self.n_updates > 0
+
+    def initialise(self, t_s: float, r_gps_m: np.ndarray, v_gps_mps: np.ndarray) -> None:
+        """Start from one GPS fix: r = z (uncertainty noise + bias, correlated with b), v = GPS velocity."""
+        s = self.settings
+        self.x = np.concatenate([np.asarray(r_gps_m, float), np.asarray(v_gps_mps, float), np.zeros(3)])
+        P = np.zeros((9, 9))
+        sb2, sz2 = s.bias_sigma_m**2, s.sigma_pos_m**2
+        for i in range(3):
+            P[i, i] = sz2 + sb2
+            P[i, 6 + i] = P[6 + i, i] = -sb2
+            P[6 + i, 6 + i] = max(sb2, 1e-6)
+            P[3 + i, 3 + i] = s.init_sigma_vel_mps**2
+        self.P = P
+        self.t_s = float(t_s)
+        self.n_updates = 1
+
+    def _sig_b(self) -> float:
+        return max(self.settings.bias_sigma_m, 1e-3)
+
+    def predict_to(self, t_s: float) -> None:
+        s = self.settings
+        _predict(self.x, self.P, float(t_s) - self.t_s, self._p, s.max_step_s, s.accel_psd, s.bias_tau_s,
+                 self._sig_b())
+        self.t_s = float(t_s)
+
+    def process(self, times_s: np.ndarray, r_gps_m: np.ndarray) -> None:
+        """Predict to and update with each fix in turn (times increasing, after ``t_s``)."""
+        s = self.settings
+        self.t_s = _process(self.x, self.P, self.t_s, np.ascontiguousarray(times_s, dtype=float),
+                            np.ascontiguousarray(r_gps_m, dtype=float), self._p, s.max_step_s, s.accel_psd,
+                            s.bias_tau_s, self._sig_b(), s.sigma_pos_m)
+        self.n_updates += len(times_s)
+
+    def update(self, t_s: float, r_gps_m: np.ndarray) -> None:
+        self.process(np.array([t_s]), np.asarray(r_gps_m, dtype=float).reshape(1, 3))
+
+    def apply_impulse(self, dv_eci_mps: np.ndarray, sigma_dv_eci: np.ndarray) -> None:
+        """Add the commanded impulse at the current filter time; inflate P_vv by its 3x3 covariance."""
+        self.x[3:6] += np.asarray(dv_eci_mps, dtype=float)
+        self.P[3:6, 3:6] += np.asarray(sigma_dv_eci, dtype=float)
+
+    @property
+    def state(self) -> np.ndarray:
+        """Estimated (r, v), (6,)."""
+        return self.x[:6].copy()
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """Covariance of (r, v), (6, 6)."""
+        return self.P[:6, :6].copy()
+
+    @property
+    def bias(self) -> np.ndarray:
+        return self.x[6:9].copy()
