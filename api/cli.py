@@ -150,6 +150,62 @@ def law_two_burn(
     _emit(d, as_json)
 
 
+def _progress_bar(label: str) -> Any:
+    """A rich progress bar on a terminal (nothing when output is piped); returns (context, callback)."""
+    import sys
+    from contextlib import nullcontext
+
+    if not sys.stderr.isatty():
+        return nullcontext(), None
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    bar = Progress(TextColumn(label), BarColumn(), TextColumn("{task.percentage:>3.0f}%"), TimeElapsedColumn(),
+                   transient=True)
+    task = bar.add_task(label, total=1.0)
+    return bar, lambda frac: bar.update(task, completed=frac)
+
+
+@app.command()
+def simulate(
+    profile: str = typer.Option("moderate", help="truth solar profile: preset name or CelesTrak year YYYY"),
+    forecast: str | None = typer.Option(None, help="the controller's forecast profile (default: the truth's)"),
+    deadband_m: float = typer.Option(3900.0, help="dead-band half-width: D must stay in [-x, +x] m"),
+    law: str = typer.Option("galski", help="galski | constant | kuga | nlp-mpc"),
+    days: float = typer.Option(365.0),
+    seed: int = typer.Option(1),
+    step_m: float = typer.Option(3.0, help="Delta a of the constant-amplitude law (m)"),
+    smoothing_d_h: float | None = typer.Option(None, help="smoothing window of D (h); default: the paper's"),
+    smoothing_ddot_h: float | None = typer.Option(None, help="smoothing window of D-dot (h); default: the paper's"),
+    ddot: str = typer.Option("physics", help="controller's D-ddot: physics (mean-element model) | polynomial"),
+    ddot_mode: str = typer.Option("instant", help="Galski Eq 12 with D-ddot now (paper) | arc (forecast over the arc)"),
+    match_ripple: bool = typer.Option(True, help="move the smoothing windows to whole orbits (J2 ripple)"),
+    noise_free: bool = typer.Option(False, help="controller sees the truth (no GPS/navigator)"),
+    epoch: str = typer.Option(DEFAULT_EPOCH),
+    json_out: str | None = typer.Option(None, "--json", help="write the full result as JSON to this file"),
+    plot: str | None = typer.Option(None, help="write the D(t) / maneuver plot (PNG) to this file"),
+) -> None:
+    """Closed-loop year: truth orbit, GPS, navigator, controller, maneuver execution."""
+    from analytics.scenario import Scenario, run_scenario
+
+    try:
+        sc = Scenario(law=law, profile=profile, forecast=forecast, deadband_m=deadband_m, days=days, seed=seed,
+                      step_m=step_m, smoothing_d_h=smoothing_d_h, smoothing_ddot_h=smoothing_ddot_h, ddot=ddot,
+                      ddot_mode=ddot_mode, match_ripple=match_ripple, navigation=not noise_free, epoch=_epoch(epoch))
+        ctx, cb = _progress_bar(f"{law} {profile} +-{deadband_m:g} m")
+        with ctx:
+            res = run_scenario(sc, cb)
+    except InputError as exc:
+        _fail(exc)
+    if json_out:
+        with open(json_out, "w") as fh:
+            json.dump(res.to_dict(), fh, default=float)
+    if plot:
+        from analytics.plots import plot_drift
+
+        plot_drift(res, plot, title=f"{law}, {profile}, +-{deadband_m:g} m", limits_m=(-deadband_m, deadband_m))
+    _emit(dict(res.summary), as_json=True)
+
+
 def main() -> None:
     app()
 

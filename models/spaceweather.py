@@ -408,10 +408,13 @@ CRITICAL_MAX_SFU = 300.0  # sfu, Galski & Orlando: D-ddot polynomials valid up t
 CRITICAL_360_MAX_SFU = 360.0  # sfu, maximum of the earlier study's ([1] of Galski & Orlando) profile
 
 
-def preset(name: str, start: datetime | date = DEFAULT_PRESET_START, days: int = 366) -> SolarProfile:
+def preset(name: str, start: datetime | date = DEFAULT_PRESET_START, days: int = 366,
+           period_days: int = 366) -> SolarProfile:
     """Synthetic activity profiles; all values flagged SYNTHETIC, Ap constant, Kp from the table.
 
-    With ``t`` the day index (0 .. T-1), ``T = days``, and ``P = 27`` d the solar rotation period:
+    The shape is defined over ``T = period_days`` (the papers' one year) whatever the coverage
+    ``days`` asked for: a 30-day profile is the first 30 days of the year, not the year squeezed.
+    With ``t`` the day index and ``P = 27`` d the solar rotation period:
 
     ``moderate`` (Galski & Orlando sec. 3: 165 sfu at the start, 115 at the end, 27-day
     oscillation of about 25 sfu)::
@@ -434,7 +437,9 @@ def preset(name: str, start: datetime | date = DEFAULT_PRESET_START, days: int =
     near t = 169 d. The moderate trend is extrapolated linearly beyond the ends for F10.7a (and
     clipped to 65..400 sfu there): it is meant for periods of months; for a few days use ``constant``.
     """
-    T = float(days)
+    if not (isinstance(period_days, int) and 2 <= period_days <= 40000):
+        raise InputError(f"period_days = {period_days!r} is outside the allowed range 2..40000 days")
+    T = float(period_days)
     P = 27.0
     if name == "moderate":
         def f(t: FloatArray) -> FloatArray:
@@ -453,7 +458,7 @@ def preset(name: str, start: datetime | date = DEFAULT_PRESET_START, days: int =
         return constant(QUIET_F107_SFU, float(kp_from_ap(QUIET_AP)), start=start, days=days, name="quiet")
     else:
         raise InputError(f"preset name = {name!r} is unknown; allowed: {', '.join(PRESET_NAMES)}")
-    return _synthetic_profile(name, start, days, f, PRESET_AP, f"{formula}, T = {days} d, t in days")
+    return _synthetic_profile(name, start, days, f, PRESET_AP, f"{formula}, T = {period_days} d, t in days")
 
 
 def constant(f107: float, kp: float, start: datetime | date = DEFAULT_PRESET_START, days: int = 366,

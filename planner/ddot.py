@@ -95,6 +95,24 @@ class ConstantDdot:
         return self.value_mps2
 
 
+class TabulatedDdot:
+    """Any DdotModel sampled once on a uniform grid and interpolated linearly (the closed loop asks
+    every 180 s; the underlying models cost 20-60 us a call, D-ddot changes on time scales of hours)."""
+
+    def __init__(self, model: DdotModel, t0_s: float, t1_s: float, step_s: float = 3600.0) -> None:
+        if not (math.isfinite(t0_s) and math.isfinite(t1_s) and t1_s > t0_s and step_s > 0):
+            raise InputError(f"span: {t0_s!r}..{t1_s!r} s with step {step_s!r} s must be finite, increasing")
+        n = int(math.ceil((t1_s - t0_s) / step_s)) + 1
+        self.t_s = t0_s + step_s * np.arange(n)
+        self.values = np.array([model.ddot_mps2(float(t)) for t in self.t_s])
+        if not np.all(np.isfinite(self.values)):
+            raise InputError("ddot model: non-finite D-ddot on the tabulation grid")
+        self.source = model
+
+    def ddot_mps2(self, t_s: float) -> float:
+        return float(np.interp(t_s, self.t_s, self.values))
+
+
 class _RatesSource(Protocol):
     def rates(self, t: float, x: FloatArray) -> FloatArray: ...
 

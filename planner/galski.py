@@ -52,6 +52,8 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Literal
 
+import numpy as np
+
 from models.constants import R_EARTH
 from models.errors import InputError
 from models.reference import ReferenceOrbit
@@ -181,6 +183,29 @@ def target_drift_rate_mps(d_m: float, dddot_mps2: float, d_min_m: float) -> floa
     return -math.sqrt(2.0 * max(dddot_mps2, 0.0) * max(d_m - d_min_m, 0.0))
 
 
+def arc_target_drift_rate_mps(d_m: float, d_min_m: float, ddot: DdotModel, t_s: float,
+                               step_s: float = 3600.0, max_arc_s: float = 400 * SECONDS_PER_DAY) -> float:
+    """Eq 12 for a D-ddot that varies along the arc (the forecast's), exactly.
+
+    With D'(t_M+) = -I0(T) and D(T) = D_min at the minimum T (D'(T) = 0), integrating by parts:
+    D(t_M) - D_min = I1(T) with I0(T) = int_0^T Dddot, I1(T) = int_0^T s Dddot(t_M + s) ds.
+    T is the first time I1 reaches D - D_min (trapezoid sums on a ``step_s`` grid, linear inside the
+    last step). For constant D-ddot this is Eq 12: T = sqrt(2 (D - D_min)/Dddot), D'+ = -Dddot T."""
+    need = d_m - d_min_m
+    if need <= 0.0:
+        return 0.0
+    s = np.arange(0.0, max_arc_s + step_s, step_s)
+    dd = np.array([max(ddot.ddot_mps2(t_s + float(x)), 0.0) for x in s])
+    i0 = np.concatenate(([0.0], np.cumsum(0.5 * (dd[1:] + dd[:-1]) * step_s)))
+    f = s * dd
+    i1 = np.concatenate(([0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * step_s)))
+    k = int(np.searchsorted(i1, need))
+    if k >= len(s):
+        return -float(i0[-1])  # the band is not reached within max_arc_s: the longest arc
+    w = (need - i1[k - 1]) / (i1[k] - i1[k - 1])
+    return -float(i0[k - 1] + w * (i0[k] - i0[k - 1]))
+
+
 def delta_a_for_drift_rate_change_m(ddot_plus_mps: float, ddot_minus_mps: float, ref: ReferenceOrbit) -> float:
     """Galski Eq 13: Delta a = -(T_te / 3 pi)(a_R / a_e)(D-dot+ - D-dot-)."""
     return -(ref.nodal_day_s / (3.0 * math.pi)) * (ref.a_m / R_EARTH) * (ddot_plus_mps - ddot_minus_mps)
@@ -249,6 +274,9 @@ class GalskiSettings:
     warmup_s: smoothed data required after a (re)start before any command (None = smoothing_d_s).
     weighting: "unit" (w = 1, the paper's runs) or "inverse_variance" (w = 1/sigma^2).
     lag_compensation: move the smoothed estimates to t_k (not in the paper; see the module notes).
+    ddot_mode: "instant" (the paper: Eq 12 with D-ddot at the maneuver, assumed constant) or "arc"
+        (Eq 12 generalised to the forecast's time-varying D-ddot over the coming arc, see
+        ``arc_target_drift_rate_mps``; not in the paper).
     """
 
     d_max_m: float
@@ -263,8 +291,11 @@ class GalskiSettings:
     warmup_s: float | None = None
     weighting: Weighting = "unit"
     lag_compensation: bool = False
+    ddot_mode: str = "instant"
 
     def __post_init__(self) -> None:
+        if self.ddot_mode not in ("instant", "arc"):
+            raise InputError(f"settings.ddot_mode: {self.ddot_mode!r} is not one of instant, arc")
         _check_common("settings", self.d_max_m, self.smoothing_d_s, self.smoothing_ddot_s, self.dt_c_s,
                       self.n_sigma, self.lockout_s, self.min_spacing_s, self.warmup_s, self.weighting)
         if not (math.isfinite(self.d_min_m) and self.d_min_m < self.d_max_m):
@@ -474,7 +505,10 @@ class GalskiController(SmoothedTriggerController):
 
     def _command(self, t_s: float, est: DriftEstimate, why: str) -> ManeuverCommand | None:
         s = self.settings
-        ddot_plus = target_drift_rate_mps(est.d_bar_m, est.d_ddot_mps2, s.d_min_m)  # Eq 12
+        if s.ddot_mode == "arc" and self.ddot is not None:
+            ddot_plus = arc_target_drift_rate_mps(est.d_bar_m, s.d_min_m, self.ddot, t_s)  # Eq 12 generalised
+        else:
+            ddot_plus = target_drift_rate_mps(est.d_bar_m, est.d_ddot_mps2, s.d_min_m)  # Eq 12
         da = delta_a_for_drift_rate_change_m(ddot_plus, est.d_dot_bar_mps, self.ref)  # Eq 13
         if not (math.isfinite(da) and da > 0.0):
             return None  # only positive corrections (section 2)

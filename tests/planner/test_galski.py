@@ -381,3 +381,31 @@ def test_galski_amplitude_in_the_truth_propagator(ref):
     p = GalskiSettings(1000.0, -1000.0, s.smoothing_d_s, s.smoothing_ddot_s)
     _, d_low_p, _, _, _ = closed_loop(ref, p, 250.0, 3.0, 9.0)
     assert 0.0 < d_low_p - p.d_min_m < 0.15 * band
+
+
+def test_arc_mode_reduces_to_eq12_for_constant_ddot_and_lands_on_dmin_for_varying() -> None:
+    """Generalised Eq 12: constant D-ddot gives Eq 12 exactly; for a D-ddot that varies along the arc,
+    integrating D'' = Dddot(t) from D'+ (brute force, fine steps) reaches D_min at its minimum."""
+    from planner.ddot import ConstantDdot
+    from planner.galski import arc_target_drift_rate_mps, target_drift_rate_mps
+
+    c = 60.0 / 86400.0**2
+    exact = target_drift_rate_mps(3900.0, c, -3900.0)
+    assert arc_target_drift_rate_mps(3900.0, -3900.0, ConstantDdot(c), 0.0, step_s=600.0) == pytest.approx(
+        exact, rel=1e-6)
+
+    class Wavy:
+        def ddot_mps2(self, t_s: float) -> float:
+            return c * (1.0 + 0.3 * math.sin(2 * math.pi * t_s / (27 * 86400.0)))
+
+    d_plus = arc_target_drift_rate_mps(3900.0, -3900.0, Wavy(), 5 * 86400.0, step_s=600.0)
+    dt = 60.0
+    d, v, t = 3900.0, d_plus, 5 * 86400.0
+    d_low = d
+    while v < 0:
+        a = Wavy().ddot_mps2(t)
+        d += v * dt + 0.5 * a * dt * dt
+        v += a * dt
+        t += dt
+        d_low = min(d_low, d)
+    assert d_low == pytest.approx(-3900.0, abs=5.0)

@@ -1,0 +1,137 @@
+"""Assembling closed-loop scenarios: the paper's settings, controllers by law name, and one run.
+
+Shared by the command line, the service and the benchmarks so all three run the same thing.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+
+import numpy as np
+
+from analytics.closed_loop import SimulationConfig, SimulationResult, simulate
+from models import satellite as satellite_mod
+from models import spaceweather
+from models.errors import InputError
+from models.reference import ReferenceOrbit, design_reference
+from models.spaceweather import SolarProfile
+from models.truth import default_truth, mean_element_model
+from planner.controller import Controller
+from planner.ddot import DdotModel, PhysicsDdot, PolynomialDdot, TabulatedDdot, load_cbers_table
+from planner.galski import ConstantAmplitudeController, GalskiController, GalskiSettings, ripple_matched_window_s
+from planner.kuga_control import KugaController
+
+LAWS = ("galski", "constant", "kuga", "nlp-mpc")
+DDOT_SOURCES = ("physics", "polynomial")
+DEFAULT_EPOCH = datetime(2001, 1, 1, tzinfo=UTC)
+
+# Galski & Orlando section 3: smoothing windows (D, D-dot) in hours per case
+PAPER_SMOOTHING_H = {
+    ("moderate", 3900.0): (3.0, 6.0),
+    ("moderate", 100.0): (8.0, 20.0),
+    ("critical", 3900.0): (8.0, 40.0),
+    ("critical", 100.0): (8.0, 25.0),
+}
+
+
+def paper_smoothing_h(profile: str, deadband_m: float) -> tuple[float, float]:
+    """The paper's windows for its four cases; otherwise those of the nearest dead-band."""
+    key = (profile, float(deadband_m))
+    if key in PAPER_SMOOTHING_H:
+        return PAPER_SMOOTHING_H[key]
+    return (3.0, 6.0) if deadband_m >= 1000.0 else (8.0, 20.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    law: str = "galski"
+    profile: str = "moderate"
+    forecast: str | None = None  # None: the controller's forecast is the truth profile
+    deadband_m: float = 3900.0
+    days: float = 365.0
+    seed: int = 1
+    step_m: float = 3.0  # constant-amplitude law
+    smoothing_d_h: float | None = None
+    smoothing_ddot_h: float | None = None
+    ddot: str = "physics"
+    ddot_mode: str = "instant"  # Galski Eq 12 with D-ddot now (the paper) or over the coming arc
+    match_ripple: bool = True  # windows moved to whole orbits so the J2 ripple of raw D cancels
+    navigation: bool = True
+    satellite: str = "cbers"
+    epoch: datetime = DEFAULT_EPOCH
+    magnitude_error_pct: float = 0.0
+    xi: float = 0.0
+    epsilon_m: float = 0.0
+    extra: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.law not in LAWS:
+            raise InputError(f"law: '{self.law}' is not one of {', '.join(LAWS)}")
+        if self.ddot not in DDOT_SOURCES:
+            raise InputError(f"ddot: '{self.ddot}' is not one of {', '.join(DDOT_SOURCES)}")
+        if not (math.isfinite(self.deadband_m) and 1.0 <= self.deadband_m <= 100e3):
+            raise InputError(f"deadband_m: {self.deadband_m} is outside 1..100000 m")
+        if not (math.isfinite(self.days) and 0 < self.days <= 3660):
+            raise InputError(f"days: {self.days} is outside (0, 3660]")
+        if not (math.isfinite(self.step_m) and 0 < self.step_m <= 1000):
+            raise InputError(f"step_m: {self.step_m} is outside (0, 1000] m")
+
+    def windows_s(self, orbit_period_s: float, dt_c_s: float = 180.0) -> tuple[float, float]:
+        """Smoothing windows for D and D-dot: the paper's (or the user's), by default moved to the
+        nearest whole number of orbits. Raw D from osculating elements carries a ~180 m ripple at once
+        and twice the orbital frequency; the paper's 3 h / 6 h windows (3.6 orbits) pass enough of it
+        to bias the smoothed D-dot by up to ~80 m/day, i.e. ~1.5 km of overshoot at +-3.9 km."""
+        d_h, dd_h = paper_smoothing_h(self.profile, self.deadband_m)
+        windows = ((self.smoothing_d_h or d_h) * 3600.0, (self.smoothing_ddot_h or dd_h) * 3600.0)
+        if not self.match_ripple:
+            return windows
+        d_s, dd_s = (ripple_matched_window_s(w, orbit_period_s, dt_c_s, harmonic=1) for w in windows)
+        return d_s, dd_s
+
+
+def load_profile(name: str, epoch: datetime, days: float) -> SolarProfile:
+    """A preset name, or a CelesTrak year 'YYYY' / range 'celestrak:YYYY-MM-DD'."""
+    n_days = int(math.ceil(days)) + 3
+    if name.isdigit() and len(name) == 4:
+        return spaceweather.from_celestrak(datetime(int(name), 1, 1).date(), n_days)
+    if name.startswith("celestrak:"):
+        return spaceweather.from_celestrak(datetime.fromisoformat(name.split(":", 1)[1]).date(), n_days)
+    return spaceweather.preset(name, start=epoch, days=n_days)
+
+
+def ddot_model(kind: str, forecast: SolarProfile, sat: satellite_mod.Satellite, ref: ReferenceOrbit,
+               epoch: datetime, days: float) -> DdotModel:
+    """The controller's D-ddot from its *forecast* profile, tabulated hourly over the span."""
+    if kind == "polynomial":
+        model: DdotModel = PolynomialDdot(load_cbers_table(), forecast, epoch)
+    else:
+        mp, ini = mean_element_model(default_truth(sat, epoch, forecast, ref), ref)
+        model = PhysicsDdot(mp, ref, np.array(ini.mean.as_array()))
+    return TabulatedDdot(model, 0.0, days * 86400.0 + 86400.0)
+
+
+def build_controller(sc: Scenario, ref: ReferenceOrbit, ddot: DdotModel) -> Controller:
+    d_s, dd_s = sc.windows_s(2 * math.pi / ref.u_dot)
+    if sc.law == "galski":
+        return GalskiController(GalskiSettings(d_max_m=sc.deadband_m, d_min_m=-sc.deadband_m, smoothing_d_s=d_s,
+                                               smoothing_ddot_s=dd_s, ddot_mode=sc.ddot_mode), ref, ddot)
+    if sc.law == "constant":
+        return ConstantAmplitudeController(sc.step_m, sc.deadband_m, d_s, dd_s, ref, ddot)
+    if sc.law == "kuga":
+        return KugaController(ref, ddot, -sc.deadband_m, sc.deadband_m, d_s, dd_s, xi=sc.xi, epsilon_m=sc.epsilon_m)
+    raise InputError("law: 'nlp-mpc' is not available in this build yet (planner/mpc.py has not landed)")
+
+
+def run_scenario(sc: Scenario, progress: Callable[[float], None] | None = None) -> SimulationResult:
+    sat = satellite_mod.preset(sc.satellite)
+    ref = design_reference(14, 9, 26, 10.5)
+    truth_profile = load_profile(sc.profile, sc.epoch, sc.days)
+    forecast = load_profile(sc.forecast, sc.epoch, sc.days) if sc.forecast else truth_profile
+    ddot = ddot_model(sc.ddot, forecast, sat, ref, sc.epoch, sc.days)
+    controller = build_controller(sc, ref, ddot)
+    cfg = SimulationConfig(days=sc.days, deadband_m=sc.deadband_m, navigation=sc.navigation, seed=sc.seed,
+                           magnitude_error_pct=sc.magnitude_error_pct)
+    return simulate(cfg, controller, truth_profile, sat, ref, sc.epoch, progress, forecast_profile=forecast)
