@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 
 import numpy as np
 
@@ -50,7 +50,8 @@ class Scenario:
     law: str = "galski"
     profile: str = "moderate"
     forecast: str | None = None  # None: the controller's forecast is the truth profile
-    deadband_m: float = 3900.0
+    deadband_m: float = 3900.0  # control limits +-deadband_m (Galski's D_max = -D_min)
+    requirement_m: float | None = None  # evaluation band for time outside (default: the control limits)
     days: float = 365.0
     seed: int = 1
     step_m: float = 3.0  # constant-amplitude law
@@ -59,6 +60,7 @@ class Scenario:
     ddot: str = "physics"
     ddot_mode: str = "instant"  # Galski Eq 12 with D-ddot now (the paper) or over the coming arc
     match_ripple: bool = True  # windows moved to whole orbits so the J2 ripple of raw D cancels
+    lag_compensation: bool = False  # smoothed D and D-dot moved to the current time (not in the paper)
     navigation: bool = True
     satellite: str = "cbers"
     epoch: datetime = DEFAULT_EPOCH
@@ -93,13 +95,41 @@ class Scenario:
 
 
 def load_profile(name: str, epoch: datetime, days: float) -> SolarProfile:
-    """A preset name, or a CelesTrak year 'YYYY' / range 'celestrak:YYYY-MM-DD'."""
+    """A preset name, a CelesTrak year 'YYYY' or start 'celestrak:YYYY-MM-DD', optionally modified
+    for forecast-error experiments: '<profile>@shift=N' (the series N days ahead: the 27-day
+    oscillation phase-shifted) or '<profile>@scale=k' (F10.7 and F10.7a times k)."""
+    base, _, mod = name.partition("@")
     n_days = int(math.ceil(days)) + 3
-    if name.isdigit() and len(name) == 4:
-        return spaceweather.from_celestrak(datetime(int(name), 1, 1).date(), n_days)
-    if name.startswith("celestrak:"):
-        return spaceweather.from_celestrak(datetime.fromisoformat(name.split(":", 1)[1]).date(), n_days)
-    return spaceweather.preset(name, start=epoch, days=n_days)
+    shift = 0
+    if mod.startswith("shift="):
+        shift = _int_field("profile shift", mod[6:], 0, 3650)
+    if base.isdigit() and len(base) == 4:
+        prof = spaceweather.from_celestrak(datetime(int(base), 1, 1).date(), n_days)
+    elif base.startswith("celestrak:"):
+        prof = spaceweather.from_celestrak(datetime.fromisoformat(base.split(":", 1)[1]).date(), n_days)
+    else:
+        prof = spaceweather.preset(base, start=epoch - timedelta(days=shift), days=n_days + shift)
+        if shift:
+            prof = prof.slice_days(shift, n_days)
+    if mod.startswith("scale="):
+        try:
+            k = float(mod[6:])
+        except ValueError as exc:
+            raise InputError(f"profile scale: '{mod[6:]}' is not a number") from exc
+        prof = prof.scaled(f107_factor=k, name=name)
+    elif mod and not mod.startswith("shift="):
+        raise InputError(f"profile: modifier '@{mod}' is not one of @shift=N, @scale=k")
+    return prof
+
+
+def _int_field(field_name: str, text: str, lo: int, hi: int) -> int:
+    try:
+        v = int(text)
+    except ValueError as exc:
+        raise InputError(f"{field_name}: '{text}' is not an integer") from exc
+    if not lo <= v <= hi:
+        raise InputError(f"{field_name}: {v} is outside {lo}..{hi}")
+    return v
 
 
 def ddot_model(kind: str, forecast: SolarProfile, sat: satellite_mod.Satellite, ref: ReferenceOrbit,
@@ -117,9 +147,14 @@ def build_controller(sc: Scenario, ref: ReferenceOrbit, ddot: DdotModel) -> Cont
     d_s, dd_s = sc.windows_s(2 * math.pi / ref.u_dot)
     if sc.law == "galski":
         return GalskiController(GalskiSettings(d_max_m=sc.deadband_m, d_min_m=-sc.deadband_m, smoothing_d_s=d_s,
-                                               smoothing_ddot_s=dd_s, ddot_mode=sc.ddot_mode), ref, ddot)
+                                               smoothing_ddot_s=dd_s, ddot_mode=sc.ddot_mode,
+                                               lag_compensation=sc.lag_compensation), ref, ddot)
     if sc.law == "constant":
-        return ConstantAmplitudeController(sc.step_m, sc.deadband_m, d_s, dd_s, ref, ddot)
+        # ref [1] of the paper maneuvered up to once per orbit (666 a year): no 24 h lockout, and
+        # commands allowed one orbit after the smoothing restarts
+        orbit_s = 2 * math.pi / ref.u_dot
+        return ConstantAmplitudeController(sc.step_m, sc.deadband_m, d_s, dd_s, ref, ddot, warmup_s=orbit_s,
+                                           lag_compensation=sc.lag_compensation)
     if sc.law == "kuga":
         return KugaController(ref, ddot, -sc.deadband_m, sc.deadband_m, d_s, dd_s, xi=sc.xi, epsilon_m=sc.epsilon_m)
     raise InputError("law: 'nlp-mpc' is not available in this build yet (planner/mpc.py has not landed)")
@@ -132,6 +167,6 @@ def run_scenario(sc: Scenario, progress: Callable[[float], None] | None = None) 
     forecast = load_profile(sc.forecast, sc.epoch, sc.days) if sc.forecast else truth_profile
     ddot = ddot_model(sc.ddot, forecast, sat, ref, sc.epoch, sc.days)
     controller = build_controller(sc, ref, ddot)
-    cfg = SimulationConfig(days=sc.days, deadband_m=sc.deadband_m, navigation=sc.navigation, seed=sc.seed,
-                           magnitude_error_pct=sc.magnitude_error_pct)
+    cfg = SimulationConfig(days=sc.days, deadband_m=sc.requirement_m or sc.deadband_m, navigation=sc.navigation,
+                           seed=sc.seed, magnitude_error_pct=sc.magnitude_error_pct)
     return simulate(cfg, controller, truth_profile, sat, ref, sc.epoch, progress, forecast_profile=forecast)

@@ -169,7 +169,8 @@ def _progress_bar(label: str) -> Any:
 def simulate(
     profile: str = typer.Option("moderate", help="truth solar profile: preset name or CelesTrak year YYYY"),
     forecast: str | None = typer.Option(None, help="the controller's forecast profile (default: the truth's)"),
-    deadband_m: float = typer.Option(3900.0, help="dead-band half-width: D must stay in [-x, +x] m"),
+    deadband_m: float = typer.Option(3900.0, help="control limits: D kept in [-x, +x] m"),
+    requirement_m: float | None = typer.Option(None, help="band for time_outside_band_s (default: the limits)"),
     law: str = typer.Option("galski", help="galski | constant | kuga | nlp-mpc"),
     days: float = typer.Option(365.0),
     seed: int = typer.Option(1),
@@ -179,6 +180,7 @@ def simulate(
     ddot: str = typer.Option("physics", help="controller's D-ddot: physics (mean-element model) | polynomial"),
     ddot_mode: str = typer.Option("instant", help="Galski Eq 12 with D-ddot now (paper) | arc (forecast over the arc)"),
     match_ripple: bool = typer.Option(True, help="move the smoothing windows to whole orbits (J2 ripple)"),
+    lag_compensation: bool = typer.Option(False, help="move smoothed D, D-dot to the current time (not in paper)"),
     noise_free: bool = typer.Option(False, help="controller sees the truth (no GPS/navigator)"),
     epoch: str = typer.Option(DEFAULT_EPOCH),
     json_out: str | None = typer.Option(None, "--json", help="write the full result as JSON to this file"),
@@ -188,9 +190,11 @@ def simulate(
     from analytics.scenario import Scenario, run_scenario
 
     try:
-        sc = Scenario(law=law, profile=profile, forecast=forecast, deadband_m=deadband_m, days=days, seed=seed,
+        sc = Scenario(law=law, profile=profile, forecast=forecast, deadband_m=deadband_m,
+                      requirement_m=requirement_m, days=days, seed=seed,
                       step_m=step_m, smoothing_d_h=smoothing_d_h, smoothing_ddot_h=smoothing_ddot_h, ddot=ddot,
-                      ddot_mode=ddot_mode, match_ripple=match_ripple, navigation=not noise_free, epoch=_epoch(epoch))
+                      ddot_mode=ddot_mode, match_ripple=match_ripple,
+                      lag_compensation=lag_compensation, navigation=not noise_free, epoch=_epoch(epoch))
         ctx, cb = _progress_bar(f"{law} {profile} +-{deadband_m:g} m")
         with ctx:
             res = run_scenario(sc, cb)
