@@ -14,7 +14,7 @@ $(STAMP): requirements.lock pyproject.toml
 	$(BIN)/pip install --quiet --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
-run: $(STAMP)
+run: $(STAMP) $(NUMBA_STAMP)
 	$(BIN)/trackkeeper run --out-dir out
 
 lint: $(STAMP)
@@ -23,8 +23,16 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy models planner analytics api
 
-pytest: $(STAMP)
-	NUMBA_CACHE_DIR=$(CURDIR)/.numba_cache $(BIN)/pytest -n 2 tests
+# numba's on-disk cache does not notice edits to a jitted function's callees in other modules:
+# start from an empty cache whenever models/ changes.
+NUMBA_STAMP := .numba_cache/.stamp
+$(NUMBA_STAMP): $(wildcard models/*.py)
+	rm -rf .numba_cache && mkdir -p .numba_cache && touch $@
+
+export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
+
+pytest: $(STAMP) $(NUMBA_STAMP)
+	$(BIN)/pytest -n 2 tests
 
 test: lint typecheck pytest
 

@@ -54,3 +54,27 @@ def test_propagate_json_contract() -> None:
     assert {"days", "delta_mean_a_m", "final_drift_m", "max_abs_drift_m", "wall_s"} <= d.keys()
     assert float(d["delta_mean_a_m"]) < 0  # drag lowers a
     assert float(d["final_drift_m"]) > 0  # and drifts the track east (Galski's D grows)
+
+
+def test_simulate_json_contract(tmp_path: object) -> None:
+    import pathlib
+
+    out = pathlib.Path(str(tmp_path)) / "out.json"
+    png = pathlib.Path(str(tmp_path)) / "out.png"
+    d = _json(["simulate", "--profile", "moderate", "--deadband-m", "3900", "--law", "galski", "--days", "2",
+               "--seed", "1", "--json", str(out), "--plot", str(png)])
+    keys = {"maneuver_count", "total_delta_a_m", "max_delta_a_m", "min_delta_a_m", "total_dv_mps", "propellant_kg",
+            "max_drift_m", "min_drift_m", "time_outside_band_s", "wall_s"}
+    assert keys <= d.keys()
+    assert d["maneuver_count"] == 0 and d["time_outside_band_s"] == 0.0  # 2 days of drift stay inside +-3.9 km
+    assert 0.0 < float(d["max_drift_m"]) < 3900.0
+    assert json.loads(out.read_text())["summary"]["maneuver_count"] == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_simulate_bad_inputs_fail_before_running() -> None:
+    cases = ((["--law", "bang-bang"], "law"), (["--days", "0"], "days"), (["--deadband-m", "-5"], "deadband"),
+             (["--profile", "moderate@scale=x"], "scale"))
+    for args, field in cases:
+        res = runner.invoke(app, ["simulate", *args])
+        assert res.exit_code == 2 and field in res.output, res.output
