@@ -53,7 +53,7 @@ class NavigatorSettings:
     sigma_pos_m: float = 100.0  # assumed white noise of a GPS position, per axis
     bias_sigma_m: float = 100.0 / math.sqrt(3.0)  # steady-state bias sigma, per axis
     bias_tau_s: float = 480.0  # Gauss-Markov time constant (mean step duration of the GPS model)
-    accel_psd: float = 1.0e-10  # m^2/s^3, unmodelled acceleration (drag, Sun, Moon), tuned
+    accel_psd: float = 1.0e-8  # m^2/s^3, unmodelled drag, Sun, Moon: minimises the orbit-mean D error (10 d runs)
     init_sigma_vel_mps: float = 1.0
     zonal_degree: int = 6
     max_step_s: float = 60.0

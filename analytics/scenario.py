@@ -86,7 +86,8 @@ class Scenario:
         nearest whole number of orbits. Raw D from osculating elements carries a ~180 m ripple at once
         and twice the orbital frequency; the paper's 3 h / 6 h windows (3.6 orbits) pass enough of it
         to bias the smoothed D-dot by up to ~80 m/day, i.e. ~1.5 km of overshoot at +-3.9 km."""
-        d_h, dd_h = paper_smoothing_h(self.profile, self.deadband_m)
+        # the constant-amplitude law's windows are not published (ref [1]): 3 h / 6 h
+        d_h, dd_h = (3.0, 6.0) if self.law == "constant" else paper_smoothing_h(self.profile, self.deadband_m)
         windows = ((self.smoothing_d_h or d_h) * 3600.0, (self.smoothing_ddot_h or dd_h) * 3600.0)
         if not self.match_ripple:
             return windows
@@ -150,10 +151,9 @@ def build_controller(sc: Scenario, ref: ReferenceOrbit, ddot: DdotModel) -> Cont
                                                smoothing_ddot_s=dd_s, ddot_mode=sc.ddot_mode,
                                                lag_compensation=sc.lag_compensation), ref, ddot)
     if sc.law == "constant":
-        # ref [1] of the paper maneuvered up to once per orbit (666 a year): no 24 h lockout, and
-        # commands allowed one orbit after the smoothing restarts
-        orbit_s = 2 * math.pi / ref.u_dot
-        return ConstantAmplitudeController(sc.step_m, sc.deadband_m, d_s, dd_s, ref, ddot, warmup_s=orbit_s,
+        # ref [1] of the paper maneuvered up to once per orbit (666 a year): no 24 h lockout; commands
+        # resume once the D window has refilled after the smoothing restart
+        return ConstantAmplitudeController(sc.step_m, sc.deadband_m, d_s, dd_s, ref, ddot,
                                            lag_compensation=sc.lag_compensation)
     if sc.law == "kuga":
         return KugaController(ref, ddot, -sc.deadband_m, sc.deadband_m, d_s, dd_s, xi=sc.xi, epsilon_m=sc.epsilon_m)

@@ -183,6 +183,11 @@ def target_drift_rate_mps(d_m: float, dddot_mps2: float, d_min_m: float) -> floa
     return -math.sqrt(2.0 * max(dddot_mps2, 0.0) * max(d_m - d_min_m, 0.0))
 
 
+def delta_d_dot_for_delta_a_mps(delta_a_m: float, ref: ReferenceOrbit) -> float:
+    """Inverse of Eq 13: the change of D-dot (m/s) produced by a change of a (m); negative for a raise."""
+    return -3.0 * math.pi * R_EARTH * delta_a_m / (ref.nodal_day_s * ref.a_m)
+
+
 def arc_target_drift_rate_mps(d_m: float, d_min_m: float, ddot: DdotModel, t_s: float,
                                step_s: float = 3600.0, max_arc_s: float = 400 * SECONDS_PER_DAY) -> float:
     """Eq 12 for a D-ddot that varies along the arc (the forecast's), exactly.
@@ -548,5 +553,13 @@ class ConstantAmplitudeController(SmoothedTriggerController):
                    warmup_s=s.warmup_s, weighting=s.weighting, lag_compensation=s.lag_compensation)
 
     def _command(self, t_s: float, est: DriftEstimate, why: str) -> ManeuverCommand | None:
+        # The law of ref [1] is not in the seeds. Eq 6 alone fires once per orbit for as long as
+        # Dbar stays above D_max -- after the track has turned back too -- and winds up into a
+        # limit cycle of several km (measured: D down to -12.5 km in a year at +-100 m). A step is
+        # therefore only taken until the track returns into the band at least at the D-dot change
+        # of one step (Eq 13 inverse).
         step = self.settings.step_m
+        return_rate = -delta_d_dot_for_delta_a_mps(step, self.ref)
+        if not (est.d_dot_bar_mps > -return_rate):
+            return None
         return ManeuverCommand(t_s=t_s, delta_a_m=step, reason=f"{why}; constant amplitude Delta a {step:g} m")
