@@ -210,6 +210,70 @@ def simulate(
     _emit(dict(res.summary), as_json=True)
 
 
+@app.command()
+def serve(
+    host: str = typer.Option("127.0.0.1", help="bind address (loopback unless told)"),
+    port: int = typer.Option(8000),
+    data_dir: str | None = typer.Option(None, help="SQLite data directory (default: $TRACKKEEPER_DATA_DIR)"),
+) -> None:
+    """Run the HTTP service (FastAPI; OpenAPI docs at /docs)."""
+    from api.server import serve as run_server
+
+    run_server(host, port, data_dir)
+
+
+@app.command()
+def plan(
+    profile: str = typer.Option("moderate", help="solar profile preset (moderate | critical | ...)"),
+    deadband_m: float = typer.Option(3900.0, help="dead-band half-width: D in [-x, +x] m"),
+    days: float = typer.Option(365.0, help="planning horizon (days)"),
+    strategy: str = typer.Option("kuga", help="nlp | milp | kuga | galski | constant"),
+    fuel_budget_kg: float | None = typer.Option(None, help="propellant available over the horizon (kg)"),
+    request: str | None = typer.Option(None, help="a full PlanRequest JSON file (the API's schema) instead"),
+    as_json: bool = typer.Option(False, "--json"),
+    report: str | None = typer.Option(None, help="write the HTML report (same page as the API's) here"),
+) -> None:
+    """Plan maneuvers over a horizon with the API's request schema, in this process."""
+    from pydantic import ValidationError
+
+    from api.report import write_report
+    from api.schemas import PlanRequest, error_items
+    from api.service import Rejected, plan_local
+
+    body: dict[str, Any]
+    if request:
+        with open(request) as fh:
+            body = json.load(fh)
+    else:
+        body = {"horizon_days": days, "strategy": strategy,
+                "deadband": {"min_m": -deadband_m, "max_m": deadband_m},
+                "solar_profile": {"kind": "preset", "name": profile}}
+        if fuel_budget_kg is not None:
+            body["fuel_budget_kg"] = fuel_budget_kg
+    t0 = time.perf_counter()
+    try:
+        req = PlanRequest.model_validate(body)
+        res = plan_local(req)
+    except ValidationError as exc:
+        for item in error_items(exc.errors(), PlanRequest):
+            typer.echo(f"error: {item.field}: {item.message}", err=True)
+        raise typer.Exit(code=2) from None
+    except Rejected as exc:
+        for item in exc.detail:
+            typer.echo(f"error: {item.field}: {item.message}", err=True)
+        raise typer.Exit(code=2) from None
+    if report:
+        write_report(res, report)
+    out = json.loads(res.model_dump_json())
+    out["wall_s"] = round(time.perf_counter() - t0, 3)
+    if as_json:
+        typer.echo(json.dumps(out, indent=2))
+    else:
+        summary = out.get("summary", {})
+        _emit({"status": out.get("status"), **{k: v for k, v in summary.items() if not isinstance(v, dict | list)},
+               "wall_s": out["wall_s"]}, False)
+
+
 def main() -> None:
     app()
 

@@ -199,9 +199,9 @@ class Stepper:
     def _step(self) -> None:
         s = self._solver
         self._t_prev = s.t
-        s.step()
+        message = s.step()
         if s.status == "failed":
-            raise RuntimeError(f"truth integration failed at t = {s.t:.1f} s: {s.message}")
+            raise RuntimeError(f"truth integration failed at t = {s.t:.1f} s: {message}")
         self._dense = None
         self.n_steps += 1
         self.t, self.y = s.t, s.y
