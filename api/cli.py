@@ -274,6 +274,22 @@ def plan(
                "wall_s": out["wall_s"]}, False)
 
 
+@app.command()
+def run(
+    out_dir: str = typer.Option("out", help="where the report and its data go"),
+    days: float = typer.Option(365.0),
+    deadband_m: float = typer.Option(3900.0),
+    profile: str = typer.Option("moderate"),
+) -> None:
+    """The main job: plan a CBERS year, verify it in closed loop, compare with Galski, write the report."""
+    from api.mainjob import run_main_job
+
+    try:
+        run_main_job(out_dir, days=days, deadband_m=deadband_m, profile=profile, echo=typer.echo)
+    except InputError as exc:
+        _fail(exc)
+
+
 def main() -> None:
     app()
 

@@ -1,0 +1,80 @@
+"""The README's main job (`make run`): plan a CBERS year on the moderate profile, verify it in closed
+loop, compare with the Galski law, and write one HTML report."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from analytics.scenario import Scenario, run_scenario
+from api.report import render_report
+from api.schemas import PlanRequest
+from api.service import default_registry, plan_local
+
+SUMMARY_KEYS = ("maneuver_count", "total_delta_a_m", "total_dv_mps", "propellant_kg", "max_drift_m",
+                "min_drift_m", "time_outside_band_s", "wall_s")
+
+
+def _closed_loop(args: tuple[str, Scenario, str]) -> tuple[str, dict[str, Any], str]:
+    """One closed-loop year in a worker process; returns (law, summary, path of its plot)."""
+    from analytics.plots import plot_drift
+
+    law, sc, png = args
+    res = run_scenario(sc)
+    plot_drift(res, png, title=f"closed loop: {law}, {sc.profile}, ±{sc.deadband_m:g} m",
+               limits_m=(-sc.deadband_m, sc.deadband_m))
+    return law, {k: res.summary[k] for k in SUMMARY_KEYS}, png
+
+
+def run_main_job(out_dir: str | Path, days: float = 365.0, deadband_m: float = 3900.0, profile: str = "moderate",
+                 echo: Callable[[str], None] = print) -> Path:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    strategy = "nlp" if "nlp" in default_registry().strategies else "kuga"
+    req = PlanRequest.model_validate({
+        "horizon_days": days, "strategy": strategy, "deadband": {"min_m": -deadband_m, "max_m": deadband_m},
+        "solar_profile": {"kind": "preset", "name": profile}})
+    echo(f"planning {days:g} days, {profile}, ±{deadband_m:g} m with strategy '{strategy}' ...")
+    plan = plan_local(req)
+    (out / "plan.json").write_text(plan.model_dump_json(indent=2))
+    laws = ["nlp-mpc" if strategy == "nlp" else "kuga", "galski"]
+    jobs = [(law, Scenario(law=law, profile=profile, deadband_m=deadband_m, days=days, seed=1,
+                           ddot_mode="arc"), str(out / f"closed_loop_{law}.png")) for law in laws]
+    echo(f"closed-loop verification ({', '.join(laws)}; full truth model, GPS + navigator) ...")
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        loops = list(pool.map(_closed_loop, jobs))
+    comparison = {law: s for law, s, _ in loops}
+    (out / "comparison.json").write_text(json.dumps(comparison, indent=2, default=float))
+    page = render_report(plan)
+    section = _closed_loop_section(loops, deadband_m)
+    page = page.replace("</body>", section + "</body>") if "</body>" in page else page + section
+    report = out / "report.html"
+    report.write_text(page, encoding="utf-8")
+    echo(f"plan: {plan.summary.maneuver_count} maneuvers, {plan.summary.propellant_kg:.3f} kg ({plan.status})")
+    for law, s in comparison.items():
+        echo(f"closed loop {law}: {s['maneuver_count']} maneuvers, {s['propellant_kg']:.3f} kg, D in "
+             f"[{s['min_drift_m']:.0f}, {s['max_drift_m']:.0f}] m, {s['time_outside_band_s'] / 86400:.2f} d outside")
+    echo(f"report written to {report.resolve()} ({time.perf_counter() - t0:.0f} s)")
+    return report
+
+
+def _closed_loop_section(loops: list[tuple[str, dict[str, Any], str]], deadband_m: float) -> str:
+    head = "".join(f"<th>{html.escape(k)}</th>" for k in SUMMARY_KEYS)
+    rows = "".join(
+        "<tr><td class='l'>" + html.escape(law) + "</td>" + "".join(
+            f"<td>{v:.3f}</td>" if isinstance(v, float) else f"<td>{v}</td>" for v in (s[k] for k in SUMMARY_KEYS)
+        ) + "</tr>" for law, s, _ in loops)
+    imgs = "".join(
+        f"<p><img alt='closed loop {html.escape(law)}' src='data:image/png;base64,"
+        f"{base64.b64encode(Path(png).read_bytes()).decode('ascii')}'></p>" for law, _, png in loops)
+    return (f"<h2>Closed-loop verification and comparison with the Galski law (±{deadband_m:g} m)</h2>"
+            "<p class='muted'>Truth: Cowell, J2..J6, NRLMSIS 2.1 drag, Sun and Moon; GPS fixes with systematic "
+            "steps, bias-extended Kalman navigator; seed 1.</p>"
+            f"<table><tr><th class='l'>law</th>{head}</tr>{rows}</table>{imgs}")
