@@ -95,7 +95,10 @@ def test_plan_created_with_prediction_and_provenance(client: TestClient, plan: d
     assert first["delta_a_m"] > 0 and first["burns"] and first["burns"][0]["duration_s"] > 0
     pred = plan["prediction"]
     assert pred["inside_band"] is True and -5001.0 <= pred["min_drift_m"] <= pred["max_drift_m"] <= 5001.0
-    assert plan["verification"]["status"] == "not-available"  # never faked
+    ver = plan["verification"]  # the plan's burns re-run open-loop in the truth simulator
+    assert ver["status"] in ("passed", "failed") and ver["method"].startswith("open-loop truth")
+    assert (ver["status"] == "passed") == (ver["summary"]["time_outside_band_s"] == 0.0)
+    assert ver["summary"]["burns"] >= s["maneuver_count"]
     prov = plan["provenance"]
     assert {"versions", "space_weather", "atmosphere", "solver", "random_seed", "request_sha256"} <= set(prov)
     assert prov["atmosphere"]["model"].startswith("NRLMSIS")
