@@ -157,7 +157,11 @@ def build_controller(sc: Scenario, ref: ReferenceOrbit, ddot: DdotModel) -> Cont
                                            lag_compensation=sc.lag_compensation)
     if sc.law == "kuga":
         return KugaController(ref, ddot, -sc.deadband_m, sc.deadband_m, d_s, dd_s, xi=sc.xi, epsilon_m=sc.epsilon_m)
-    raise InputError("law: 'nlp-mpc' is not available in this build yet (planner/mpc.py has not landed)")
+    from planner.mpc import MpcSettings, NlpMpcController
+
+    horizon_s = min(90.0, max(sc.days, 2.0)) * 86400.0
+    settings = MpcSettings(d_min_m=-sc.deadband_m, d_max_m=sc.deadband_m, horizon_s=horizon_s)
+    return NlpMpcController(settings, ref, ddot)
 
 
 def run_scenario(sc: Scenario, progress: Callable[[float], None] | None = None) -> SimulationResult:

@@ -274,6 +274,59 @@ def plan(
                "wall_s": out["wall_s"]}, False)
 
 
+def _csv(text: str, kind: type) -> list[Any]:
+    try:
+        return [kind(x.strip()) for x in text.split(",") if x.strip()]
+    except ValueError as exc:
+        raise InputError(f"list: '{text}' is not a comma-separated list of {kind.__name__}") from exc
+
+
+@app.command()
+def compare(
+    profiles: str = typer.Option("moderate,critical", help="comma-separated profiles (presets, CelesTrak years)"),
+    deadbands_m: str = typer.Option("100,3900", help="comma-separated dead-band half-widths (m)"),
+    strategies: str | None = typer.Option(None, help="comma-separated strategies (default: all available)"),
+    days: float = typer.Option(365.0),
+    seed: int = typer.Option(1),
+    scheduler: str | None = typer.Option(None, help="Dask scheduler tcp://HOST:8786 (default: local cluster)"),
+    as_json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Optimal vs analytic maneuver counts: profiles x dead-bands x strategies, one closed loop each."""
+    from analytics.cli_support import run_compare
+
+    try:
+        rows = run_compare(_csv(profiles, str), _csv(deadbands_m, float),
+                           _csv(strategies, str) if strategies else None, days=days, seed=seed, scheduler=scheduler)
+    except InputError as exc:
+        _fail(exc)
+    if as_json:
+        typer.echo(json.dumps(rows, indent=2, default=float))
+    else:
+        for r in rows:
+            typer.echo("  ".join(f"{k}={v}" for k, v in r.items()))
+
+
+@app.command()
+def budget(
+    years: float = typer.Option(5.0),
+    samples: int = typer.Option(200),
+    seed: int = typer.Option(1),
+    deadband_m: float = typer.Option(3900.0),
+    strategy: str = typer.Option("galski"),
+    scheduler: str | None = typer.Option(None, help="Dask scheduler tcp://HOST:8786 (default: local cluster)"),
+    as_json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Mission-life fuel budget: Monte Carlo over forecast, execution and navigation errors."""
+    from analytics.cli_support import run_budget
+
+    try:
+        out = run_budget(years=years, samples=samples, seed=seed, deadband_m=deadband_m, strategy=strategy,
+                         scheduler=scheduler)
+    except InputError as exc:
+        _fail(exc)
+    _emit(out, as_json=True) if as_json else _emit({k: v for k, v in out.items() if not isinstance(v, list)}, False)
+
+
 @app.command()
 def run(
     out_dir: str = typer.Option("out", help="where the report and its data go"),

@@ -249,8 +249,11 @@ def default_registry() -> Registry:
     reg.register_strategy("kuga", kuga_strategy)
     reg.register_job_kind("budget", budget_job, "propellant over N years, the scenario's strategy period by period")
     reg.register_job_kind("comparison", comparison_job, "the scenario planned by several strategies (plan level)")
-    from api.verifier import open_loop_truth_verifier  # imports analytics: kept out of module import time
+    from api.strategies import milp_strategy, nlp_strategy  # planner/analytics: kept out of import time
+    from api.verifier import open_loop_truth_verifier
 
+    reg.register_strategy("nlp", nlp_strategy)
+    reg.register_strategy("milp", milp_strategy)
     reg.set_verifier(open_loop_truth_verifier)
     return reg
 

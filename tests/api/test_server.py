@@ -63,8 +63,8 @@ def _count_plans(client: TestClient) -> int:
 def test_healthz_lists_strategies_and_limits(client: TestClient) -> None:
     h = client.get("/healthz").json()
     assert h["status"] == "ok" and h["database"] == "ok"
-    assert h["strategies_available"] == ["kuga"]
-    assert set(h["strategies_unavailable"]) == {"nlp", "milp", "galski", "constant"}
+    assert h["strategies_available"] == ["kuga", "milp", "nlp"]
+    assert set(h["strategies_unavailable"]) == {"galski", "constant"}  # closed-loop laws: `simulate`
     assert {"budget", "comparison"} <= set(h["job_kinds"])
     assert h["limits"]["max_horizon_days"] == 400.0 and h["auth_required_for_writes"] is False
 
@@ -281,7 +281,7 @@ BAD: list[tuple[str, Any, str]] = [
     ("unknown top-level field", {"horizon": 30}, "horizon"),
     ("unknown nested field", {"deadband": {"min_m": -5000.0, "max_m": 5000.0, "width_m": 3.0}}, "deadband.width_m"),
     ("unknown strategy", {"strategy": "magic"}, "strategy"),
-    ("strategy not in this build", {"strategy": "nlp"}, "strategy"),
+    ("strategy not in this build", {"strategy": "galski"}, "strategy"),
     ("not json", b'{"horizon_days": 3', "body"),
     ("body not an object", b"[1, 2, 3]", "body"),
 ]
@@ -306,7 +306,7 @@ def test_bad_input_is_422_naming_the_field(client: TestClient, what: str, body: 
     if what.startswith(("nan", "inf", "-inf")):
         assert item["value"] in ("nan", "inf", "-inf") and item["type"] == "finite_number"
     if what == "strategy not in this build":
-        assert item["message"].startswith("strategy nlp is not available in this build")
+        assert item["message"].startswith("strategy galski is not available in this build")
     assert _count_plans(client) == before  # nothing stored for a rejected request
 
 
@@ -402,7 +402,7 @@ def test_comparison_job(client: TestClient) -> None:
     done = _wait(client, r.json()["links"]["self"])
     assert done["status"] == "succeeded", done
     assert [row["strategy"] for row in done["result"]["rows"]] == ["kuga"]
-    r = client.post("/v1/comparisons", json={"strategies": ["kuga", "nlp"]})
+    r = client.post("/v1/comparisons", json={"strategies": ["kuga", "constant"]})
     assert r.status_code == 422 and r.json()["detail"][0]["field"] == "strategies.1"
     r = client.post("/v1/comparisons", json={"strategies": ["kuga", "kuga"]})
     assert r.status_code == 422 and r.json()["detail"][0]["field"] == "strategies"
@@ -493,7 +493,7 @@ def test_plan_local_matches_the_service_contract() -> None:
     assert p.id.startswith("local_") and p.status in ("degraded", "optimal")
     assert validate_opm(__import__("api.opm", fromlist=["plan_to_opm"]).plan_to_opm(p)) == []
     with pytest.raises(Exception, match="not available in this build"):
-        plan_local(PlanRequest.model_validate({"strategy": "milp"}))
+        plan_local(PlanRequest.model_validate({"strategy": "constant"}))
 
 
 def test_local_helpers_for_the_command_line() -> None:

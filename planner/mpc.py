@@ -1,0 +1,289 @@
+"""Receding-horizon control: the NLP planner (``planner.nlp``) re-solved from the navigation estimate at
+each decision time, executing only the first burn (``--law nlp-mpc``).
+
+Estimation (the controller's own, not the simulator's): after each executed burn the observation buffer
+restarts. At a decision time the raw Galski D of the observations since the last burn (at most
+``fit_window_s``) is fitted by weighted least squares (weights 1/σ², σ = ``drift_sigma_m``) with
+
+    D_obs(t) − E(t, t_now) = D̂ + Ḋ̂ (t − t_now) + Σ_{n=1,2} (α_n cos n u + β_n sin n u)
+
+where ``E`` is the model's double integral of D̈ (the known curvature, ``planner.prediction.excess``) and
+the harmonics of the argument of latitude absorb the J2 short-period ripple of the osculating D
+(hundreds of metres at 2u). The mean eccentricity vector is the same fit applied to e_x, e_y. The 1-σ of
+D̂ and Ḋ̂ from the fit's covariance feed the robust margins (``Margins.sigma_d_m``,
+``sigma_d_dot_mps``) when ``robust`` is on.
+
+Decisions: every ``replan_interval_s`` (6 h) once ``min_fit_s`` of post-burn data exist and the
+lock-out after the last burn (24 h, Galski & Orlando) has passed; the plan covers ``horizon_s`` (90 days)
+with the D̈ forecast sampled on a ``ddot_step_s`` grid aligned to the simulation epoch (samples are
+cached). If the plan's first burn falls before the next decision time it is scheduled, and the command
+is issued at the first observation at or after its epoch.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from models.errors import InputError
+from models.reference import ReferenceOrbit
+from planner.controller import ManeuverCommand, Observation
+from planner.milp import greedy_plan
+from planner.nlp import PlanOptions, SolverCache, solve_problem
+from planner.plan import Maneuver, Plan, PlanStatus
+from planner.prediction import (
+    ControlProblem,
+    DdotProfile,
+    DriftState,
+    Margins,
+    NumpyOps,
+    PredictionModel,
+    excess,
+)
+
+__all__ = ["MpcDecision", "MpcSettings", "NlpMpcController"]
+
+FloatArray = npt.NDArray[np.float64]
+DAY = 86400.0  # s
+
+
+@dataclass(frozen=True)
+class MpcSettings:
+    """Receding-horizon settings (SI)."""
+
+    d_min_m: float
+    d_max_m: float
+    horizon_s: float = 90 * DAY
+    replan_interval_s: float = 6 * 3600.0
+    lockout_s: float = DAY
+    min_spacing_s: float = DAY
+    fit_window_s: float = 2 * DAY
+    min_fit_s: float = 6 * 3600.0
+    ddot_step_s: float = 6 * 3600.0
+    robust: bool = True
+    n_sigma: float = 3.0
+    xi: float = 0.0  # relative error of the D̈ forecast (robust envelope)
+    epsilon_m: float = 0.0  # execution error of Δa (robust envelope)
+    max_dv_per_burn_mps: float | None = None
+    e_tolerance: float | None = None
+    n_starts: int = 1
+    max_delta_a_m: float = 1000.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.d_min_m) and math.isfinite(self.d_max_m) and self.d_min_m < self.d_max_m):
+            raise InputError(f"settings.(d_min_m, d_max_m) = ({self.d_min_m!r}, {self.d_max_m!r}) m is outside the "
+                             "allowed range: finite, d_min_m < d_max_m")
+        checks = (("horizon_s", self.horizon_s, 2 * DAY, 3660 * DAY), ("replan_interval_s", self.replan_interval_s,
+                  60.0, 30 * DAY), ("lockout_s", self.lockout_s, 0.0, 30 * DAY),
+                  ("min_spacing_s", self.min_spacing_s, 0.0, 30 * DAY), ("fit_window_s", self.fit_window_s, 3600.0,
+                  30 * DAY), ("min_fit_s", self.min_fit_s, 600.0, 30 * DAY),
+                  ("ddot_step_s", self.ddot_step_s, 600.0, 5 * DAY), ("n_sigma", self.n_sigma, 0.0, 10.0),
+                  ("xi", self.xi, 0.0, 0.9), ("epsilon_m", self.epsilon_m, 0.0, 1000.0),
+                  ("max_delta_a_m", self.max_delta_a_m, 1.0, 1e4))
+        for name, value, lo, hi in checks:
+            if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
+                raise InputError(f"settings.{name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
+
+
+@dataclass(frozen=True)
+class MpcDecision:
+    """One re-plan: what the controller knew and decided (diagnostics)."""
+
+    t_s: float
+    d_hat_m: float
+    d_dot_hat_mps: float
+    sigma_d_m: float
+    sigma_d_dot_mps: float
+    status: str
+    count: int
+    count_lower_bound: int | None
+    first_burn_s: float | None
+    first_delta_a_m: float | None
+    solve_s: float
+
+
+@dataclass
+class _Pending:
+    t_s: float
+    delta_a_m: float
+    delta_ex: float
+    delta_ey: float
+    reason: str
+
+
+DdotSource = Callable[[Any], Any] | Any
+
+
+class NlpMpcController:
+    """``planner.controller.Controller`` running the NLP planner in a receding horizon."""
+
+    name = "nlp-mpc"
+
+    def __init__(self, settings: MpcSettings, ref: ReferenceOrbit, ddot: DdotSource | DdotProfile,
+                 options: PlanOptions | None = None) -> None:
+        self.settings = settings
+        self.ref = ref
+        self._ddot_src = ddot
+        self._samples: dict[int, float] = {}
+        self._obs: list[Observation] = []
+        self._last_burn_t = -math.inf
+        self._next_decision_t = -math.inf
+        self._pending: _Pending | None = None
+        self._cache = SolverCache()
+        self._steady: tuple[float, float] | None = None
+        self.decisions: list[MpcDecision] = []
+        self.executed: list[ManeuverCommand] = []
+        self.last_plan: Plan | None = None
+        self._options = options or PlanOptions(n_starts=settings.n_starts, time_limit_s=5.0,
+                                               min_spacing_s=settings.min_spacing_s, first_burn_late_weight=1.0,
+                                               terminal="drift_rate", max_iter=300)
+
+    # ---- forecast --------------------------------------------------------------------------------
+    def _ddot_value(self, t_s: float) -> float:
+        src = self._ddot_src
+        if isinstance(src, DdotProfile):
+            return float(src.ddot(t_s))
+        fn = getattr(src, "ddot_mps2", src)
+        return float(fn(t_s))
+
+    def _profile(self, t_now: float) -> DdotProfile:
+        h = self.settings.ddot_step_s
+        j0 = int(math.floor(t_now / h))
+        j1 = int(math.ceil((t_now + self.settings.horizon_s) / h))
+        idx = range(j0, j1 + 1)
+        vals = []
+        for j in idx:
+            v = self._samples.get(j)
+            if v is None:
+                v = self._ddot_value(j * h)
+                self._samples[j] = v
+            vals.append(v)
+        for j in [k for k in self._samples if k < j0 - 1]:
+            del self._samples[j]
+        return DdotProfile(np.array([j * h for j in idx], dtype=float), np.array(vals), source="mpc forecast")
+
+    # ---- estimation -------------------------------------------------------------------------------
+    def _fit(self, t_now: float, model: PredictionModel) -> tuple[float, float, float, float, float, float]:
+        """(D̂, Ḋ̂, σ_D, σ_Ḋ, ê_x, ê_y) at t_now from the post-burn observations."""
+        t0 = t_now - self.settings.fit_window_s
+        obs = [o for o in self._obs if o.t_s >= t0]
+        t = np.array([o.t_s for o in obs])
+        d = np.array([o.drift_m for o in obs])
+        u = np.array([o.u_rad for o in obs])
+        sig = np.array([max(o.drift_sigma_m, 1e-3) for o in obs])
+        ops = NumpyOps(model.ddot)
+        e_curv = np.asarray(excess(ops, t_now, t))
+        a = np.column_stack([np.ones_like(t), (t - t_now) / DAY, np.cos(u), np.sin(u), np.cos(2 * u), np.sin(2 * u)])
+        w = 1.0 / sig
+        aw = a * w[:, None]
+        y = (d - e_curv) * w
+        coef, *_ = np.linalg.lstsq(aw, y, rcond=None)
+        resid = y - aw @ coef
+        dof = max(1, len(y) - a.shape[1])
+        chi2 = float(resid @ resid) / dof
+        cov = np.linalg.pinv(aw.T @ aw) * max(chi2, 1.0)
+        ae = a.copy()
+        ex_c, *_ = np.linalg.lstsq(ae, np.array([o.ex for o in obs]), rcond=None)
+        ey_c, *_ = np.linalg.lstsq(ae, np.array([o.ey for o in obs]), rcond=None)
+        # e rotates slowly (period ~ 120 d): the intercept of a linear fit is the mean e at t_now
+        return (float(coef[0]), float(coef[1]) / DAY, math.sqrt(max(cov[0, 0], 0.0)),
+                math.sqrt(max(cov[1, 1], 0.0)) / DAY, float(ex_c[0]), float(ey_c[0]))
+
+    # ---- Controller protocol ---------------------------------------------------------------------
+    def notify_executed(self, cmd: ManeuverCommand, t_s: float) -> None:
+        if not math.isfinite(t_s):
+            raise InputError(f"t_s = {t_s!r} s is not finite; a finite time is required")
+        self.executed.append(cmd)
+        self._last_burn_t = t_s
+        self._obs.clear()
+        self._pending = None
+        self._next_decision_t = t_s + max(self.settings.lockout_s, self.settings.min_fit_s)
+
+    def observe(self, obs: Observation) -> ManeuverCommand | None:
+        t = obs.t_s
+        if not (math.isfinite(t) and math.isfinite(obs.drift_m)):
+            raise InputError(f"observation: t_s = {t!r}, drift_m = {obs.drift_m!r} must be finite")
+        self._obs.append(obs)
+        keep = t - self.settings.fit_window_s
+        if self._obs and self._obs[0].t_s < keep - 3600.0:
+            self._obs = [o for o in self._obs if o.t_s >= keep]
+        if self._pending is not None and t >= self._pending.t_s:
+            p = self._pending
+            self._pending = None
+            return ManeuverCommand(t, p.delta_a_m, p.delta_ex, p.delta_ey, p.reason)
+        span = t - self._obs[0].t_s
+        if t < self._next_decision_t or span < self.settings.min_fit_s:
+            return None
+        if t < self._last_burn_t + self.settings.lockout_s:
+            return None
+        self._decide(t)
+        if self._pending is not None and t >= self._pending.t_s:
+            p = self._pending
+            self._pending = None
+            return ManeuverCommand(t, p.delta_a_m, p.delta_ex, p.delta_ey, p.reason)
+        return None
+
+    def _decide(self, t_now: float) -> None:
+        st = self.settings
+        wall = time.perf_counter()
+        profile = self._profile(t_now)
+        model = PredictionModel.from_reference(self.ref, profile)
+        d_hat, v_hat, s_d, s_v, ex, ey = self._fit(t_now, model)
+        span = t_now - self._obs[0].t_s
+        # σ of the estimate a future burn will be computed from (≥ one lock-out of data): the latest fit that
+        # spanned it, else the current one extrapolated (σ_D ∝ W^-1/2, σ_Ḋ ∝ W^-3/2 for a line fit)
+        w_future = max(st.lockout_s, st.min_fit_s)
+        if span >= 0.99 * w_future:
+            self._steady = (s_d, s_v)
+        if self._steady is not None:
+            post_d, post_v = self._steady
+        else:
+            r = max(span, 1.0) / w_future
+            post_d, post_v = s_d * math.sqrt(r), s_v * r ** 1.5
+        if st.robust:
+            margins = Margins(st.xi, st.epsilon_m, post_d, post_v, st.n_sigma, sigma_d0_m=s_d, sigma_d_dot0_mps=s_v)
+        else:
+            margins = Margins()
+        half = 0.5 * (st.d_max_m - st.d_min_m)
+        if max(margins.offset_m(True), margins.offset_m(False)) >= 0.5 * half:  # navigation too poor: nominal D
+            margins = Margins(st.xi, st.epsilon_m, 0.0, post_v, st.n_sigma, sigma_d0_m=0.0, sigma_d_dot0_mps=s_v)
+        m0 = margins.offset_m(False)
+        d_clip = min(max(d_hat, st.d_min_m + m0), st.d_max_m - m0)
+        earliest = max(t_now, self._last_burn_t + st.lockout_s)
+        problem = ControlProblem(model, DriftState(t_now, d_clip, v_hat, ex, ey), st.d_min_m, st.d_max_m,
+                                 st.horizon_s, margins=margins, min_spacing_s=st.min_spacing_s,
+                                 earliest_burn_s=earliest, max_dv_per_burn_mps=st.max_dv_per_burn_mps,
+                                 e_tolerance=st.e_tolerance)
+        self._last_problem = problem
+        plan = solve_problem(problem, self._options, self._cache, strategy_label="nlp-mpc")
+        self.last_plan = plan
+        first = plan.maneuvers[0] if plan.maneuvers else None
+        usable = plan.status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) or (
+            plan.status == PlanStatus.INFEASIBLE and first is not None)
+        horizon_next = t_now + st.replan_interval_s
+        source = "nlp"
+        if not usable:  # fall back to the window greedy's first burn (always feasible when it exists)
+            g = greedy_plan(problem)
+            first_g = g.burns[0] if g.burns else None
+            if first_g is not None:
+                first = Maneuver(first_g.t_s, first_g.delta_a_m, first_g.delta_ex, first_g.delta_ey)
+                usable, source = True, "greedy fallback"
+        if usable:
+            self._pending = None
+            if first is not None and first.epoch_s <= horizon_next:
+                da = max(-st.max_delta_a_m, min(st.max_delta_a_m, first.delta_a_m))
+                self._pending = _Pending(max(first.epoch_s, t_now), da, first.delta_ex, first.delta_ey,
+                                         f"nlp-mpc ({source}): first of {plan.maneuver_count} planned burns "
+                                         f"(lower bound {plan.count_lower_bound}), {plan.status}")
+        self._next_decision_t = horizon_next
+        self.decisions.append(MpcDecision(t_now, d_hat, v_hat, s_d, s_v, str(plan.status), plan.maneuver_count,
+                                          plan.count_lower_bound, None if first is None else first.epoch_s,
+                                          None if first is None else first.delta_a_m,
+                                          time.perf_counter() - wall))
+
