@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint typecheck pytest bench clean
+.PHONY: run test lint typecheck pytest bench clean browser
 
 $(STAMP): requirements.lock pyproject.toml
 	@command -v $(PY) >/dev/null 2>&1 || { echo "need Python 3.11 ($(PY)); set PY=/path/to/python3.11"; exit 1; }
@@ -34,7 +34,13 @@ export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 pytest: $(STAMP) $(NUMBA_STAMP)
 	$(BIN)/pytest -n 2 tests
 
-test: lint typecheck pytest
+# Debian's chromium for the report-rendering test (tests/api/test_report_browser.py)
+browser:
+	@command -v chromium >/dev/null 2>&1 || { command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ] && \
+	  (apt-get install -y -q chromium >/dev/null 2>&1 || (apt-get update -q >/dev/null && apt-get install -y -q chromium >/dev/null)) \
+	  || echo "chromium not installed: the browser test will be skipped"; }
+
+test: browser lint typecheck pytest
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks.propagation
