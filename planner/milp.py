@@ -433,7 +433,7 @@ class _Greedy:
         else:
             constraint = "burn_windows"
         side = "D_max" if kind == "upper" else "D_min"
-        return Infeasibility(constraint, t_x, max(viol, 0.0), "m",
+        return Infeasibility(constraint, float(t_x), float(max(viol, 0.0)), "m",
                              f"the drift crosses {side} at t = {t_x / 86400:.3f} d but no burn is allowed in "
                              f"[{t_lo / 86400:.3f}, {t_x / 86400:.3f}] d ({constraint}); it would exceed the "
                              f"dead-band by {max(viol, 0.0):.1f} m before the next allowed burn")

@@ -236,7 +236,8 @@ def _ipopt_opts(options: PlanOptions) -> dict[str, Any]:
         "ipopt.tol": options.tol,
         "ipopt.acceptable_tol": 1e-5,
         "ipopt.acceptable_iter": 10,
-        "ipopt.max_iter": options.max_iter,
+        # L-BFGS gets a shorter leash: on failure the exact-Hessian solver takes over (solve_problem)
+        "ipopt.max_iter": options.max_iter if options.hessian == "exact" else min(options.max_iter, 150),
         "ipopt.max_wall_time": options.time_limit_s,
         "ipopt.linear_solver": "mumps",
         "ipopt.mu_strategy": "adaptive",
@@ -362,7 +363,8 @@ def _build(model: PredictionModel, K: int, options: PlanOptions) -> _Built:
     term = (model.v_mps / (2.0 * model.a_m) / SS) * (X["V"][K] * VS / abs(gain))
     # e tracking: a small pull of the post-burn e towards the frozen point; it also removes the flat directions of
     # Δe inside the free cone |Δe| ≤ |Δa|/a (IPOPT stalls on them otherwise)
-    f_dv = ((ca.sum1(X["s"]) + rho * ca.sumsqr(X["s"]) / s_ref + w_term * term
+    # rho also weighs (c_a Δa)²: when an e-correction dominates a burn's cost, Δa is otherwise free in its cone
+    f_dv = ((ca.sum1(X["s"]) + rho * (ca.sumsqr(X["s"]) + ca.sumsqr(ca_cost * X["da"])) / s_ref + w_term * term
              + w_q * (ca.sumsqr(qx_post) + ca.sumsqr(qy_post))) / k_norm - w_late * X["tb"][0]
             if K > 0 else 0.0)
     f = w_obj * f_dv + w_band * ca.sum1(X["z"]) * 1000.0 \
@@ -585,7 +587,7 @@ def _solve_once(problem: ControlProblem, built: _Built, ws: WarmStart, elastic: 
 
 
 def _get_built(problem: ControlProblem, K: int, options: PlanOptions, cache: SolverCache) -> _Built:
-    key = (K, _grid_key(problem.model.ddot), options.tol, options.max_iter, options.time_limit_s)
+    key = (K, _grid_key(problem.model.ddot), options.tol, options.max_iter, options.time_limit_s, options.hessian)
     built = cache.get(key)
     if built is None:
         built = _build(problem.model, K, options)
@@ -757,7 +759,10 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
         diag["milp"] = {"status": str(mr.status), "count": mr.count, "dual_bound": mr.dual_bound,
                         "highs_status": mr.highs_status, "wall_s": mr.wall_s, "grid_step_s": mr.grid_step_s,
                         "n_binaries": mr.n_binaries, **mr.diagnostics}
-        if mr.count is not None and mr.burns:
+        if mr.count is not None and greedy.feasible and greedy.count < mr.count:
+            diag["milp"]["note"] = (f"the grid optimum ({mr.count}) exceeds the continuous greedy's count "
+                                    f"({greedy.count}): the greedy schedule is refined instead")
+        elif mr.count is not None and mr.burns:
             ep_m = [b[0] for b in mr.burns]
             da_m = [b[1] for b in mr.burns]
             zeros = [0.0] * len(ep_m)
@@ -791,8 +796,18 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
     best: _Solution | None = None
     tried: list[dict[str, Any]] = []
     for w in starts[: opts.n_starts]:
-        sol = _solve_once(problem, built, w, "none", (1.0, 0.0, 0.0, 0.0, 0.0), opts.regularization,
-                          opts.first_burn_late_weight, 1.0 if opts.terminal == "drift_rate" else 0.0)
+        weights = (opts.regularization, opts.first_burn_late_weight, 1.0 if opts.terminal == "drift_rate" else 0.0)
+        sol = _solve_once(problem, built, w, "none", (1.0, 0.0, 0.0, 0.0, 0.0), *weights)
+        if sol.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and opts.hessian == "limited-memory":
+            # L-BFGS misses the curvature of strongly nonlinear e-constraints: retry with the exact Hessian
+            from dataclasses import replace as _replace
+
+            built_x = _get_built(problem, K, _replace(opts, hessian="exact"), cache)
+            sol_x = _solve_once(problem, built_x, w, "none", (1.0, 0.0, 0.0, 0.0, 0.0), *weights)
+            tried.append({"source": w.source, "return_status": sol.return_status, "status": str(sol.status),
+                          "objective_mps": float(np.sum(sol.x[sol.lay.s]) * SS), "iterations": sol.iterations,
+                          "solve_s": sol.solve_s, "verified": False, "hessian": "limited-memory (retried)"})
+            sol = sol_x
         ep, da, dex, dey = _extract(sol)
         ver = verify_schedule(problem, ep, da, dex, dey, opts.verify_step_s)
         status = sol.status
@@ -807,6 +822,8 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
     diag["starts"] = tried
     if best is not None:
         ep, da, dex, dey = _extract(best)
+        wins = _window_bounds(problem, best.warm.epochs_s)  # IPOPT relaxes bounds by 1e-8: snap back inside
+        ep = np.array([min(max(e, lo), hi) for e, (lo, hi) in zip(ep, wins, strict=True)])
         ver = verify_schedule(problem, ep, da, dex, dey, opts.verify_step_s)
         diag["verification"] = ver.to_dict()
         diag["ipopt"] = {"return_status": best.return_status, "iterations": best.iterations, "solve_s": best.solve_s}

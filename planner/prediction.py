@@ -92,7 +92,8 @@ def _finite_array(name: str, values: npt.ArrayLike) -> FloatArray:
         raise InputError(f"{name}: shape {arr.shape} is outside the allowed shapes (1-D array)")
     bad = ~np.isfinite(arr)
     if np.any(bad):
-        raise InputError(f"{name}[{int(np.argmax(bad))}] = {arr[bad][0]!r} is not finite; finite values are required")
+        raise InputError(f"{name}[{int(np.argmax(bad))}] = {float(arr[bad][0])!r} is not finite; "
+                         "finite values are required")
     return arr
 
 
@@ -126,12 +127,12 @@ class DdotProfile:
         steps = np.diff(t)
         if np.any(steps <= 0.0):
             k = int(np.argmax(steps <= 0.0))
-            raise InputError(f"t_grid_s[{k + 1}] = {t[k + 1]!r} s is not greater than t_grid_s[{k}] = {t[k]!r} s: "
-                             "times must be strictly increasing")
+            raise InputError(f"t_grid_s[{k + 1}] = {float(t[k + 1])!r} s is not greater than t_grid_s[{k}] = "
+                             f"{float(t[k])!r} s: times must be strictly increasing")
         big = np.abs(d) > MAX_ABS_DDOT_MPS2
         if np.any(big):
             k = int(np.argmax(big))
-            raise InputError(f"ddot_mps2[{k}] = {d[k]!r} m/s^2 is outside the allowed range "
+            raise InputError(f"ddot_mps2[{k}] = {float(d[k])!r} m/s^2 is outside the allowed range "
                              f"[-{MAX_ABS_DDOT_MPS2:g}, {MAX_ABS_DDOT_MPS2:g}] m/s^2")
         t = t.copy()
         d = d.copy()

@@ -1,0 +1,255 @@
+"""The optimal planner (planner/nlp.py) and its receding-horizon controller (planner/mpc.py).
+
+References: Kuga's analytic cycle (Eqs 11-12) for the count and sizes; the proven window-greedy lower bound
+(planner/milp.py); the two-burn cost of Kuga Eqs 51/53 (planner/two_burn.py); the rocket equation;
+central finite differences of the NLP constraints against CasADi's AD Jacobian; an independent dense
+numpy check of every constraint (never IPOPT's claim alone).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from models.errors import InputError
+from models.reference import design_reference
+from models.satellite import preset, propellant_for_dv
+from planner import kuga
+from planner.controller import Observation
+from planner.milp import greedy_plan
+from planner.mpc import MpcSettings, NlpMpcController
+from planner.nlp import PlanOptions, WarmStart, map_ipopt_status, plan_optimal, verify_schedule
+from planner.plan import PlanStatus
+from planner.prediction import ControlProblem, DdotProfile, DriftState, Margins, PredictionModel
+from planner.two_burn import cost_dv_mps
+
+DAY = 86400.0
+REF = design_reference(14, 9, 26, 10.5)
+SAT = preset("cbers")
+C = 7.4e-9
+
+
+def _samples(days: float, amp: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+    t = np.arange(0.0, days * DAY + 1.0, 6 * 3600.0)
+    return t, C * (1.0 + amp * np.sin(2 * np.pi * t / (27 * DAY)))
+
+
+def _finite_plan(plan) -> None:  # type: ignore[no-untyped-def]
+    for m in plan.maneuvers:
+        vals = (m.epoch_s, m.delta_a_m, m.delta_ex, m.delta_ey, m.dv1_mps, m.dv2_mps, m.u1_rad, m.u2_rad,
+                m.propellant_kg)
+        assert all(math.isfinite(v) for v in vals)
+    assert math.isfinite(plan.total_dv_mps) and math.isfinite(plan.propellant_kg)
+
+
+def test_constant_ddot_plan_meets_the_kuga_count_and_the_minimum_delta_a() -> None:
+    """Constant D'' from just after a right-boundary maneuver: count == lower bound == floor(T / Δt) (Kuga
+    Eq 12); no burn exceeds Kuga's 2 δa0 (Eq 11); and the total Δa reaches its analytic minimum. With
+    Ḋ(0) = −sqrt(2 D'' W) and any final state inside the band, Ḋ(T) ≤ +sqrt(2 D'' W), so
+    ΣΔa = (Ḋ(0) + D'' T − Ḋ(T)) / |γ| ≥ (D'' T − 2 sqrt(2 D'' W)) / |γ|."""
+    w = 200.0
+    model = PredictionModel.from_reference(REF, DdotProfile.constant(C, DAY))
+    law = kuga.optimal(C / model.gain_per_s, w, REF.a_m)
+    horizon = (37 + 0.3) * law.interval_s
+    t = np.array([0.0, horizon])
+    plan = plan_optimal(REF, t, np.array([C, C]), 100.0, -math.sqrt(2 * C * w), (-100.0, 100.0), horizon, SAT,
+                        PlanOptions(min_spacing_s=0.0))
+    assert plan.status == PlanStatus.OPTIMAL
+    assert plan.maneuver_count == plan.count_lower_bound == 37
+    assert plan.count_gap == 0
+    das = np.array([m.delta_a_m for m in plan.maneuvers])
+    assert np.all(das > 0.0) and np.all(das <= 2 * law.offset_m * (1 + 1e-3))
+    da_min = (C * horizon - 2 * math.sqrt(2 * C * w)) / abs(model.gain_per_s)
+    assert plan.total_delta_a_m >= da_min * (1 - 1e-6)
+    assert plan.total_delta_a_m <= da_min * (1 + 5e-3)
+    assert plan.total_delta_a_m < plan.diagnostics["greedy"]["total_dv_mps"] * 2 * REF.a_m / REF.speed_mps
+    _finite_plan(plan)
+    ver = plan.diagnostics["verification"]
+    assert ver["band_violation_m"] == 0.0 and -100.5 <= ver["min_drift_m"] and ver["max_drift_m"] <= 100.5
+
+
+@pytest.mark.parametrize("half", [100.0, 3900.0])
+def test_one_year_plan_is_count_optimal_verified_and_cheaper_than_greedy(half: float) -> None:
+    t, dd = _samples(366.0)
+    plan = plan_optimal(REF, t, dd, 0.0, 0.0, (-half, half), 365 * DAY, SAT)
+    assert plan.status == PlanStatus.OPTIMAL
+    assert plan.maneuver_count == plan.count_lower_bound
+    assert plan.total_dv_mps <= plan.diagnostics["greedy"]["total_dv_mps"] + 1e-9
+    _finite_plan(plan)
+    # costs: two-burn optimum (Kuga Eqs 51/53) and the rocket equation with decreasing mass
+    mass = SAT.mass_kg
+    for m in plan.maneuvers:
+        assert m.total_dv_mps == pytest.approx(cost_dv_mps(m.delta_a_m, m.delta_ex, m.delta_ey, REF.a_m,
+                                                           REF.speed_mps), rel=1e-9)
+        assert m.propellant_kg == pytest.approx(propellant_for_dv(mass, m.total_dv_mps, SAT.isp_s), rel=1e-12)
+        mass -= m.propellant_kg
+    epochs = np.array([m.epoch_s for m in plan.maneuvers])
+    assert np.all(np.diff(epochs) >= DAY - 1.0)
+    # independent dense check of the band with the numpy prediction
+    model = PredictionModel.from_reference(REF, DdotProfile(t, dd))
+    tt = np.linspace(0.0, 365 * DAY, 50001)
+    d = model.predict(DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey), plan.maneuvers, tt).d_m
+    assert np.max(d) <= half + 0.5 and np.min(d) >= -half - 0.5
+
+
+def test_infeasible_fuel_budget_names_the_budget_and_the_shortfall() -> None:
+    t, dd = _samples(121.0)
+    base = plan_optimal(REF, t, dd, 0.0, 0.0, (-100.0, 100.0), 120 * DAY, SAT)
+    assert base.status == PlanStatus.OPTIMAL
+    budget = 0.5 * base.total_dv_mps
+    plan = plan_optimal(REF, t, dd, 0.0, 0.0, (-100.0, 100.0), 120 * DAY, SAT, PlanOptions(dv_budget_mps=budget))
+    assert plan.status == PlanStatus.INFEASIBLE
+    inf = plan.infeasibility
+    assert inf is not None and inf.constraint == "fuel_budget" and inf.unit == "m/s"
+    assert inf.shortfall == pytest.approx(base.total_dv_mps - budget, rel=0.02)
+    assert 0.0 < inf.epoch_s < 120 * DAY
+    assert "m/s" in inf.message
+    _finite_plan(plan)
+    # the same budget expressed as propellant (rocket equation at the initial mass) gives the same verdict
+    prop_kg = SAT.mass_kg * (1 - math.exp(-budget / (9.80665 * SAT.isp_s)))
+    plan2 = plan_optimal(REF, t, dd, 0.0, 0.0, (-100.0, 100.0), 120 * DAY, SAT,
+                         PlanOptions(propellant_budget_kg=prop_kg))
+    assert plan2.status == PlanStatus.INFEASIBLE and plan2.infeasibility is not None
+    assert plan2.infeasibility.shortfall == pytest.approx(inf.shortfall, rel=1e-3)
+
+
+def test_windows_blackouts_limits_and_robust_margins() -> None:
+    t, dd = _samples(121.0)
+    wins = [(k * DAY, k * DAY + 0.5 * DAY) for k in range(120)]  # half of every day
+    black = [(40 * DAY, 42 * DAY)]
+    opts = PlanOptions(windows=wins, blackouts=black, max_dv_per_burn_mps=0.025,
+                       margins=Margins(xi=0.05, epsilon_m=0.5, sigma_d_m=2.0, sigma_d_dot_mps=2e-6))
+    plan = plan_optimal(REF, t, dd, 0.0, 0.0, (-100.0, 100.0), 120 * DAY, SAT, opts)
+    assert plan.status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED)
+    assert plan.maneuver_count >= plan.count_lower_bound
+    for m in plan.maneuvers:
+        frac = (m.epoch_s / DAY) % 1.0
+        assert frac <= 0.5 + 1e-6 or frac >= 1.0 - 1e-6
+        assert not (40 * DAY < m.epoch_s < 42 * DAY)
+        assert m.total_dv_mps <= 0.025 + 1e-9
+    ver = plan.diagnostics["verification"]
+    assert ver["band_violation_m"] == 0.0 and ver["window_violation_s"] <= 1.0
+    nominal = plan_optimal(REF, t, dd, 0.0, 0.0, (-100.0, 100.0), 120 * DAY, SAT)
+    assert plan.maneuver_count >= nominal.maneuver_count  # margins and windows can only cost burns
+
+
+def test_eccentricity_tolerance_is_met_after_the_first_burn() -> None:
+    t, dd = _samples(121.0)
+    ex0 = 2e-4  # |e - e_f| = 2e-4 at the start, tolerance 5e-5
+    plan = plan_optimal(REF, t, dd, 0.0, 0.0, (-100.0, 100.0), 120 * DAY, SAT, PlanOptions(e_tolerance=5e-5),
+                        ex0=ex0, ey0=REF.ey)
+    assert plan.status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED)
+    model = PredictionModel.from_reference(REF, DdotProfile(t, dd))
+    after = [m.epoch_s + 1.0 for m in plan.maneuvers]
+    tr = model.predict(DriftState(0.0, 0.0, 0.0, ex0, REF.ey), plan.maneuvers, after)
+    assert np.all(np.hypot(tr.ex, tr.ey - REF.ey) <= 5e-5 * (1 + 1e-6))
+    first = plan.maneuvers[0]
+    assert math.hypot(first.delta_ex, first.delta_ey) >= 1.4e-4  # the correction costs V|Δe|/2 (Eq 53)
+    assert first.total_dv_mps == pytest.approx(0.5 * REF.speed_mps * math.hypot(first.delta_ex, first.delta_ey),
+                                               rel=1e-6)
+
+
+def test_milp_strategy_matches_the_bound() -> None:
+    t, dd = _samples(121.0)
+    plan = plan_optimal(REF, t, dd, 0.0, 0.0, (-3900.0, 3900.0), 120 * DAY, SAT,
+                        PlanOptions(strategy="milp", milp_grid_step_s=6 * 3600.0, milp_time_limit_s=20.0))
+    assert plan.diagnostics["milp"]["count"] >= plan.count_lower_bound
+    assert plan.status == PlanStatus.OPTIMAL
+    assert plan.maneuver_count == plan.count_lower_bound
+
+
+def test_nlp_jacobian_matches_finite_differences() -> None:
+    """CasADi's constraint Jacobian of the NLP vs central differences of its constraint function."""
+    import planner.nlp as nlp
+
+    t, dd = _samples(31.0)
+    model = PredictionModel.from_reference(REF, DdotProfile(t, dd))
+    p = ControlProblem(model, DriftState(0.0, 10.0, 1e-4, 3e-5, REF.ey), -100.0, 100.0, 30 * DAY,
+                       margins=Margins(xi=0.05, epsilon_m=0.5, sigma_d_m=1.0, sigma_d_dot_mps=1e-6),
+                       e_tolerance=1e-4)
+    g = greedy_plan(p)
+    ws = WarmStart.from_greedy(g)
+    built = nlp._build(model, g.count, PlanOptions())
+    x0 = nlp._x0_vector(p, built.layout, ws)
+    x0 = x0 + 1e-3 * np.random.default_rng(0).standard_normal(x0.size)  # off the warm start
+    par = nlp._params(p, built.layout, (1.0, 0.0, 0.0, 0.0, 0.0), 1e-3, 1.0)
+    f_g = built.solver.get_function("nlp_g")
+    f_j = built.solver.get_function("nlp_jac_g")
+    jac = np.asarray(f_j(x0, par)[1].full())
+    h = 1e-6
+    cols = np.random.default_rng(1).choice(x0.size, 25, replace=False)
+    for c in cols:
+        e = np.zeros(x0.size)
+        e[c] = h
+        fd = (np.asarray(f_g(x0 + e, par)).ravel() - np.asarray(f_g(x0 - e, par)).ravel()) / (2 * h)
+        assert np.allclose(jac[:, c], fd, rtol=1e-5, atol=1e-6)
+
+
+def test_status_vocabulary_and_input_errors() -> None:
+    assert map_ipopt_status("Solve_Succeeded") == PlanStatus.OPTIMAL
+    assert map_ipopt_status("Solved_To_Acceptable_Level") == PlanStatus.DEGRADED
+    assert map_ipopt_status("Infeasible_Problem_Detected") == PlanStatus.INFEASIBLE
+    assert map_ipopt_status("Maximum_Iterations_Exceeded") == PlanStatus.LIMIT
+    assert map_ipopt_status("Restoration_Failed") == PlanStatus.NUMERICAL
+    assert map_ipopt_status("Invalid_Option") == PlanStatus.INVALID_INPUT
+    assert map_ipopt_status("something new") == PlanStatus.NUMERICAL
+    t, dd = _samples(11.0)
+    with pytest.raises(InputError, match="d_m"):
+        plan_optimal(REF, t, dd, float("nan"), 0.0, (-100.0, 100.0), 10 * DAY, SAT)
+    with pytest.raises(InputError, match="deadband"):
+        plan_optimal(REF, t, dd, 0.0, 0.0, (100.0, -100.0), 10 * DAY, SAT)
+    with pytest.raises(InputError, match="horizon"):
+        plan_optimal(REF, t, dd, 0.0, 0.0, (-100.0, 100.0), 20 * DAY, SAT)
+    with pytest.raises(InputError, match="strategy"):
+        PlanOptions(strategy="magic")  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="propellant_budget_kg"):
+        plan_optimal(REF, t, dd, 0.0, 0.0, (-100.0, 100.0), 10 * DAY, SAT, PlanOptions(propellant_budget_kg=2000.0))
+    # an initial state outside the band is an infeasible result, not an exception
+    plan = plan_optimal(REF, t, dd, 150.0, 0.0, (-100.0, 100.0), 10 * DAY, SAT)
+    assert plan.status == PlanStatus.INFEASIBLE and plan.infeasibility is not None
+    assert plan.infeasibility.constraint == "deadband" and plan.infeasibility.shortfall == pytest.approx(50.0)
+
+
+def test_verify_schedule_catches_a_violation() -> None:
+    """The independent check can fail: a plan with one burn removed leaves the band."""
+    t, dd = _samples(61.0)
+    plan = plan_optimal(REF, t, dd, 0.0, 0.0, (-100.0, 100.0), 60 * DAY, SAT)
+    model = PredictionModel.from_reference(REF, DdotProfile(t, dd))
+    p = ControlProblem(model, DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey), -100.0, 100.0, 60 * DAY)
+    ms = plan.maneuvers[:3] + plan.maneuvers[4:]
+    v = verify_schedule(p, [m.epoch_s for m in ms], [m.delta_a_m for m in ms], [m.delta_ex for m in ms],
+                        [m.delta_ey for m in ms])
+    assert not v.ok and v.band_violation_m > 10.0
+
+
+def test_mpc_keeps_the_band_on_the_prediction_plant() -> None:
+    """Receding horizon on a plant that is the prediction model with a 5 % D'' error, noisy D observations
+    (20 m, plus a 150 m 2u ripple): the band holds and one 90-day solve stays well under a second."""
+    t = np.arange(0.0, 160 * DAY + 1.0, 3 * 3600.0)
+    dd = C * (1.0 + 0.3 * np.sin(2 * np.pi * t / (27 * DAY)))
+    forecast = DdotProfile(t, dd)
+    plant = PredictionModel.from_reference(REF, DdotProfile(t, 1.05 * dd))
+    ctl = NlpMpcController(MpcSettings(-100.0, 100.0, xi=0.1), REF, forecast)
+    rng = np.random.default_rng(5)
+    x0 = DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey)
+    burns: list[tuple[float, float, float, float]] = []
+    times = np.arange(0.0, 40 * DAY, 180.0)
+    dmin, dmax = math.inf, -math.inf
+    for tk in times:
+        tr = plant.predict(x0, burns, [tk])
+        d = float(tr.d_m[0])
+        dmin, dmax = min(dmin, d), max(dmax, d)
+        u = (REF.u_dot * tk) % (2 * math.pi)
+        obs = Observation(float(tk), d + 150.0 * math.sin(2 * u) + rng.normal(0.0, 20.0), 20.0, REF.a_m,
+                          float(tr.ex[0]), float(tr.ey[0]), u)
+        cmd = ctl.observe(obs)
+        if cmd is not None:
+            burns.append((float(tk), cmd.delta_a_m, cmd.delta_ex, cmd.delta_ey))
+            ctl.notify_executed(cmd, float(tk))
+    assert -100.0 <= dmin and dmax <= 100.0
+    assert 5 <= len(burns) <= 12  # optimum ≈ 40 d / 5.4 d ≈ 7
+    assert np.all(np.diff([b[0] for b in burns]) >= DAY - 1.0)
+    solve = [d.solve_s for d in ctl.decisions]
+    assert float(np.median(solve)) < 1.0
