@@ -73,17 +73,6 @@ def _error_json(status: int, error: str, message: str, detail: list[ErrorItem] |
     return JSONResponse(status_code=status, content=body.model_dump(mode="json"), headers=headers)
 
 
-_ALLOWED_BY_TYPE = {
-    "timezone_aware": "an ISO-8601 date-time with a UTC offset, e.g. 2001-01-01T00:00:00Z",
-    "datetime_parsing": "an ISO-8601 date-time with a UTC offset, e.g. 2001-01-01T00:00:00Z",
-    "datetime_type": "an ISO-8601 date-time with a UTC offset, e.g. 2001-01-01T00:00:00Z",
-    "date_parsing": "an ISO-8601 date YYYY-MM-DD", "date_from_datetime_parsing": "an ISO-8601 date YYYY-MM-DD",
-    "float_type": "a JSON number", "int_type": "a JSON integer", "string_type": "a JSON string",
-    "bool_type": "true or false", "model_type": "a JSON object", "dict_type": "a JSON object",
-    "model_attributes_type": "a JSON object", "list_type": "a JSON array", "tuple_type": "a JSON array",
-    "missing": "required", "union_tag_not_found": "an object with a 'kind' field",
-}
-
 
 def _validation_items(request: Request, exc: RequestValidationError) -> list[ErrorItem]:
     return error_items(exc.errors(), _BODY_MODELS.get(request.url.path))

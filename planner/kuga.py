@@ -21,13 +21,13 @@ maps such infinities to ``None`` so the dictionaries are JSON-ready.
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 from typing import Any, Literal
 
 from models.constants import OMEGA_EARTH, R_EARTH, SECONDS_PER_DAY, SUN_MEAN_MOTION
 from models.errors import InputError
 from planner.plan import Infeasibility
+from planner.validation import real as _real
 
 __all__ = [
     "OMEGA_REL",
@@ -59,15 +59,6 @@ _MAX_EPSILON_FRACTION = 0.01  # ε ≤ 1 % of ā: beyond it the linearised Eq 2 
 # --------------------------------------------------------------------------------------------------
 # validation helpers
 # --------------------------------------------------------------------------------------------------
-def _real(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise InputError(f"{name} = {value!r} is not a real number; a finite real number is required")
-    x = float(value)
-    if not math.isfinite(x):
-        raise InputError(f"{name} = {x!r} is not finite; a finite real number is required")
-    return x
-
-
 def _check_decay(decay_rate_mps: object) -> float:
     adot = _real("decay_rate_mps", decay_rate_mps)
     if not (-_MAX_DECAY_MPS <= adot < 0.0):

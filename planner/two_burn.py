@@ -27,27 +27,18 @@ free while ``|Δe| ≤ |Δa|/a``. Propellant (rocket equation) lives in ``models
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 from typing import Any
 
 from models.errors import InputError
 from planner.plan import Maneuver
+from planner.validation import real as _real
 
 __all__ = ["MAX_DELTA_A_FRACTION", "MAX_DELTA_E", "TwoBurn", "cost_dv_mps", "single_tangential", "two_burn"]
 
 MAX_DELTA_E = 0.1  # -, |Δe| limit of the linearised (near-circular) Gauss equations
 MAX_DELTA_A_FRACTION = 0.1  # -, |Δa|/a limit of the linearisation
 _TWO_PI = 2.0 * math.pi
-
-
-def _real(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise InputError(f"{name} = {value!r} is not a real number; a finite real number is required")
-    x = float(value)
-    if not math.isfinite(x):
-        raise InputError(f"{name} = {x!r} is not finite; a finite real number is required")
-    return x
 
 
 def _positive(name: str, value: object, unit: str) -> float:
