@@ -151,7 +151,8 @@ def two_burn(delta_a_m: float, delta_ex: float, delta_ey: float, a_m: float, v_m
         u1_rad=u1,
         u2_rad=u2,
         total_dv_mps=abs(dv1) + abs(dv2),
-        degenerate=s < 0.0,
+        # compared unsquared: alpha^2 and E^2 underflow to 0 for |Δa| ~ 1e-155 m (found by hypothesis)
+        degenerate=abs(alpha) < e_half,
         S=s,
         delta_a_m=da,
         delta_ex=dex,

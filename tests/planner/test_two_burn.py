@@ -141,11 +141,14 @@ def test_burns_reproduce_corrections_via_eqs_46_48(da: float, emag: float, ang: 
     eq50 = (2.0 * math.sin(du / 2.0)) ** 2 * burn.dv1_mps * burn.dv2_mps / V**2
     assert eq50 == pytest.approx(burn.S, rel=1e-9, abs=1e-25)  # Eq 50
     assert 0.0 <= burn.u1_rad < 2 * math.pi and 0.0 <= burn.u2_rad < 2 * math.pi
+    # signs compared directly: the product of two ~1e-200 numbers underflows to 0
+    same_sign = math.copysign(1.0, burn.dv1_mps) == math.copysign(1.0, burn.dv2_mps) or 0.0 in (burn.dv1_mps,
+                                                                                               burn.dv2_mps)
     if not burn.degenerate:
-        assert burn.dv1_mps * burn.dv2_mps >= 0.0  # Eq 51 premise
+        assert same_sign  # Eq 51 premise
         assert burn.total_dv_mps == pytest.approx(V * abs(da) / (2 * A), rel=1e-12, abs=1e-18)  # Eq 51
     else:
-        assert burn.dv1_mps * burn.dv2_mps < 0.0
+        assert not same_sign
         assert abs(math.cos(du) + 1.0) < 1e-12  # Δu = π
         assert burn.total_dv_mps == pytest.approx(V * emag / 2, rel=1e-12)  # Eq 53
     assert burn.total_dv_mps == pytest.approx(V * max(abs(da) / (2 * A), emag / 2), rel=1e-12, abs=1e-18)
