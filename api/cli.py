@@ -313,15 +313,29 @@ def budget(
     seed: int = typer.Option(1),
     deadband_m: float = typer.Option(3900.0),
     strategy: str = typer.Option("galski"),
+    start: str | None = typer.Option(None, help="first day YYYY-MM-DD (default: CelesTrak's first forecast day)"),
+    profile: str = typer.Option("celestrak", help="celestrak | a preset name | a user series .csv/.json file"),
     scheduler: str | None = typer.Option(None, help="Dask scheduler tcp://HOST:8786 (default: local cluster)"),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Mission-life fuel budget: Monte Carlo over forecast, execution and navigation errors."""
+    from datetime import date
+
     from analytics.cli_support import run_budget
+    from models import spaceweather
 
     try:
-        out = run_budget(years=years, samples=samples, seed=seed, deadband_m=deadband_m, strategy=strategy,
-                         scheduler=scheduler)
+        prof: Any = profile
+        if profile.endswith(".csv"):
+            prof = spaceweather.from_csv(profile)
+        elif profile.endswith(".json"):
+            prof = spaceweather.from_json(profile)
+        try:
+            first = date.fromisoformat(start) if start else None
+        except ValueError as exc:
+            raise InputError(f"start: '{start}' is not a date YYYY-MM-DD") from exc
+        out = run_budget(years=years, samples=samples, seed=seed, start=first, deadband_m=deadband_m,
+                         strategy=strategy, scheduler=scheduler, profile=prof)
     except InputError as exc:
         _fail(exc)
     _emit(out, as_json=True) if as_json else _emit({k: v for k, v in out.items() if not isinstance(v, list)}, False)
