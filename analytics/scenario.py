@@ -144,23 +144,28 @@ def ddot_model(kind: str, forecast: SolarProfile, sat: satellite_mod.Satellite, 
     return TabulatedDdot(model, 0.0, days * 86400.0 + 86400.0)
 
 
-def build_controller(sc: Scenario, ref: ReferenceOrbit, ddot: DdotModel) -> Controller:
+def build_controller(sc: Scenario, ref: ReferenceOrbit, ddot: DdotModel,
+                     limits_m: tuple[float, float] | None = None) -> Controller:
+    """The controller of ``sc.law``. Its control limits are ``(-sc.deadband_m, +sc.deadband_m)`` unless
+    ``limits_m = (D_min, D_max)`` is given (an asymmetric band, or a band shifted into the frame of a
+    track that starts at D = 0; the constant-amplitude law uses D_max only)."""
     d_s, dd_s = sc.windows_s(2 * math.pi / ref.u_dot)
+    d_min, d_max = (-sc.deadband_m, sc.deadband_m) if limits_m is None else (float(limits_m[0]), float(limits_m[1]))
     if sc.law == "galski":
-        return GalskiController(GalskiSettings(d_max_m=sc.deadband_m, d_min_m=-sc.deadband_m, smoothing_d_s=d_s,
+        return GalskiController(GalskiSettings(d_max_m=d_max, d_min_m=d_min, smoothing_d_s=d_s,
                                                smoothing_ddot_s=dd_s, ddot_mode=sc.ddot_mode,
                                                lag_compensation=sc.lag_compensation), ref, ddot)
     if sc.law == "constant":
         # ref [1] of the paper maneuvered up to once per orbit (666 a year): no 24 h lockout; commands
         # resume once the D window has refilled after the smoothing restart
-        return ConstantAmplitudeController(sc.step_m, sc.deadband_m, d_s, dd_s, ref, ddot,
+        return ConstantAmplitudeController(sc.step_m, d_max, d_s, dd_s, ref, ddot,
                                            lag_compensation=sc.lag_compensation)
     if sc.law == "kuga":
-        return KugaController(ref, ddot, -sc.deadband_m, sc.deadband_m, d_s, dd_s, xi=sc.xi, epsilon_m=sc.epsilon_m)
+        return KugaController(ref, ddot, d_min, d_max, d_s, dd_s, xi=sc.xi, epsilon_m=sc.epsilon_m)
     from planner.mpc import MpcSettings, NlpMpcController
 
     horizon_s = min(90.0, max(sc.days, 2.0)) * 86400.0
-    settings = MpcSettings(d_min_m=-sc.deadband_m, d_max_m=sc.deadband_m, horizon_s=horizon_s)
+    settings = MpcSettings(d_min_m=d_min, d_max_m=d_max, horizon_s=horizon_s)
     return NlpMpcController(settings, ref, ddot)
 
 

@@ -1,9 +1,19 @@
-"""The HTML report of a plan: one self-contained page (no scripts, no external resources).
+"""HTML reports: one self-contained page each (no scripts, no external resources).
 
-Contents: status and message; the fuel figures (maneuver count, total ΔV, propellant, masses, budget);
-the drift plot (PNG rendered with matplotlib's Agg canvas, embedded as base64): the predicted ground
-track D against the dead-band with the maneuver epochs, and the cumulative propellant; the maneuver
-table; the infeasibility (if any); the verification; the provenance and the request.
+Two pages share the same machinery (page frame and CSS, the drift figure, the fuel table, the
+maneuver table, the provenance block):
+
+* :func:`render_report` -- a plan (``GET /v1/plans/{id}/report``, ``trackkeeper plan --report``):
+  status and message; the fuel figures (maneuver count, total ΔV, propellant, masses, budget); the
+  drift figure (PNG rendered with matplotlib's Agg canvas, embedded as base64): the plan's D(t)
+  (the strategy's prediction: the planner's model for nlp/milp/kuga, the truth closed loop for
+  galski/constant) against the dead-band with the maneuver epochs, the open-loop truth D(t) of the
+  verification when the verifier supplies it (``verification.summary["drift_series"]``), and the
+  cumulative propellant; the maneuver table; the infeasibility (if any); the verification; the
+  provenance and the request.
+* :func:`render_simulation_report` -- a closed-loop run (``trackkeeper simulate --report``): the
+  truth D(t) and the controller's estimate against the band, the executed maneuvers, the fuel
+  figures and the run's provenance.
 """
 
 from __future__ import annotations
@@ -12,10 +22,17 @@ import base64
 import html
 import io
 import json
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from datetime import datetime, timedelta
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from api.schemas import PlanResponse
+
+if TYPE_CHECKING:  # analytics is imported only by the callers that pass its results
+    from analytics.closed_loop import SimulationResult
 
 _CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",sans-serif;margin:2em auto;max-width:1150px;color:#1b1f24;
@@ -27,44 +44,60 @@ font-weight:600;color:#fff}.optimal{background:#1a7f37}.degraded{background:#9a6
 .invalid-input,.limit{background:#cf222e}pre{background:#f6f8fa;padding:.8em;overflow:auto;font-size:.8em}
 img{max-width:100%;border:1px solid #d0d7de}.muted{color:#57606a}
 """
+SERIES_KEY = "drift_series"  # verification.summary[SERIES_KEY] = {"t_days": [...], "drift_m": [...]}
 
 
-def drift_plot_png(plan: PlanResponse) -> bytes:
-    """The report's figure as PNG bytes (Agg canvas: thread-safe, no display)."""
+# ==================================================================================================
+# shared pieces
+# ==================================================================================================
+@dataclass(frozen=True)
+class Curve:
+    """One D(t) line of the drift figure (days, metres)."""
+
+    label: str
+    t_days: Sequence[float]
+    drift_m: Sequence[float]
+    color: str = "#0969da"
+    lw: float = 1.3
+    ls: str = "-"
+
+
+def drift_figure_png(curves: Sequence[Curve], band_m: tuple[float, float], maneuver_days: Sequence[float],
+                     propellant_kg: Sequence[float], horizon_days: float, title: str, xlabel: str,
+                     fuel_budget_kg: float | None = None) -> bytes:
+    """The reports' figure as PNG bytes (Agg canvas: thread-safe, no display): D(t) curves against the
+    band with the maneuver epochs above, the cumulative propellant (``propellant_kg`` per maneuver)
+    below."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(10.5, 6.2), dpi=100)
     FigureCanvasAgg(fig)
     ax1, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2.2, 1]})
-    lo, hi = plan.deadband_m
-    man_days = [m.epoch_s / 86400.0 for m in plan.maneuvers]
-    if plan.prediction is not None and plan.prediction.t_days:
-        p = plan.prediction
-        ax1.plot(p.t_days, [d / 1e3 for d in p.drift_m], color="#0969da", lw=1.3, label="predicted D")
-        ax1.set_title(f"ground track D predicted by the {p.model.split(' (')[0]}", fontsize=9, loc="left")
-    else:
-        ax1.set_title("no drift prediction in this plan (maneuver epochs only)", fontsize=9, loc="left")
+    lo, hi = band_m
+    for c in curves:
+        ax1.plot(list(c.t_days), [d / 1e3 for d in c.drift_m], color=c.color, lw=c.lw, ls=c.ls, label=c.label)
+    ax1.set_title(title, fontsize=9, loc="left")
     ax1.axhline(hi / 1e3, color="#cf222e", ls="--", lw=1, label="dead-band")
     ax1.axhline(lo / 1e3, color="#cf222e", ls="--", lw=1)
-    for k, t in enumerate(man_days):
+    for k, t in enumerate(maneuver_days):
         ax1.axvline(t, color="#8c959f", lw=0.6, alpha=0.7, label="maneuver" if k == 0 else None)
     ax1.set_ylabel("D at the equator [km]")
     ax1.legend(loc="upper right", fontsize=8)
     ax1.grid(alpha=0.3)
     cum = 0.0
     xs, ys = [0.0], [0.0]
-    for m in plan.maneuvers:
-        xs += [m.epoch_s / 86400.0, m.epoch_s / 86400.0]
-        ys += [cum, cum + m.propellant_kg]
-        cum += m.propellant_kg
-    xs.append(plan.summary.horizon_days)
+    for t, dm in zip(maneuver_days, propellant_kg, strict=True):
+        xs += [t, t]
+        ys += [cum, cum + dm]
+        cum += dm
+    xs.append(horizon_days)
     ys.append(cum)
     ax2.plot(xs, ys, color="#8250df", lw=1.3, label="propellant used")
-    if plan.summary.fuel_budget_kg is not None:
-        ax2.axhline(plan.summary.fuel_budget_kg, color="#cf222e", ls="--", lw=1, label="fuel budget")
+    if fuel_budget_kg is not None:
+        ax2.axhline(fuel_budget_kg, color="#cf222e", ls="--", lw=1, label="fuel budget")
     ax2.set_ylabel("propellant [kg]")
-    ax2.set_xlabel(f"days since {plan.initial_state.epoch.isoformat()}")
+    ax2.set_xlabel(xlabel)
     ax2.legend(loc="upper left", fontsize=8)
     ax2.grid(alpha=0.3)
     fig.tight_layout()
@@ -86,10 +119,80 @@ def _fmt(x: float | None, spec: str) -> str:
     return "—" if x is None else format(x, spec)
 
 
+def _figures_table(rows: Iterable[tuple[str, str]]) -> str:
+    body = "".join(f"<tr><th class='l'>{_e(k)}</th><td>{_e(v)}</td></tr>" for k, v in rows)
+    return f"<table id=\"fuel\">{body}</table>"
+
+
+def _maneuver_table(head: Sequence[str], rows: Sequence[str], empty: str) -> str:
+    body = "".join(rows) or f"<tr><td class='l' colspan='{len(head)}'>{_e(empty)}</td></tr>"
+    return (f"<table id=\"maneuvers\"><thead><tr>{''.join(f'<th>{_e(h)}</th>' for h in head)}</tr></thead>"
+            f"<tbody>{body}</tbody></table>")
+
+
+def _figure(png: bytes, alt: str, curves: Sequence[tuple[str, str]]) -> str:
+    """The embedded PNG and a caption naming each D(t) curve and where it comes from."""
+    items = "; ".join(f"<b>{_e(name)}</b>: {_e(source)}" for name, source in curves) or "no D(t) curve"
+    return (f"<img id=\"drift-plot\" alt=\"{_e(alt)}\" src=\"data:image/png;base64,{base64.b64encode(png).decode()}\">"
+            f"<p class=\"muted\" id=\"drift-caption\">{items}</p>")
+
+
+def _page(title: str, body: str) -> str:
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{_e(title)}</title>
+<style>{_CSS}</style></head><body>
+{body}
+</body></html>
+"""
+
+
+def _json_block(obj: Any, elem_id: str) -> str:
+    return f"<pre id=\"{elem_id}\">{_e(json.dumps(obj, indent=2, sort_keys=True, default=str))}</pre>"
+
+
+# ==================================================================================================
+# the plan report
+# ==================================================================================================
+def _verification_curve(plan: PlanResponse) -> Curve | None:
+    series = plan.verification.summary.get(SERIES_KEY)
+    if not isinstance(series, dict):
+        return None
+    t, d = series.get("t_days"), series.get("drift_m")
+    if not (isinstance(t, list) and isinstance(d, list) and t and len(t) == len(d)):
+        return None
+    return Curve("open-loop truth D (verification)", t, d, color="#bc4c00", lw=1.0, ls="-")
+
+
+def drift_plot_png(plan: PlanResponse) -> bytes:
+    """The plan report's figure as PNG bytes."""
+    curves: list[Curve] = []
+    if plan.prediction is not None and plan.prediction.t_days:
+        p = plan.prediction
+        curves.append(Curve("predicted D", p.t_days, p.drift_m))
+        title = f"ground track D predicted by the {p.model.split(' (')[0]}"
+    else:
+        title = "no drift prediction in this plan (maneuver epochs only)"
+    ver = _verification_curve(plan)
+    if ver is not None:
+        curves.append(ver)
+        title += "; open-loop truth check of the burns"
+    return drift_figure_png(curves, plan.deadband_m, [m.epoch_s / 86400.0 for m in plan.maneuvers],
+                            [m.propellant_kg for m in plan.maneuvers], plan.summary.horizon_days, title,
+                            f"days since {plan.initial_state.epoch.isoformat()}", plan.summary.fuel_budget_kg)
+
+
+def _plan_curve_sources(plan: PlanResponse) -> list[tuple[str, str]]:
+    out: list[tuple[str, str]] = []
+    if plan.prediction is not None and plan.prediction.t_days:
+        out.append(("predicted D", plan.prediction.model))
+    if _verification_curve(plan) is not None:
+        out.append(("open-loop truth D (verification)", plan.verification.method))
+    return out
+
+
 def render_report(plan: PlanResponse) -> str:
-    """The complete HTML page (UTF-8 text)."""
+    """The complete HTML page of a plan (UTF-8 text)."""
     s = plan.summary
-    png = base64.b64encode(drift_plot_png(plan)).decode("ascii")
     fuel = [
         ("maneuvers", f"{s.maneuver_count}"),
         ("total ΔV", f"{s.total_dv_mps:.4f} m/s"),
@@ -106,50 +209,114 @@ def render_report(plan: PlanResponse) -> str:
         p = plan.prediction
         fuel += [("predicted D range", f"[{p.min_drift_m:.1f}, {p.max_drift_m:.1f}] m"),
                  ("predicted inside band", "yes" if p.inside_band else f"no ({p.days_outside_band:.2f} days out)")]
-    fuel_rows = "".join(f"<tr><th class='l'>{_e(k)}</th><td>{_e(v)}</td></tr>" for k, v in fuel)
     head = ["#", "epoch (UTC)", "kind", "Δa [m]", "Δe_x", "Δe_y", "ΔV1 [mm/s]", "u1 [deg]", "ΔV2 [mm/s]",
             "u2 [deg]", "propellant [g]", "mass after [kg]", "reason"]
-    man_rows = "".join(_row([
+    man_rows = [_row([
         m.index, m.epoch.strftime("%Y-%m-%d %H:%M:%S"), m.kind, f"{m.delta_a_m:.2f}", f"{m.delta_ex:.2e}",
         f"{m.delta_ey:.2e}", f"{m.dv1_mps * 1e3:.2f}", f"{m.u1_deg:.1f}", f"{m.dv2_mps * 1e3:.2f}", f"{m.u2_deg:.1f}",
-        f"{m.propellant_kg * 1e3:.2f}", f"{m.mass_after_kg:.3f}", m.reason], left=(1, 2, 12)) for m in plan.maneuvers)
-    if not plan.maneuvers:
-        man_rows = f"<tr><td class='l' colspan='{len(head)}'>no maneuver in the horizon</td></tr>"
+        f"{m.propellant_kg * 1e3:.2f}", f"{m.mass_after_kg:.3f}", m.reason], left=(1, 2, 12)) for m in plan.maneuvers]
     inf = ""
     if plan.infeasibility is not None:
         i = plan.infeasibility
         inf = (f"<h2>Infeasibility</h2><p><b>{_e(i.constraint)}</b> at {_e(_fmt(i.epoch_s / 86400.0, '.2f'))} days: "
                f"short by {_e(f'{i.shortfall:.4g}')} {_e(i.unit)}. {_e(i.message)}</p>")
     v = plan.verification
+    shown = {k: val for k, val in v.summary.items() if k != SERIES_KEY}
     ver = (f"<p><b>{_e(v.status)}</b> ({_e(v.method)}). {_e(v.message)}</p>"
-           + (f"<pre>{_e(json.dumps(v.summary, indent=2))}</pre>" if v.summary else ""))
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>trackkeeper plan {_e(plan.id)}</title>
-<style>{_CSS}</style></head><body>
-<h1>Ground-track maintenance plan <code>{_e(plan.id)}</code></h1>
+           + (f"<pre>{_e(json.dumps(shown, indent=2))}</pre>" if shown else ""))
+    body = f"""<h1>Ground-track maintenance plan <code>{_e(plan.id)}</code></h1>
 <p><span class="status {_e(plan.status)}">{_e(plan.status)}</span> strategy <b>{_e(plan.strategy)}</b>,
 satellite <b>{_e(plan.satellite.name)}</b> ({_e(plan.satellite.object_id)}),
 epoch {_e(plan.initial_state.epoch.isoformat())},
 created {_e(plan.created.isoformat())}</p>
 <p>{_e(plan.message)}</p>
-<h2>Fuel</h2><table id="fuel">{fuel_rows}</table>
+<h2>Fuel</h2>{_figures_table(fuel)}
 <h2>Drift</h2>
-<img id="drift-plot" alt="predicted ground-track drift against the dead-band, and cumulative propellant"
- src="data:image/png;base64,{png}">
+{_figure(drift_plot_png(plan), "ground-track drift of the plan against the dead-band, and cumulative propellant",
+         _plan_curve_sources(plan))}
 <h2>Maneuvers</h2>
-<table id="maneuvers"><thead><tr>{"".join(f"<th>{_e(h)}</th>" for h in head)}</tr></thead>
-<tbody>{man_rows}</tbody></table>
+{_maneuver_table(head, man_rows, "no maneuver in the horizon")}
 {inf}
 <h2>Verification</h2>{ver}
-<h2>Provenance</h2><pre id="provenance">{_e(json.dumps(plan.provenance, indent=2, sort_keys=True))}</pre>
+<h2>Provenance</h2>{_json_block(plan.provenance, "provenance")}
 <h2>Request</h2><details><summary class="muted">request body</summary>
-<pre>{_e(json.dumps(plan.request.model_dump(mode="json"), indent=2))}</pre></details>
-</body></html>
-"""
+<pre>{_e(json.dumps(plan.request.model_dump(mode="json"), indent=2))}</pre></details>"""
+    return _page(f"trackkeeper plan {plan.id}", body)
 
 
 def write_report(plan: PlanResponse, path: str | Path) -> Path:
     """Write :func:`render_report` to ``path`` (what ``trackkeeper plan --report out.html`` calls)."""
     p = Path(path)
     p.write_text(render_report(plan), encoding="utf-8")
+    return p
+
+
+# ==================================================================================================
+# the closed-loop simulation report
+# ==================================================================================================
+def _finite_list(xs: Any) -> list[float]:
+    return [float(x) if math.isfinite(float(x)) else math.nan for x in xs]
+
+
+def render_simulation_report(res: SimulationResult, title: str, limits_m: tuple[float, float]) -> str:
+    """The complete HTML page of a closed-loop run (``analytics.closed_loop.SimulationResult``).
+
+    ``limits_m`` are the controller's control limits (drawn as the band); the summary's
+    ``time_outside_band_s`` is against the run's requirement band (``config.deadband_m``)."""
+    s = res.summary
+    rec = res.series
+    t_days = [float(t) / 86400.0 for t in rec.t_s]
+    curves = [Curve("truth D (one-orbit mean)", t_days, _finite_list(rec.true_drift_m)),
+              Curve("estimated D (one-orbit mean, what the controller saw)", t_days,
+                    _finite_list(rec.est_drift_avg_m), color="#bc4c00", lw=0.9)]
+    epoch = str(res.provenance.get("epoch", ""))
+    mans = res.maneuvers
+    png = drift_figure_png(curves, limits_m, [m.t_exec_s / 86400.0 for m in mans], [m.propellant_kg for m in mans],
+                           res.config.days, f"closed loop: {title}", f"days since {epoch}")
+    final = float(s["final_mass_kg"])
+    figures = [
+        ("maneuvers", f"{s['maneuver_count']}"),
+        ("total ΔV (executed)", f"{s['total_dv_mps']:.4f} m/s"),
+        ("propellant", f"{s['propellant_kg']:.4f} kg"),
+        ("initial mass", f"{final + float(s['propellant_kg']):.3f} kg"),
+        ("final mass", f"{final:.3f} kg"),
+        ("total Δa commanded", f"{s['total_delta_a_m']:.2f} m"),
+        ("days", f"{res.config.days:g}"),
+        ("control limits", f"[{limits_m[0]:g}, {limits_m[1]:g}] m"),
+        ("truth D range", f"[{s['min_drift_m']:.1f}, {s['max_drift_m']:.1f}] m"),
+        (f"time outside ±{res.config.deadband_m:g} m", f"{float(s['time_outside_band_s']) / 86400.0:.2f} days"),
+        ("commands rejected / unexecuted", f"{s['rejected_commands']} / {s['unexecuted_commands']}"),
+        ("navigation position RMS", f"{float(s['nav_position_rms_m']):.2f} m"),
+        ("wall time", f"{float(s['wall_s']):.1f} s"),
+    ]
+    head = ["#", "commanded (day)", "executed (UTC)", "kind", "Δa commanded [m]", "Δa realised [m]",
+            "ΔV commanded [mm/s]", "ΔV executed [mm/s]", "impulses", "propellant [g]", "reason"]
+    t0 = datetime.fromisoformat(epoch) if epoch else None
+    rows = [_row([
+        k, f"{m.t_command_s / 86400.0:.4f}",
+        (t0 + timedelta(seconds=m.t_exec_s)).strftime("%Y-%m-%d %H:%M:%S") if t0 else f"{m.t_exec_s:.0f} s",
+        m.kind, f"{m.delta_a_cmd_m:.2f}", f"{m.realised_delta_a_m:.2f}", f"{m.dv_cmd_mps * 1e3:.3f}",
+        f"{m.dv_exec_mps * 1e3:.3f}", m.n_impulses, f"{m.propellant_kg * 1e3:.3f}", m.reason], left=(2, 3, 10))
+        for k, m in enumerate(mans)]
+    body = f"""<h1>Closed-loop simulation: {_e(title)}</h1>
+<p>controller <b>{_e(res.controller_name)}</b>, satellite <b>{_e(res.provenance.get("satellite", ""))}</b>,
+epoch {_e(epoch)}, {_e(f"{res.config.days:g}")} days, seed {_e(res.config.seed)},
+navigation {_e("GPS + navigator" if res.config.navigation else "noise-free (controller sees the truth)")}</p>
+<p class="muted">{_e(res.provenance.get("evaluation", ""))}</p>
+<h2>Fuel</h2>{_figures_table(figures)}
+<h2>Drift</h2>
+{_figure(png, "truth and estimated ground-track drift against the control limits, and cumulative propellant",
+         [(c.label, "analytics.closed_loop.simulate record, every "
+                    f"{res.config.record_interval_s:g} s") for c in curves])}
+<h2>Maneuvers</h2>
+{_maneuver_table(head, rows, "no maneuver executed")}
+<h2>Provenance</h2>{_json_block(res.provenance, "provenance")}"""
+    return _page(f"trackkeeper closed loop {title}", body)
+
+
+def write_simulation_report(res: SimulationResult, path: str | Path, title: str,
+                            limits_m: tuple[float, float]) -> Path:
+    """Write :func:`render_simulation_report` to ``path`` (``trackkeeper simulate --report out.html``)."""
+    p = Path(path)
+    p.write_text(render_simulation_report(res, title, limits_m), encoding="utf-8")
     return p

@@ -4,9 +4,10 @@ Route handlers in ``api/server.py`` only translate HTTP to calls of :class:`Plan
 
 Registries (no mutable globals: one :class:`Registry` per app, built by :func:`default_registry`)
 ------------------------------------------------------------------------------------------------
-* **Strategies** ``(PlanRequest) -> PlanOutcome``. Built in: ``kuga`` (:func:`kuga_strategy`).
-  Registration points for the others (a request naming one that is not registered gets
-  422 "strategy X is not available in this build")::
+* **Strategies** ``(PlanRequest) -> PlanOutcome``. Built in: ``kuga`` (:func:`kuga_strategy`); the
+  default registry adds ``nlp``, ``milp``, ``galski`` and ``constant`` from ``api/strategies.py``. A
+  registry may lack some (a request naming one that is not registered gets 422 "strategy X is not
+  available in this build"); the registration points::
 
       registry.register_strategy("nlp", fn)       # adapter over planner.nlp.plan_optimal -> Plan
       registry.register_strategy("milp", fn)      # convex / mixed-integer planner
@@ -244,16 +245,24 @@ class Registry:
 
 
 def default_registry() -> Registry:
-    """The built-ins: the ``kuga`` strategy and the ``budget`` and ``comparison`` job kinds."""
+    """The built-ins: the ``kuga`` strategy, ``nlp``/``milp``/``galski``/``constant`` (api/strategies.py),
+    the open-loop truth verifier (api/verifier.py) and the ``budget`` and ``comparison`` job kinds."""
     reg = Registry()
     reg.register_strategy("kuga", kuga_strategy)
     reg.register_job_kind("budget", budget_job, "propellant over N years, the scenario's strategy period by period")
     reg.register_job_kind("comparison", comparison_job, "the scenario planned by several strategies (plan level)")
-    from api.strategies import milp_strategy, nlp_strategy  # planner/analytics: kept out of import time
+    from api.strategies import (  # planner/analytics: kept out of import time
+        constant_strategy,
+        galski_strategy,
+        milp_strategy,
+        nlp_strategy,
+    )
     from api.verifier import open_loop_truth_verifier
 
     reg.register_strategy("nlp", nlp_strategy)
     reg.register_strategy("milp", milp_strategy)
+    reg.register_strategy("galski", galski_strategy)  # closed loop on the truth: ~50 s per simulated year
+    reg.register_strategy("constant", constant_strategy)
     reg.set_verifier(open_loop_truth_verifier)
     return reg
 

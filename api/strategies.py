@@ -1,20 +1,97 @@
-"""Service adapters for the optimal planners (planner/nlp.py, planner/milp.py).
+"""Service adapters for the plan-level strategies other than ``kuga`` (which lives in api/service.py).
 
+``nlp``, ``milp`` -- the optimal planners (planner/nlp.py, planner/milp.py)
+---------------------------------------------------------------------------
 The planner's D-ddot forecast comes from the mean-element model driven by the request's solar
-profile (drag at the reference altitude plus the luni-solar inclination term), sampled every 6 h."""
+profile (drag at the reference altitude plus the luni-solar inclination term), sampled every 6 h.
+The plan's drift prediction is the planner's own model (``planner.prediction.PredictionModel``) on
+that forecast, evaluated with the planned maneuvers on a grid over the horizon
+(:func:`optimal_prediction`).
+
+``galski``, ``constant`` -- the closed-loop laws (planner/galski.py)
+--------------------------------------------------------------------
+Galski & Orlando's variable-amplitude law (``GalskiController``) and the constant-amplitude law of
+their earlier study (``ConstantAmplitudeController``) are feedback laws, not planners: their
+"plan" is what they command when they run. :func:`closed_loop_law_strategy` runs them exactly as
+``trackkeeper simulate`` does (``analytics.scenario.build_controller`` / ``ddot_model``: D-ddot from
+the mean-element model on the request's profile, the paper's smoothing windows moved to whole orbits,
+3 m steps for the constant law) inside ``analytics.closed_loop.simulate`` over the request's horizon,
+and returns the maneuvers the simulator *executed* as a :class:`~planner.plan.Plan`. The galski law
+runs with ``ddot_mode="arc"`` (Eq 12 generalised to the forecast's D-ddot over the coming arc), the
+variant the main job compares with and benchmarks/results/galski_year.md calls "tk": the paper's
+instant D-ddot lets the moderate year overshoot D_min to about -6.4 km at ±3.9 km (measured,
+noise-free) against about -4.3 km. ``trackkeeper simulate --law galski --ddot-mode arc --noise-free``
+is the same loop.
+
+Choice of model (deliberate): the closed loop runs on the **truth** (Cowell J2..J6, NRLMSIS 2.1 drag on
+the request's profile, Sun and Moon) -- the only plant analytics drives these controllers with
+(the mean-element model has no closed-loop driver) -- but **noise-free** (``navigation=False``: the
+controller sees the truth state, no GPS fixes, no navigator, no execution errors). The plan is then
+deterministic (the request has no seed) and is "what the law commands if the predicted profile comes
+true"; the GPS/navigator closed loop is ``trackkeeper simulate`` (its ``--noise-free`` flag gives this
+plan's loop). The controller's forecast is the request's profile, which also drives the truth.
+
+Cost (measured on this machine, one core, CBERS, moderate, ±3.9 km): the noise-free closed loop takes
+~25-35 s per simulated year (the GPS + navigator loop ~50 s), and the registered open-loop truth
+verification of the executed burns another ~25-37 s (it propagates the truth twice). **A year-long
+galski/constant plan request therefore takes about 60-75 s**, well beyond the ~30 s of the other
+strategies' year; the service's ``plan_timeout_s`` (600 s) allows several years.
+
+Limits: ``simulate`` starts on the reference orbit, so only ``initial_state.kind = on_reference`` is
+accepted (its ``drift_m`` and ``argument_of_latitude_deg`` are honoured exactly: the simulator's track
+starts at D = 0 on the same state, so its D is the request's minus ``drift_m`` and the band is shifted
+by the same amount); element or Cartesian initial states are rejected (422, ``initial_state.kind``).
+The constant-amplitude law only uses D_max (its burns always raise a).
+"""
 
 from __future__ import annotations
 
+import math
+from dataclasses import asdict
+from typing import Any
+
 import numpy as np
 
-from api.schemas import PlanRequest
-from api.service import PlanOutcome, build_scenario
+from api.schemas import OnReferenceState, PlanRequest, PresetProfile
+from api.service import DriftPrediction, PlanOutcome, Scenario, build_scenario
+from models.constants import MU_EARTH, SECONDS_PER_DAY
 from models.errors import InputError
 from models.truth import default_truth, mean_element_model
 from planner.nlp import PlanOptions, plan_optimal
-from planner.prediction import ddot_profile_from_mean_model
+from planner.plan import Maneuver, Plan, PlanStatus
+from planner.prediction import DdotProfile, DriftState, PredictionModel, ddot_profile_from_mean_model
 
 DDOT_STEP_S = 6 * 3600.0
+PREDICTION_STEP_S = 3600.0  # s, finest grid of the optimal plans' drift prediction
+PREDICTION_MAX_POINTS = 4000  # the grid is coarsened beyond this (the presentation keeps 2000)
+CLOSED_LOOP_LAWS = ("galski", "constant")
+MIN_CLOSED_LOOP_DAYS = 0.1  # analytics.closed_loop.SimulationConfig's shortest run
+GALSKI_DDOT_MODE = "arc"
+BURN_LEAD_S = 60.0  # s, a closed-loop burn's maneuver epoch precedes its execution by this much
+
+
+# ==================================================================================================
+# nlp / milp
+# ==================================================================================================
+def optimal_model_name(source: str) -> str:
+    return (f"planner prediction model (D-ddot samples from the {source}, Galski Eq 13 gain, J2 e-vector "
+            "rotation): the optimal planner's own model, not an independent check")
+
+
+def optimal_prediction(ref: Any, ddot: DdotProfile, x0: DriftState, plan: Plan, horizon_s: float) -> DriftPrediction:
+    """D(t) of ``planner.prediction.PredictionModel`` with the plan's maneuvers on a grid over the horizon.
+
+    The grid is ``PREDICTION_STEP_S`` (coarser for long horizons) plus the maneuver epochs themselves
+    and the horizon's end, so the vertices of the piecewise-parabolic track are all sampled. The
+    mean-a column is the offset equivalent to the predicted drift rate, Ḋ / γ (γ = dḊ/dΔa).
+    """
+    model = PredictionModel.from_reference(ref, ddot)
+    step = max(PREDICTION_STEP_S, horizon_s / PREDICTION_MAX_POINTS)
+    epochs = [m.epoch_s for m in plan.maneuvers if 0.0 <= m.epoch_s <= horizon_s]
+    grid = np.unique(np.concatenate([np.arange(0.0, horizon_s, step), np.asarray(epochs, dtype=float), [horizon_s]]))
+    track = model.predict(x0, plan.maneuvers, grid)
+    return DriftPrediction(optimal_model_name(ddot.source), np.asarray(track.t_s, dtype=float),
+                           np.asarray(track.d_m, dtype=float), np.asarray(track.d_dot_mps) / model.gain_per_s)
 
 
 def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
@@ -26,9 +103,13 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
     prof = ddot_profile_from_mean_model(mp, ini, grid)
     options = PlanOptions(strategy="milp" if strategy == "milp" else "nlp",
                           propellant_budget_kg=req.fuel_budget_kg, e_tolerance=req.eccentricity_tolerance)
-    plan = plan_optimal(sc.ref, prof.t_s, prof.ddot_mps2, sc.drift0_m, 0.0, sc.band_m, sc.horizon_s,
+    d_dot0 = 0.0
+    plan = plan_optimal(sc.ref, prof.t_s, prof.ddot_mps2, sc.drift0_m, d_dot0, sc.band_m, sc.horizon_s,
                         satellite=sc.satellite, options=options)
-    return PlanOutcome(plan=plan, scenario=sc)
+    x0 = DriftState(0.0, sc.drift0_m, d_dot0, float(sc.ref.ex), float(sc.ref.ey))  # plan_optimal's own x0
+    finite = all(math.isfinite(m.epoch_s) and math.isfinite(m.delta_a_m) for m in plan.maneuvers)
+    prediction = optimal_prediction(sc.ref, prof, x0, plan, sc.horizon_s) if finite else None  # NaN: numerical
+    return PlanOutcome(plan=plan, scenario=sc, prediction=prediction)
 
 
 def nlp_strategy(req: PlanRequest) -> PlanOutcome:
@@ -37,3 +118,141 @@ def nlp_strategy(req: PlanRequest) -> PlanOutcome:
 
 def milp_strategy(req: PlanRequest) -> PlanOutcome:
     return _optimal(req, "milp")
+
+
+# ==================================================================================================
+# galski / constant
+# ==================================================================================================
+def closed_loop_model_name(law: str) -> str:
+    return (f"closed-loop truth simulation (analytics.closed_loop: Cowell J2..J6, NRLMSIS 2.1 drag, Sun+Moon; "
+            f"{law} law, noise-free navigation): one-orbit mean of the truth D")
+
+
+def _law_parameters(controller: Any) -> dict[str, Any]:
+    settings = getattr(controller, "settings", None)
+    out: dict[str, Any] = asdict(settings) if settings is not None else {}
+    out["controller"] = str(getattr(controller, "name", type(controller).__name__))
+    out["min_spacing_s"] = getattr(controller, "min_spacing_s", None)
+    out["warmup_s"] = getattr(controller, "warmup_s", None)
+    return out
+
+
+def _executed_to_maneuvers(sc: Scenario, executed: Any) -> tuple[Maneuver, ...]:
+    """The simulator's executed commands in the Plan vocabulary.
+
+    A tangential command is one burn started when commanded; its maneuver epoch is ``BURN_LEAD_S``
+    before the burn and ``u1`` the mean argument of latitude at the burn (``u0 + u̇ t``), so the
+    presentation (burn at the next pass of u1) and the open-loop verifier time it where it was executed.
+    """
+    from planner.two_burn import two_burn
+
+    u0, u_rate = float(sc.mean0.u_rad), float(sc.ref.u_dot)
+    two_pi = 2.0 * math.pi
+    out: list[Maneuver] = []
+    for m in executed:
+        note = (f"; commanded {sc.epoch.isoformat()} + {m.t_command_s / SECONDS_PER_DAY:.4f} d, "
+                f"realised Δa {m.realised_delta_a_m:.2f} m in the truth")
+        if m.kind == "tangential":
+            t_b = float(m.t_exec_s)
+            u1 = (u0 + u_rate * t_b) % two_pi
+            dv = math.copysign(float(m.dv_exec_mps), float(m.delta_a_cmd_m))
+            out.append(Maneuver(epoch_s=max(0.0, t_b - BURN_LEAD_S), delta_a_m=float(m.delta_a_cmd_m), dv1_mps=dv,
+                                u1_rad=u1, u2_rad=(u1 + math.pi) % two_pi, propellant_kg=float(m.propellant_kg),
+                                reason=f"{m.reason}{note}"))
+        else:  # a two-burn pair (not commanded by these laws; kept general)
+            a = float(sc.ref.a_m)
+            tb = two_burn(m.delta_a_cmd_m, m.delta_ex_cmd, m.delta_ey_cmd, a, math.sqrt(MU_EARTH / a))
+            out.append(Maneuver(epoch_s=float(m.t_command_s), delta_a_m=float(m.delta_a_cmd_m),
+                                delta_ex=float(m.delta_ex_cmd), delta_ey=float(m.delta_ey_cmd), dv1_mps=tb.dv1_mps,
+                                dv2_mps=tb.dv2_mps, u1_rad=tb.u1_rad % two_pi, u2_rad=tb.u2_rad % two_pi,
+                                propellant_kg=float(m.propellant_kg), reason=f"{m.reason}{note}"))
+    return tuple(out)
+
+
+def closed_loop_law_strategy(req: PlanRequest, law: str) -> PlanOutcome:
+    """Run ``law`` (galski | constant) in the noise-free closed loop on the truth; see the module docstring."""
+    from analytics.closed_loop import SimulationConfig, simulate
+    from analytics.scenario import Scenario as LoopScenario
+    from analytics.scenario import build_controller, ddot_model
+    from models.constants import R_EARTH
+
+    if law not in CLOSED_LOOP_LAWS:
+        raise InputError(f"strategy: '{law}' is not one of {', '.join(CLOSED_LOOP_LAWS)}")
+    st = req.initial_state
+    if not isinstance(st, OnReferenceState):
+        raise InputError(f"initial_state.kind: '{st.kind}' is not accepted by the {law} strategy; allowed: "
+                         "on_reference (the closed-loop simulator starts on the reference orbit)")
+    if req.horizon_days < MIN_CLOSED_LOOP_DAYS:
+        raise InputError(f"horizon_days: {req.horizon_days:g} days is outside the allowed range "
+                         f"[{MIN_CLOSED_LOOP_DAYS:g}, ...] days for the closed-loop laws")
+    sc = build_scenario(req, with_profile=True)
+    if sc.profile is None:  # pragma: no cover - build_scenario(with_profile=True)
+        raise InputError("solar_profile: the closed-loop laws need a solar profile")
+    ref, d0 = sc.ref, sc.drift0_m
+    lo, hi = sc.band_m
+    limits = (lo - d0, hi - d0)  # the simulator's track starts at D = 0 on the request's state
+    profile_name = req.solar_profile.name if isinstance(req.solar_profile, PresetProfile) else "request"
+    lsc = LoopScenario(law=law, profile=profile_name, deadband_m=0.5 * (hi - lo), days=req.horizon_days,
+                       navigation=False, epoch=sc.epoch, ddot_mode=GALSKI_DDOT_MODE)
+    ddot = ddot_model(lsc.ddot, sc.profile, sc.satellite, ref, sc.epoch, lsc.days)
+    controller = build_controller(lsc, ref, ddot, limits_m=limits)
+    u0 = math.radians(st.argument_of_latitude_deg) + d0 * ref.revs_per_day / R_EARTH  # as build_scenario's state
+    u0 = (u0 + math.pi) % (2.0 * math.pi) - math.pi
+    cfg = SimulationConfig(days=req.horizon_days, deadband_m=max(abs(limits[0]), abs(limits[1])),
+                           navigation=False, seed=0, u0_rad=u0)
+    res = simulate(cfg, controller, sc.profile, sc.satellite, ref, sc.epoch, forecast_profile=sc.profile)
+
+    maneuvers = _executed_to_maneuvers(sc, res.maneuvers)
+    t = np.asarray(res.samples.t_s, dtype=float)
+    d = np.asarray(res.samples.true_drift_m, dtype=float) + d0
+    outside = (d < lo) | (d > hi)
+    days_out = float(np.count_nonzero(outside)) * cfg.dt_c_s / SECONDS_PER_DAY
+    s = res.summary
+    loose = int(s["rejected_commands"]) + int(s["unexecuted_commands"])
+    message = (f"{law} law in a noise-free closed loop on the truth: {len(maneuvers)} maneuvers executed over "
+               f"{req.horizon_days:g} days; a feedback law, not optimised over the horizon; truth D in "
+               f"[{d.min():.0f}, {d.max():.0f}] m")
+    message += (f", {days_out:.2f} days outside the band" if days_out > 0.0 else ", inside the band")
+    if loose:
+        message += f"; {s['rejected_commands']} commands rejected, {s['unexecuted_commands']} left unexecuted"
+    model_name = closed_loop_model_name(law)
+    params = _law_parameters(controller)
+    params.update({"ddot_source": lsc.ddot, "ddot_mode": lsc.ddot_mode,
+                   "smoothing_windows_s": list(lsc.windows_s(2 * math.pi / ref.u_dot)),
+                   "match_ripple": lsc.match_ripple, "limits_in_request_frame_m": [lo, hi]})
+    provenance = {
+        "solver": {"name": f"analytics.closed_loop.simulate + planner.galski.{type(controller).__name__}",
+                   "status": PlanStatus.DEGRADED.value, "iterations": int(t.size)},
+        "law": {"name": law, "parameters": params},
+        "model": {"plant": "truth (Cowell)", "force_model": str(res.provenance["force_model"]),
+                  "density": res.provenance["density"], "navigation": "noise-free (controller sees the truth)",
+                  "dt_c_s": cfg.dt_c_s, "forecast": "the request's solar profile (also the truth's)",
+                  "initial_state": "on the reference, the request's drift_m and argument of latitude"},
+        "force_model": str(res.provenance["force_model"]),
+        "atmosphere": res.provenance["density"],
+    }
+    diagnostics = {
+        "closed_loop": {k: v for k, v in s.items() if k != "provenance"},
+        "days_outside_band": days_out,
+        "executed": [{"t_command_s": m.t_command_s, "t_exec_s": m.t_exec_s, "delta_a_cmd_m": m.delta_a_cmd_m,
+                      "realised_delta_a_m": m.realised_delta_a_m, "dv_exec_mps": m.dv_exec_mps}
+                     for m in res.maneuvers],
+    }
+    plan = Plan(strategy=law, status=PlanStatus.DEGRADED, horizon_s=sc.horizon_s, maneuvers=maneuvers,
+                message=message, provenance=provenance, diagnostics=diagnostics)
+    rec = res.series
+    a_series = np.asarray(rec.mean_a_m, dtype=float)
+    a_off = a_series - a_series[0] + (sc.mean0.a_m - ref.a_m)  # the truth's ~20 m averaging bias removed
+    prediction = DriftPrediction(model_name, np.asarray(rec.t_s, dtype=float),
+                                 np.asarray(rec.true_drift_m, dtype=float) + d0, a_off)
+    return PlanOutcome(plan=plan, scenario=sc, prediction=prediction)
+
+
+def galski_strategy(req: PlanRequest) -> PlanOutcome:
+    """Galski & Orlando's variable-amplitude law (planner.galski.GalskiController) in closed loop."""
+    return closed_loop_law_strategy(req, "galski")
+
+
+def constant_strategy(req: PlanRequest) -> PlanOutcome:
+    """The constant-amplitude law (planner.galski.ConstantAmplitudeController) in closed loop."""
+    return closed_loop_law_strategy(req, "constant")
