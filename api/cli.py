@@ -1,4 +1,4 @@
-"""Command line: `trackkeeper reference | propagate | law | simulate | run`."""
+"""Command line: `trackkeeper reference | propagate | law | simulate | serve | plan | compare | budget | run`."""
 
 from __future__ import annotations
 
@@ -185,6 +185,7 @@ def simulate(
     epoch: str = typer.Option(DEFAULT_EPOCH),
     json_out: str | None = typer.Option(None, "--json", help="write the full result as JSON to this file"),
     plot: str | None = typer.Option(None, help="write the D(t) / maneuver plot (PNG) to this file"),
+    report: str | None = typer.Option(None, help="write an HTML report (D(t), maneuvers, fuel) to this file"),
 ) -> None:
     """Closed-loop year: truth orbit, GPS, navigator, controller, maneuver execution."""
     from analytics.scenario import Scenario, run_scenario
@@ -207,6 +208,11 @@ def simulate(
         from analytics.plots import plot_drift
 
         plot_drift(res, plot, title=f"{law}, {profile}, +-{deadband_m:g} m", limits_m=(-deadband_m, deadband_m))
+    if report:
+        from api.report import write_simulation_report
+
+        write_simulation_report(res, report, title=f"{law}, {profile}, ±{deadband_m:g} m",
+                                limits_m=(-deadband_m, deadband_m))
     _emit(dict(res.summary), as_json=True)
 
 
@@ -227,7 +233,7 @@ def plan(
     profile: str = typer.Option("moderate", help="solar profile preset (moderate | critical | ...)"),
     deadband_m: float = typer.Option(3900.0, help="dead-band half-width: D in [-x, +x] m"),
     days: float = typer.Option(365.0, help="planning horizon (days)"),
-    strategy: str = typer.Option("kuga", help="nlp | milp | kuga | galski | constant"),
+    strategy: str = typer.Option("kuga", help="nlp | milp | kuga | galski | constant (closed loop, ~50 s a year)"),
     fuel_budget_kg: float | None = typer.Option(None, help="propellant available over the horizon (kg)"),
     request: str | None = typer.Option(None, help="a full PlanRequest JSON file (the API's schema) instead"),
     as_json: bool = typer.Option(False, "--json"),
