@@ -34,8 +34,9 @@ plan's loop). The controller's forecast is the request's profile, which also dri
 Cost (measured on this machine, one core, CBERS, moderate, ±3.9 km): the noise-free closed loop takes
 ~25-35 s per simulated year (the GPS + navigator loop ~50 s), and the registered open-loop truth
 verification of the executed burns another ~25-37 s (it propagates the truth twice). **A year-long
-galski/constant plan request therefore takes about 60-75 s**, well beyond the ~30 s of the other
-strategies' year; the service's ``plan_timeout_s`` (600 s) allows several years.
+galski plan request takes about 67 s** (``POST /v1/plans``, 365 days, ±3.9 km; 81 s when it is the
+first in a fresh worker process), beyond the ~30 s asked of a plan request; the service's
+``plan_timeout_s`` (600 s) allows several years.
 
 Limits: ``simulate`` starts on the reference orbit, so only ``initial_state.kind = on_reference`` is
 accepted (its ``drift_m`` and ``argument_of_latitude_deg`` are honoured exactly: the simulator's track
