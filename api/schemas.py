@@ -43,6 +43,7 @@ EPOCH_MIN = datetime(1958, 1, 1, tzinfo=UTC)  # CelesTrak space weather starts 1
 EPOCH_MAX = datetime(2100, 1, 1, tzinfo=UTC)
 MAX_PROFILE_DAYS = 40_000  # days (~110 years), inline series length bound
 DAYS_PER_YEAR = 365.25
+MIN_HORIZON_DAYS = 0.01  # days (14.4 min): shortest planning horizon; shorter plans nothing
 
 StrategyName = Literal["nlp", "milp", "kuga", "galski", "constant"]
 STRATEGY_NAMES: tuple[str, ...] = get_args(StrategyName)
@@ -60,11 +61,12 @@ def phys(
     *,
     lo_open: bool = False,
     hi_open: bool = False,
+    validate_default: bool = False,
 ) -> Any:
     """A finite, strictly numeric, physically bounded float field (``unit`` "-" for dimensionless)."""
-    rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    rng = f"{'(' if lo_open else '['}{lo:.10g}, {hi:.10g}{')' if hi_open else ']'}"
     suffix = "" if unit == "-" else f" {unit}"
-    return Field(
+    kwargs: dict[str, Any] = dict(
         default=PydanticUndefined if default is ... else default,
         strict=True,
         allow_inf_nan=False,
@@ -75,10 +77,27 @@ def phys(
         lt=hi if hi_open else None,
         le=None if hi_open else hi,
     )
+    if validate_default:  # only ever set: pydantic warns about the attribute inside Annotated
+        kwargs["validate_default"] = True
+    return Field(**kwargs)
 
 
 class _Request(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+def _kind_required(schema: dict[str, Any]) -> None:
+    """``kind`` is the discriminator of its union: the server needs it, so the schema says it is required
+    (OpenAPI 3.1, Discriminator Object: the property must be required in every member schema)."""
+    req = schema.setdefault("required", [])
+    if isinstance(req, list) and "kind" not in req:
+        req.insert(0, "kind")
+
+
+class _Tagged(_Request):
+    """A member of a discriminated union (``kind`` selects it)."""
+
+    model_config = ConfigDict(json_schema_extra=_kind_required)
 
 
 class _Response(BaseModel):
@@ -103,7 +122,7 @@ _NAME_RE = r"^[A-Za-z0-9][A-Za-z0-9 _.\-]{0,63}$"
 _OBJECT_ID_RE = r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,31}$"
 
 
-class SatellitePreset(_Request):
+class SatellitePreset(_Tagged):
     """A satellite of ``models.satellite.preset`` (CBERS: 1450 kg, calibrated drag area, Isp 215 s)."""
 
     kind: Literal["preset"] = "preset"
@@ -112,7 +131,7 @@ class SatellitePreset(_Request):
     object_id: str = Field(default="UNKNOWN", pattern=_OBJECT_ID_RE, description="e.g. COSPAR ID 2014-079A")
 
 
-class SatelliteParameters(_Request):
+class SatelliteParameters(_Tagged):
     """A satellite given by its parameters (bounds of ``models.satellite.Satellite``)."""
 
     kind: Literal["parameters"] = "parameters"
@@ -136,13 +155,14 @@ SatelliteSpec = Annotated[Union[SatellitePreset, SatelliteParameters], Field(dis
 _LTDN_RE = r"^([01][0-9]|2[0-3]):[0-5][0-9]$"
 
 
-class RepeatReference(_Request):
+class RepeatReference(_Tagged):
     """Phased sun-synchronous frozen orbit of N + P/Q revolutions per nodal day (models.reference)."""
 
     kind: Literal["repeat"] = "repeat"
     N: int = Field(default=14, ge=10, le=17, strict=True, description="integer revolutions per day")
     Q: int = Field(default=26, ge=1, le=200, strict=True, description="repeat cycle [days]")
-    P: int = Field(default=9, ge=0, le=199, strict=True, description="numerator of the daily fraction, P < Q")
+    P: int = Field(default=9, ge=0, le=199, strict=True, validate_default=True,  # checked against a given Q
+                   description="numerator of the daily fraction, P < Q")
     ltdn: str = Field(default="10:30", pattern=_LTDN_RE, description="local time of the descending node HH:MM")
 
     @field_validator("P")
@@ -164,7 +184,7 @@ class RepeatReference(_Request):
         return p
 
 
-class MeanElementsReference(_Request):
+class MeanElementsReference(_Tagged):
     """An explicit reference given by mean (Brouwer) elements; the repeat ratio follows from the rates."""
 
     kind: Literal["mean_elements"] = "mean_elements"
@@ -188,7 +208,7 @@ def _drift_field() -> Any:
     return phys(0.0, -MAX_DRIFT_M, MAX_DRIFT_M, "m", "ground-track position D (Galski Eq 1) at the epoch")
 
 
-class OnReferenceState(_Request):
+class OnReferenceState(_Tagged):
     """The satellite on the reference orbit at ``epoch`` (numerically averaged osculating state)."""
 
     kind: Literal["on_reference"] = "on_reference"
@@ -202,7 +222,7 @@ class OnReferenceState(_Request):
         return _utc_epoch(v, "epoch")
 
 
-class ElementsState(_Request):
+class ElementsState(_Tagged):
     """Osculating Keplerian elements in EME2000 at ``epoch`` (mean elements by numerical averaging)."""
 
     kind: Literal["elements"] = "elements"
@@ -225,7 +245,7 @@ _POS = phys(..., -1e8, 1e8, "m", "EME2000 position component")
 _VEL = phys(..., -2e4, 2e4, "m/s", "EME2000 velocity component")
 
 
-class CartesianState(_Request):
+class CartesianState(_Tagged):
     """Osculating Cartesian state in EME2000 (m, m/s) at ``epoch``."""
 
     kind: Literal["cartesian"] = "cartesian"
@@ -289,7 +309,8 @@ class DeadBand(_Request):
     """Allowed ground-track positions ``min_m <= D <= max_m`` at the equator (Galski D_min, D_max)."""
 
     min_m: float = phys(-5000.0, -MAX_DRIFT_M, MAX_DRIFT_M, "m", "west (lower) boundary D_min")
-    max_m: float = phys(5000.0, -MAX_DRIFT_M, MAX_DRIFT_M, "m", "east (upper) boundary D_max")
+    max_m: float = phys(5000.0, -MAX_DRIFT_M, MAX_DRIFT_M, "m", "east (upper) boundary D_max",
+                        validate_default=True)  # the order is checked against a given min_m too
 
     @field_validator("max_m")
     @classmethod
@@ -319,14 +340,14 @@ class KugaOptions(_Request):
 # --------------------------------------------------------------------------------------------------
 # solar profile
 # --------------------------------------------------------------------------------------------------
-class PresetProfile(_Request):
+class PresetProfile(_Tagged):
     """A synthetic profile of Galski & Orlando sec. 3 (models.spaceweather.preset), starting at the epoch."""
 
     kind: Literal["preset"] = "preset"
     name: PresetProfileName = "moderate"
 
 
-class CelestrakProfile(_Request):
+class CelestrakProfile(_Tagged):
     """Real history and forecasts shipped with the ``spaceweather`` package, ``start`` to ``end`` inclusive."""
 
     kind: Literal["celestrak"] = "celestrak"
@@ -381,7 +402,7 @@ class InlineDay(_Request):
         return v
 
 
-class InlineProfile(_Request):
+class InlineProfile(_Tagged):
     """A user series of consecutive days (e.g. a forecast); values flagged ``flag`` in the provenance."""
 
     kind: Literal["inline"] = "inline"
@@ -457,9 +478,9 @@ class PlanRequest(_Request):
     satellite: SatelliteSpec = Field(default_factory=lambda: SatellitePreset(name="cbers"))
     reference: ReferenceSpec = Field(default_factory=RepeatReference)
     initial_state: InitialStateSpec = Field(default_factory=OnReferenceState)
-    horizon_days: float = phys(
-        365.0, 0.0, ABSOLUTE_MAX_HORIZON_DAYS, "days", "planning horizon (the server's limit may be lower)",
-        lo_open=True,
+    horizon_days: float = phys(  # >= 15 min: a denormal horizon overflowed the budget's period count
+        365.0, MIN_HORIZON_DAYS, ABSOLUTE_MAX_HORIZON_DAYS, "days",
+        "planning horizon (the server's limit may be lower)",
     )
     deadband: DeadBand = Field(default_factory=DeadBand, validate_default=True)
     eccentricity_tolerance: float = phys(
@@ -540,8 +561,8 @@ class ComparisonRequest(_Request):
     def _unique(cls, v: list[str]) -> list[str]:
         if len(set(v)) != len(v):
             raise PydanticCustomError(
-                "duplicate_strategy", "strategies = {value} lists a strategy twice",
-                {"value": v, "allowed": f"distinct names from {', '.join(STRATEGY_NAMES)}"},
+                "duplicate_strategy", "strategies = {shown} lists a strategy twice",
+                {"value": v, "shown": json.dumps(v), "allowed": f"distinct names from {', '.join(STRATEGY_NAMES)}"},
             )
         return v
 
@@ -754,7 +775,7 @@ class ErrorResponse(_Response):
 # allowed ranges for error messages
 # --------------------------------------------------------------------------------------------------
 def _fmt_num(x: object) -> str:
-    return f"{x:g}" if isinstance(x, float) else str(x)
+    return f"{x:.10g}" if isinstance(x, float) else str(x)
 
 
 def _bounds_text(metadata: Sequence[object], unit: str | None) -> str | None:
@@ -924,23 +945,64 @@ def error_items(errors: Sequence[Any], root: type[BaseModel] | None) -> list[Err
         else:
             field, allowed = (".".join(str(p) for p in rel) or "body"), None
         etype = str(err.get("type", "invalid"))
+        raw_msg = str(err.get("msg", "invalid"))
         if etype == "json_invalid":
             field, allowed = "body", "a JSON document (RFC 8259; NaN and Infinity are read as numbers and rejected)"
+            where = next((p for p in loc[1:] if isinstance(p, int)), None)  # FastAPI: ("body", char offset)
+            raw_msg = f"body: not a JSON document: {ctx.get('error') or raw_msg}" + (
+                "" if where is None else f" at character {where}")
         if "allowed" in ctx:
             allowed = ctx["allowed"]
         elif allowed is None and "expected" in ctx:
             allowed = ctx["expected"]
         elif allowed is None and "pattern" in ctx:
             allowed = f"text matching {ctx['pattern']}"
+        elif allowed is None and "max_length" in ctx:
+            allowed = f"at most {ctx['max_length']} characters" if etype.startswith("string") else \
+                f"at most {ctx['max_length']} items"
+        elif allowed is None and "min_length" in ctx:
+            allowed = f"at least {ctx['min_length']} characters" if etype.startswith("string") else \
+                f"at least {ctx['min_length']} items"
         elif allowed is None:
             allowed = _ALLOWED_BY_TYPE.get(etype)
-        value = None if etype == "missing" else json_safe(err.get("input"))
-        msg = str(err.get("msg", "invalid"))
-        if field and not msg.startswith(field):
-            msg = f"{field}: {msg}"
-        if allowed is not None and "allowed range" not in msg:
-            shown = json.dumps(allowed) if isinstance(allowed, list | dict) else str(allowed)
-            msg += f" (allowed: {shown})"
+        hidden = etype in ("missing", "json_invalid")  # no value, or FastAPI's placeholder for it
+        value = None if hidden else json_safe(err.get("input"))
+        msg = explain(field, raw_msg, None if hidden else value_text(err.get("input")), allowed)
         items.append(ErrorItem(field=field, loc=loc, value=value, allowed=json_safe(allowed), message=msg,
                                type=etype))
     return items
+
+
+def value_text(v: Any) -> str | None:
+    """How an offending value is quoted in a message (JSON spelling; NaN/inf as nan/inf; long values omitted)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else str(v)
+    if v is None:
+        return "null"
+    if isinstance(v, str):
+        return json.dumps(v if len(v) <= 60 else v[:60] + "…")
+    if isinstance(v, list | tuple | dict):
+        text = json.dumps(json_safe(v))
+        return text if len(text) <= 80 else None
+    return None
+
+
+def explain(field: str, message: str, shown_value: str | None, allowed: Any) -> str:
+    """``message`` completed to name the field, the value and the allowed range (each once)."""
+    msg = message
+    has_value = shown_value is None or any(
+        re.search(rf"(?<![\w.]){re.escape(t)}(?![\w.])", msg) for t in {shown_value, shown_value.strip('"')} if t
+    )  # a whole token: 0.0 is not named by "0.001", inf not by "info"
+    if field and not msg.startswith(field):
+        msg = f"{field}{'' if has_value else ' = ' + str(shown_value)}: {msg}"
+    elif not has_value:
+        msg += f" (got {shown_value})"
+    if allowed is not None and "allowed range" not in msg:
+        shown = json.dumps(allowed) if isinstance(allowed, list | dict) else str(allowed)
+        if shown not in msg:
+            msg += f" (allowed: {shown})"
+    return msg

@@ -47,6 +47,8 @@ from api.schemas import (
     PlanRequest,
     PlanResponse,
     error_items,
+    explain,
+    value_text,
 )
 from api.service import PlanService, Registry, ServiceError
 from api.settings import Settings
@@ -74,6 +76,9 @@ def _error_json(status: int, error: str, message: str, detail: list[ErrorItem] |
 
 
 
+_BODY_ALLOWED = "a UTF-8 encoded JSON document (RFC 8259)"
+
+
 def _validation_items(request: Request, exc: RequestValidationError) -> list[ErrorItem]:
     return error_items(exc.errors(), _BODY_MODELS.get(request.url.path))
 
@@ -87,10 +92,20 @@ def _install_error_handlers(app: FastAPI) -> None:
 
     async def on_service(request: Request, exc: Exception) -> Response:
         assert isinstance(exc, ServiceError)
-        return _error_json(exc.status_code, exc.code, exc.message, exc.detail)
+        detail = [it.model_copy(update={"message": explain(it.field, it.message,
+                                                           None if it.value is None else value_text(it.value),
+                                                           it.allowed)})
+                  for it in exc.detail]  # the field, the value and the allowed range named in every message
+        return _error_json(exc.status_code, exc.code, detail[0].message if detail else exc.message, detail)
 
     async def on_http(request: Request, exc: Exception) -> Response:
         assert isinstance(exc, StarletteHTTPException)
+        if exc.status_code == 400 and request.url.path in _BODY_MODELS:
+            # FastAPI's 400 for a body it cannot even decode (e.g. not UTF-8): the same 422 as bad JSON
+            item = ErrorItem(field="body", loc=["body"], value=None, allowed=_BODY_ALLOWED, type="body_not_decodable",
+                             message=f"body: the request body cannot be decoded ({exc.detail}); "
+                                     f"allowed: {_BODY_ALLOWED}")
+            return _error_json(422, "validation_error", item.message, [item])
         code = {401: "unauthorized", 403: "forbidden", 404: "not_found", 405: "method_not_allowed",
                 413: "payload_too_large"}.get(exc.status_code, "http_error")
         return _error_json(exc.status_code, code, str(exc.detail), headers=dict(exc.headers or {}))
@@ -277,6 +292,27 @@ def healthz(svc: ServiceDep) -> HealthResponse:
 # --------------------------------------------------------------------------------------------------
 # app factory and runner
 # --------------------------------------------------------------------------------------------------
+def _json_error_bodies(app: FastAPI) -> None:
+    """Error answers are JSON everywhere, also on the HTML/text routes (report, OPM): FastAPI documents an
+    extra response under the route's own media type, so the schema would promise ``text/html`` 404s."""
+    build = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is not None:
+            return app.openapi_schema
+        schema = build()
+        for item in schema.get("paths", {}).values():
+            for op in item.values():
+                for code, resp in op.get("responses", {}).items():
+                    content = resp.get("content", {}) if str(code)[:1] in ("4", "5") else {}
+                    for media in [m for m in content if m != "application/json"]:
+                        if str(content[media].get("schema", {}).get("$ref", "")).endswith("/ErrorResponse"):
+                            content["application/json"] = content.pop(media)
+        return schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
+
+
 def create_app(settings: Settings | None = None, registry: Registry | None = None) -> FastAPI:
     """The trackkeeper API over ``settings.data_dir`` (worker pool and database opened at start-up)."""
     cfg = settings or Settings()
@@ -308,6 +344,7 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
     app.include_router(jobs)
     app.include_router(health)
     app.add_middleware(BodyLimitMiddleware, limit=cfg.body_limit_bytes)
+    _json_error_bodies(app)
     return app
 
 

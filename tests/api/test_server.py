@@ -1,6 +1,6 @@
-"""The HTTP API in-process (FastAPI TestClient): every endpoint, the bad-input catalogue (422 naming the
-field, the value and the allowed range; nothing stored), body limit, bearer token, idempotency,
-pagination, the HTML report and the CCSDS OPM."""
+"""The HTTP API in-process (FastAPI TestClient): every endpoint, body limit, bearer token, idempotency,
+pagination, the HTML report and the CCSDS OPM. The bad-input catalogue (422 naming the field, the value
+and the allowed range; nothing stored) is tests/api/test_bad_inputs.py."""
 
 from __future__ import annotations
 
@@ -198,7 +198,7 @@ def test_opm_validator_catches_broken_messages(plan: dict[str, Any], client: Tes
 
 
 # ---------------------------------------------------------------------------------------------------
-# the bad-input catalogue: 422, the field named, value and allowed range given, nothing stored
+# bad input: the catalogue is tests/api/test_bad_inputs.py (one table); here the body-limit details
 # ---------------------------------------------------------------------------------------------------
 def _params(**kw: Any) -> dict[str, Any]:
     return {"kind": "parameters", "name": "sat", "mass_kg": 1000.0, "drag_area_m2": 10.0, "isp_s": 220.0,
@@ -206,122 +206,6 @@ def _params(**kw: Any) -> dict[str, Any]:
 
 
 _D0 = date(2001, 1, 1)
-BAD: list[tuple[str, Any, str]] = [
-    ("nan horizon", b'{"horizon_days": NaN}', "horizon_days"),
-    ("inf horizon", b'{"horizon_days": Infinity}', "horizon_days"),
-    ("-inf drift", b'{"initial_state": {"kind": "on_reference", "drift_m": -Infinity}}', "initial_state.drift_m"),
-    ("nan mass", b'{"satellite": {"kind": "preset", "name": "cbers", "mass_kg": NaN}}', "satellite.mass_kg"),
-    ("negative mass", {"satellite": _params(mass_kg=-5.0)}, "satellite.mass_kg"),
-    ("zero mass", {"satellite": _params(mass_kg=0.0)}, "satellite.mass_kg"),
-    ("zero area", {"satellite": _params(drag_area_m2=0.0)}, "satellite.drag_area_m2"),
-    ("negative isp", {"satellite": _params(isp_s=-1.0)}, "satellite.isp_s"),
-    ("unknown satellite", {"satellite": {"kind": "preset", "name": "landsat"}}, "satellite.name"),
-    ("unknown satellite kind", {"satellite": {"kind": "tle"}}, "satellite"),
-    ("f107 below 50", {"horizon_days": 2.0, "solar_profile": {"kind": "inline", "days": [
-        {"date": "2001-01-01", "f107_sfu": 40.0, "ap": 5.0}] + _inline_days(date(2001, 1, 2), 3)}},
-     "solar_profile.days[0].f107_sfu"),
-    ("f107 above 400", {"horizon_days": 2.0, "solar_profile": {"kind": "inline", "days": _inline_days(_D0, 1) + [
-        {"date": "2001-01-02", "f107_sfu": 401.0, "ap": 5.0}] + _inline_days(date(2001, 1, 3), 2)}},
-     "solar_profile.days[1].f107_sfu"),
-    ("ap above 400", {"horizon_days": 1.0, "solar_profile": {"kind": "inline", "days": [
-        {"date": "2001-01-01", "f107_sfu": 100.0, "ap": 401.0}, {"date": "2001-01-02", "f107_sfu": 100.0, "ap": 4.0}]}},
-     "solar_profile.days[0].ap"),
-    ("kp above 9", {"horizon_days": 1.0, "solar_profile": {"kind": "inline", "days": [
-        {"date": "2001-01-01", "f107_sfu": 100.0, "kp": 9.5}, {"date": "2001-01-02", "f107_sfu": 100.0, "kp": 1.0}]}},
-     "solar_profile.days[0].kp"),
-    ("ap_3h wrong length", {"horizon_days": 1.0, "solar_profile": {"kind": "inline", "days": [
-        {"date": "2001-01-01", "f107_sfu": 100.0, "ap_3h": [1.0, 2.0]}]}}, "solar_profile.days[0].ap_3h"),
-    ("no geomagnetic index", {"horizon_days": 1.0, "solar_profile": {"kind": "inline", "days": [
-        {"date": "2001-01-01", "f107_sfu": 100.0}]}}, "solar_profile.days[0].ap_3h"),
-    ("duplicate dates", {"horizon_days": 1.0, "solar_profile": {"kind": "inline", "days": [
-        {"date": "2001-01-01", "f107_sfu": 100.0, "ap": 4.0}, {"date": "2001-01-01", "f107_sfu": 100.0, "ap": 4.0}]}},
-     "solar_profile.days"),
-    ("unordered dates", {"horizon_days": 1.0, "solar_profile": {"kind": "inline", "days": [
-        {"date": "2001-01-02", "f107_sfu": 100.0, "ap": 4.0}, {"date": "2001-01-01", "f107_sfu": 100.0, "ap": 4.0}]}},
-     "solar_profile.days"),
-    ("profile gap", {"horizon_days": 1.0, "solar_profile": {"kind": "inline", "days": [
-        {"date": "2001-01-01", "f107_sfu": 100.0, "ap": 4.0}, {"date": "2001-01-04", "f107_sfu": 100.0, "ap": 4.0}]}},
-     "solar_profile.days"),
-    ("profile shorter than horizon", {"horizon_days": 30.0, "solar_profile": {"kind": "inline",
-                                                                            "days": _inline_days(_D0, 10)}},
-     "solar_profile"),
-    ("celestrak end before start", {"solar_profile": {"kind": "celestrak", "start": "2003-01-01",
-                                                      "end": "2002-01-01"}}, "solar_profile.end"),
-    ("celestrak range misses horizon", {"horizon_days": 30.0, "solar_profile": {
-        "kind": "celestrak", "start": "2001-01-01", "end": "2001-01-10"}}, "solar_profile"),
-    ("unknown preset profile", {"solar_profile": {"kind": "preset", "name": "stormy"}}, "solar_profile.name"),
-    ("horizon zero", {"horizon_days": 0.0}, "horizon_days"),
-    ("horizon negative", {"horizon_days": -3.0}, "horizon_days"),
-    ("horizon beyond schema limit", {"horizon_days": 4000.0}, "horizon_days"),
-    ("horizon beyond server limit", {"horizon_days": 500.0}, "horizon_days"),
-    ("horizon as string", {"horizon_days": "60"}, "horizon_days"),
-    ("mass as bool", {"satellite": _params(mass_kg=True)}, "satellite.mass_kg"),
-    ("inverted dead-band", {"deadband": {"min_m": 5000.0, "max_m": -5000.0}}, "deadband.max_m"),
-    ("zero dead-band", {"deadband": {"min_m": 100.0, "max_m": 100.0}}, "deadband.max_m"),
-    ("drift outside band", {"initial_state": {"kind": "on_reference", "drift_m": 7000.0}}, "deadband"),
-    ("ecc tolerance zero", {"eccentricity_tolerance": 0.0}, "eccentricity_tolerance"),
-    ("xi of one", {"kuga": {"decay_rate_uncertainty": 1.0}}, "kuga.decay_rate_uncertainty"),
-    ("fuel budget above mass", {"fuel_budget_kg": 2000.0}, "fuel_budget_kg"),
-    ("P/Q not coprime", {"reference": {"kind": "repeat", "N": 14, "P": 13, "Q": 26}}, "reference.P"),
-    ("P not below Q", {"reference": {"kind": "repeat", "N": 14, "P": 30, "Q": 26}}, "reference.P"),
-    ("bad local time", {"reference": {"kind": "repeat", "ltdn": "25:00"}}, "reference.ltdn"),
-    ("naive epoch", {"initial_state": {"kind": "on_reference", "epoch": "2001-01-01T00:00:00"}},
-     "initial_state.epoch"),
-    ("epoch out of range", {"initial_state": {"kind": "on_reference", "epoch": "1900-01-01T00:00:00Z"}},
-     "initial_state.epoch"),
-    ("cartesian below LEO", {"initial_state": {"kind": "cartesian", "epoch": "2001-01-01T00:00:00Z",
-                                               "position_m": [6.0e6, 0.0, 0.0], "velocity_mps": [0.0, 7.5e3, 0.0]}},
-     "initial_state.position_m"),
-    ("cartesian not a LEO orbit", {"initial_state": {"kind": "cartesian", "epoch": "2001-01-01T00:00:00Z",
-                                                     "position_m": [1.354e6, 7.025e6, -1.4e4],
-                                                     "velocity_mps": [1084.0, -201.7, -1.0]}},
-     "initial_state.velocity_mps"),
-    ("equatorial explicit reference", {"reference": {"kind": "mean_elements", "semi_major_axis_m": 7.1e6,
-                                                     "inclination_deg": 0.5}}, "reference.inclination_deg"),
-    ("unknown top-level field", {"horizon": 30}, "horizon"),
-    ("unknown nested field", {"deadband": {"min_m": -5000.0, "max_m": 5000.0, "width_m": 3.0}}, "deadband.width_m"),
-    ("unknown strategy", {"strategy": "magic"}, "strategy"),
-    ("strategy not in this build", {"strategy": "galski"}, "strategy"),
-    ("not json", b'{"horizon_days": 3', "body"),
-    ("body not an object", b"[1, 2, 3]", "body"),
-]
-
-
-@pytest.mark.parametrize(("what", "body", "field"), BAD, ids=[b[0] for b in BAD])
-def test_bad_input_is_422_naming_the_field(client: TestClient, what: str, body: Any, field: str) -> None:
-    before = _count_plans(client)
-    if isinstance(body, bytes):
-        r = client.post("/v1/plans", content=body, headers={"content-type": "application/json"})
-    else:
-        r = client.post("/v1/plans", json=body)
-    assert r.status_code == 422, (what, r.text)
-    err = r.json()
-    assert err["error"] == "validation_error" and err["detail"], what
-    fields = [d["field"] for d in err["detail"]]
-    assert field in fields, (what, fields)
-    item = err["detail"][fields.index(field)]
-    assert item["message"] and field.split(".")[-1].split("[")[0] in item["message"] + item["field"]
-    if what not in ("not json", "body not an object", "unknown top-level field", "unknown nested field"):
-        assert item["allowed"] is not None, (what, item)
-    if what.startswith(("nan", "inf", "-inf")):
-        assert item["value"] in ("nan", "inf", "-inf") and item["type"] == "finite_number"
-    if what == "strategy not in this build":
-        assert item["message"].startswith("strategy galski is not available in this build")
-    assert _count_plans(client) == before  # nothing stored for a rejected request
-
-
-def test_model_level_input_error_is_422_and_not_stored(client: TestClient) -> None:
-    before = _count_plans(client)
-    body = {"horizon_days": 5.0, "initial_state": {
-        "kind": "elements", "epoch": "2001-01-01T00:00:00Z", "semi_major_axis_m": 7155e3, "eccentricity": 1e-3,
-        "inclination_deg": 98.5, "raan_deg": 200.0, "arg_of_perigee_deg": 90.0, "mean_anomaly_deg": 0.0}}
-    r = client.post("/v1/plans", json=body)
-    assert r.status_code == 422, r.text
-    d = r.json()["detail"][0]
-    assert d["field"] == "initial_state.raan" and "allowed range" in d["message"]
-    assert _count_plans(client) == before
-
-
 def test_oversized_body_is_413(client: TestClient) -> None:
     big = json.dumps({"horizon_days": 1.0, "pad": "x" * (300 * 1024)}).encode()
     r = client.post("/v1/plans", content=big, headers={"content-type": "application/json"})
