@@ -73,7 +73,7 @@ __all__ = [
 ]
 
 FloatArray = npt.NDArray[np.float64]
-ArcKind = Literal["interior", "increasing", "decreasing"]
+ArcKind = Literal["interior", "increasing", "decreasing", "sampled"]  # sampled: D'' < 0 on the arc
 
 SECONDS_PER_DAY = 86400.0  # s
 _TOL_M = 1e-6  # m, band tolerance of the greedy's exit test
@@ -201,7 +201,7 @@ class _Greedy:
                 t_lo = max(t_lo, t_from)
                 kind: Literal["upper", "lower"] = "upper" if up[k] else "lower"
                 fn = arc.upper_violation if kind == "upper" else arc.lower_violation
-                if fn(t_lo) > _TOL_M:
+                if fn(t_lo) >= 0.0:
                     return t_lo, kind
                 return float(brentq(fn, t_lo, t_hi, xtol=1e-3, rtol=1e-12)), kind
             j = sl.stop
@@ -230,8 +230,8 @@ class _Greedy:
                 if ratio[k] > best_ratio:
                     best_ratio, best_t = float(ratio[k]), float(tf[sl][ok][k])
                     at_end = sl.stop == tf.size and k == int(np.count_nonzero(ok)) - 1
-                if ratio[-1] < best_ratio and k < int(np.count_nonzero(ok)) - 1:
-                    break  # F/τ is unimodal for D'' ≥ 0: past the maximum
+                if self.cmin >= 0.0 and ratio[-1] < best_ratio and k < int(np.count_nonzero(ok)) - 1:
+                    break  # F/τ is unimodal for D'' ≥ 0: past the maximum (not so when D'' < 0 somewhere)
             j = sl.stop
         if not math.isfinite(best_ratio):  # burn at the horizon end: nothing to protect
             return v_before, math.nan
@@ -264,6 +264,28 @@ class _Greedy:
         if r >= best_ratio:
             return r, t
         return best_ratio, best_t
+
+    def longest_reach(self, t_b: float, d_b: float, v_low: float, n: int = 48) -> tuple[float, float]:
+        """Ḋ⁺ maximising the time the new arc stays in the band (scan of [min(v_low, 0) − 2 sqrt(2 c W),
+        max(v_low, 0) + 2 sqrt(2 c W)] and refine; an arc may now leave through D_min and need a left-boundary
+        burn), with that reach: the tangent rule is only optimal for D'' ≥ 0."""
+        def reach(v: float) -> float:
+            ex = self.first_exit(_Arc(self, t_b, d_b, v, after_burn=True), t_b)
+            return self.p.t_end_s + 1.0 if ex is None else ex[0]
+
+        v_scale = math.sqrt(2.0 * max(abs(self.cmin), float(np.max(self.ddf)), 1e-15) * self.p.width_m)
+        lo, hi = min(v_low, 0.0) - 2.0 * v_scale, max(v_low, 0.0) + 2.0 * v_scale  # either sign: D'' < 0 may
+        # need a lowering burn at the bottom of the band
+        vs = np.linspace(lo, hi, n)
+        r = np.array([reach(float(v)) for v in vs])
+        k = int(np.argmax(r))
+        a, b = float(vs[max(k - 1, 0)]), float(vs[min(k + 1, n - 1)])
+        best_v, best_r = float(vs[k]), float(r[k])
+        for v in np.linspace(a, b, 12):
+            rv = reach(float(v))
+            if rv > best_r:
+                best_v, best_r = float(v), rv
+        return best_v, best_r
 
     def highest_until_end(self, t_b: float, d_b: float) -> float | None:
         """Largest Ḋ after a burn at (t_b, d_b) whose upper envelope stays ≤ D_max until T (None if T is
@@ -365,11 +387,19 @@ class _Greedy:
                 v_b = arc.v(t_b)
                 v_new, t_tan = self.tangent_from(t_b, d_b, v_b)
                 score = t_tan if math.isfinite(t_tan) else math.inf
+                if self.cmin < 0.0:  # non-convex corridor: the (t_b, Ḋ⁺) whose arc stays in the band longest
+                    v_new, score = self.longest_reach(t_b, d_b, v_new)
+                    t_tan = math.nan
                 if best is None or score > best[0] or (score == best[0] and t_b > best[1]):
                     best = (score, t_b, v_new, t_tan)
             assert best is not None
-            _, t_b, v_new, t_tan = best
+            reach, t_b, v_new, t_tan = best
             d_b, v_b = arc.d(t_b), arc.v(t_b)
+            if self.cmin < 0.0 and reach <= t_x + 1.0:  # no burn in [t_lo, t_x] gets further: stuck
+                infeas = Infeasibility("deadband", t_x, 0.0, "m",
+                                       f"D'' < 0 near t = {t_x / 86400:.2f} d: no single burn keeps the drift inside "
+                                       f"[{p.d_min_m:.1f}, {p.d_max_m:.1f}] m beyond that time")
+                break
             if not relaxed:  # last burn of the horizon: the smallest one that keeps D in the band until T
                 v_hi = self.highest_until_end(t_b, d_b)
                 if v_hi is not None and v_hi > v_new:
@@ -444,7 +474,11 @@ class _Greedy:
         for arc, t_end in zip(arcs, ends, strict=True):
             s0 = arc.lower_slope(arc.t_s)
             s1 = arc.lower_slope(t_end)
-            if s0 >= 0.0:
+            j0, j1 = np.searchsorted(self.tf, [arc.t_s, t_end])
+            if j1 > j0 and float(np.min(self.ddf[j0:j1 + 1])) < 0.0:
+                kinds.append("sampled")  # not convex: the NLP bounds it at interior samples
+                mins.append(math.nan)
+            elif s0 >= 0.0:
                 kinds.append("increasing")
                 mins.append(math.nan)
             elif s1 <= 0.0:

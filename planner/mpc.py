@@ -140,6 +140,7 @@ class NlpMpcController:
         self.decisions: list[MpcDecision] = []
         self.executed: list[ManeuverCommand] = []
         self.last_plan: Plan | None = None
+        self.last_problem: ControlProblem | None = None
         self._options = options or PlanOptions(n_starts=settings.n_starts, time_limit_s=5.0,
                                                min_spacing_s=settings.min_spacing_s, first_burn_late_weight=1.0,
                                                terminal="drift_rate", max_iter=300)
@@ -260,7 +261,7 @@ class NlpMpcController:
                                  st.horizon_s, margins=margins, min_spacing_s=st.min_spacing_s,
                                  earliest_burn_s=earliest, max_dv_per_burn_mps=st.max_dv_per_burn_mps,
                                  e_tolerance=st.e_tolerance)
-        self._last_problem = problem
+        self.last_problem = problem
         plan = solve_problem(problem, self._options, self._cache, strategy_label="nlp-mpc")
         self.last_plan = plan
         first = plan.maneuvers[0] if plan.maneuvers else None

@@ -22,11 +22,21 @@ Constraints: band (with robust margins ``m(τ)`` of ``planner.prediction.Margins
 after each burn, ``Σ s_k ≤ budget``, ``s_k ≤ per-burn limit``, spacing ``t_{k+1} − t_k ≥ 24 h``, epochs
 inside allowed windows (blackouts removed). Scaling: days, km, km/day, Δa in 10 m, e in 1e-5, ΔV in mm/s.
 
+Solver: IPOPT with L-BFGS Hessian approximation first (fast to build, robust on this problem) and the
+exact Hessian as a retry; the warm start is feasible, so ``mu_init`` is small and bounds are not pushed.
+Without an e tolerance Δe is fixed at the warm start's (towards the frozen point, free inside the two-burn
+cone |Δe| ≤ |Δa|/a): left free it only adds flat directions that stall IPOPT. A small secondary objective
+(ρ Σ s², a pull of e towards the frozen point) makes the optimum unique.
+
 Statuses come from IPOPT's ``stats()['return_status']`` (never ``unified_return_status``), and every
 claimed solution is re-checked numerically on a fine grid by the numpy prediction (cvxpy practice:
-feasibility is checked independently of the solver's claim). An infeasible request triggers an elastic
-phase-1 (resources elastic with the band hard, then the band elastic too) that names the binding
-constraint, its epoch and the shortfall in physical units.
+feasibility is checked independently of the solver's claim). A solve that does not converge but whose
+last iterate (or the warm start) passes that check is returned as ``degraded``. An infeasible request
+triggers an elastic phase-1 (resources elastic with the band hard, then the band elastic too) that names
+the binding constraint, its epoch and the shortfall in physical units.
+
+D̈ < 0 somewhere (luni-solar terms at low solar activity): arcs are no longer convex, so interior sample
+points bound D as well and the count lower bound is flagged unproven.
 """
 
 from __future__ import annotations
@@ -126,6 +136,16 @@ class PlanOptions:
     initial mass (exact for any split into burns); the smaller of the two budgets applies.
     ``n_starts`` deterministic warm starts (the greedy, then greedy plans on slightly narrower bands
     with the same count).
+
+    Solver knobs: ``hessian`` (``'limited-memory'`` L-BFGS first, retried with the exact Hessian when it
+    fails; ``'exact'`` only); ``regularization`` ρ of the secondary objective ρ Σ(s² + (c_a Δa)²)/s_ref that
+    removes the flat directions of the min-ΔV problem (the horizon ΔV only depends on the final drift rate);
+    ``terminal``: ``'free'`` (minimise the ΔV spent inside the horizon, the literal request) or
+    ``'drift_rate'`` (add the Δa still owed for Ḋ(T), Ḋ(T)/|γ|, so nothing is gained by leaving the track
+    at the top of the band at T — the receding-horizon setting); ``first_burn_late_weight`` rewards a late
+    first burn (mm/s per day; MPC: coast as long as possible); ``samples_per_arc`` interior band checks per
+    arc, used only when D'' < 0 somewhere (non-convex arcs); ``fixed_tables``: D'' tables as constants in
+    the expression graph (fast) instead of parameters (one solver per grid, slower derivatives).
     """
 
     strategy: Literal["nlp", "milp"] = "nlp"
@@ -150,6 +170,7 @@ class PlanOptions:
     regularization: float = 1e-3
     first_burn_late_weight: float = 0.0
     terminal: Literal["free", "drift_rate"] = "free"
+    samples_per_arc: int = 16
 
     def __post_init__(self) -> None:
         if self.strategy not in ("nlp", "milp"):
@@ -162,6 +183,18 @@ class PlanOptions:
             raise InputError(f"options.time_limit_s = {self.time_limit_s!r} s is outside the allowed range (0, 3600] s")
         if not (math.isfinite(self.tol) and 1e-12 <= self.tol <= 1e-2):
             raise InputError(f"options.tol = {self.tol!r} is outside the allowed range [1e-12, 1e-2]")
+        if self.hessian not in ("limited-memory", "exact"):
+            raise InputError(f"options.hessian = {self.hessian!r} is outside the allowed values "
+                             "'limited-memory', 'exact'")
+        if self.terminal not in ("free", "drift_rate"):
+            raise InputError(f"options.terminal = {self.terminal!r} is outside the allowed values 'free', 'drift_rate'")
+        for name, lo, hi in (("regularization", 0.0, 1.0), ("first_burn_late_weight", 0.0, 1e3),
+                             ("milp_grid_step_s", 60.0, 432000.0), ("milp_time_limit_s", 0.01, 3600.0)):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
+                raise InputError(f"options.{name} = {v!r} is outside the allowed range [{lo:g}, {hi:g}]")
+        if not (isinstance(self.samples_per_arc, int) and 0 <= self.samples_per_arc <= 100):
+            raise InputError(f"options.samples_per_arc = {self.samples_per_arc!r} is outside the allowed range 0..100")
         if self.propellant_budget_kg is not None and not (
                 math.isfinite(self.propellant_budget_kg) and self.propellant_budget_kg > 0.0):
             raise InputError(f"options.propellant_budget_kg = {self.propellant_budget_kg!r} kg is outside the "
@@ -192,6 +225,7 @@ class _Layout:
     g: dict[str, slice]
     n_g: int
     n_tab: int
+    sampled: tuple[int, ...] = ()
 
 
 @dataclass
@@ -249,7 +283,12 @@ def _ipopt_opts(options: PlanOptions) -> dict[str, Any]:
     }
 
 
-def _build(model: PredictionModel, K: int, options: PlanOptions) -> _Built:
+def _samples_per_arc(profile: DdotProfile, options: PlanOptions) -> int:
+    """Interior sample points per arc: none when D'' ≥ 0 (convex arcs are bounded exactly), else the option."""
+    return 0 if profile.min_ddot_mps2 >= 0.0 else options.samples_per_arc
+
+
+def _build(model: PredictionModel, K: int, options: PlanOptions, sampled: tuple[int, ...] = ()) -> _Built:
     """Symbolic NLP for K burns (module docstring)."""
     t_build = time.perf_counter()
     prof = model.ddot
@@ -286,6 +325,22 @@ def _build(model: PredictionModel, K: int, options: PlanOptions) -> _Built:
         slope_a,  # ≥ 0 (increasing arcs)
         slope_b,  # ≤ 0 (decreasing arcs)
     )
+    n_samp = _samples_per_arc(prof, options) if sampled else 0
+    c_abs = float(np.max(np.abs(prof.ddot_mps2)))
+    f_samp = None
+    if n_samp:  # non-convex arcs (D'' < 0 on them): bound D at interior samples, only for those arcs
+        rows_up, rows_lo = [], []
+        for i in range(n_samp):
+            frac = (i + 1.0) / (n_samp + 1.0)
+            ts = ta_s + frac * (tb_s - ta_s)
+            e_s = excess(ops, ta_s, ts)
+            d_s = (x_a.d + x_a.v * (ts - ta_s) + e_s) / DS
+            m_s = m1 * frac * h_d + xi * e_s / DS
+            # between two samples a non-convex arc can bulge by at most max|D''| (h/(n+1))²/8
+            dip = c_abs * (TD * h_d / (n_samp + 1.0)) ** 2 / 8.0 / DS
+            rows_up.append(d_s + m_s + dip)
+            rows_lo.append(d_s - m_s - dip)
+        f_samp = ca.Function("arc_samples", [a_in, tab], [ca.vertcat(*rows_up, *rows_lo)])
     f_arc = ca.Function("arc", [a_in, tab], [out])
     f_map = f_arc.map(K + 1, [False, True], [False], {})  # the tables are shared, not repeated per arc
     # ---- decision vector ----
@@ -333,6 +388,12 @@ def _build(model: PredictionModel, K: int, options: PlanOptions) -> _Built:
         ("slope_a", ca.vec(arcs[10, :])),
         ("slope_b", ca.vec(arcs[11, :])),
     ]
+    if f_samp is not None:
+        idx = list(sampled)
+        smp = f_samp.map(len(idx), [False, True], [False], {})(arg[:, idx], tab)  # 2 n_samp x |S|
+        z_s = z_row[:, idx]
+        groups += [("samp_up", ca.vec((smp[0:n_samp, :] - ca.repmat(z_s, n_samp, 1)).T)),
+                   ("samp_lo", ca.vec((smp[n_samp:2 * n_samp, :] + ca.repmat(z_s, n_samp, 1)).T))]
     ca_cost = model.v_mps / (2.0 * model.a_m) * AS / SS  # mm/s per Δa unit
     ce_cost = 0.5 * model.v_mps * ES / SS  # mm/s per Δe unit
     if K > 0:
@@ -371,7 +432,7 @@ def _build(model: PredictionModel, K: int, options: PlanOptions) -> _Built:
         + w_bud * X["zb"] + w_cap * ca.sum1(X["zc"]) + w_e * ca.sum1(X["ze"])
     solver = ca.nlpsol("plan", "ipopt", {"x": x, "p": p, "f": f, "g": g}, _ipopt_opts(options))
     lay = _Layout(K, pos, sl["tb"], sl["da"], sl["dex"], sl["dey"], sl["s"], sl["D"], sl["V"], sl["qx"], sl["qy"],
-                  sl["tm"], sl["z"], sl["zb"], sl["zc"], sl["ze"], g_sl, gpos, n_tab)
+                  sl["tm"], sl["z"], sl["zb"], sl["zc"], sl["ze"], g_sl, gpos, n_tab, tuple(sampled) if n_samp else ())
     return _Built(solver, lay, time.perf_counter() - t_build)
 
 
@@ -420,7 +481,10 @@ def _classify(problem: ControlProblem, epochs: Sequence[float], da: Sequence[flo
         def slope(t: float, v_a: float = v_a, ta: float = ta, m1: float = m1) -> float:
             return v_a - m1 + (1.0 - mg.xi) * (float(ops.i1(t)) - float(ops.i1(ta)))
 
-        if slope(ta) >= 0.0:
+        if float(np.min(m.ddot.ddot(np.linspace(ta, tb, 64)))) < 0.0:
+            kinds.append("sampled")
+            mins.append(math.nan)
+        elif slope(ta) >= 0.0:
             kinds.append("increasing")
             mins.append(math.nan)
         elif slope(tb) <= 0.0:
@@ -515,6 +579,7 @@ def _bounds(problem: ControlProblem, lay: _Layout, ws: WarmStart, elastic: Liter
     lbg = np.full(lay.n_g, -_BIG)
     ubg = np.full(lay.n_g, _BIG)
     G = lay.g
+    sampled = lay.sampled
     m0 = problem.margins.offset_m(True) / DS
     m0_init = problem.margins.offset_m(False) / DS
     m0_arc = np.full(K + 1, m0)
@@ -524,7 +589,14 @@ def _bounds(problem: ControlProblem, lay: _Layout, ws: WarmStart, elastic: Liter
     ubg[G["upper"]] = problem.d_max_m / DS - m0_arc
     lbg[G["lower"]] = problem.d_min_m / DS + m0_arc
     for j, kind in enumerate(ws.arc_kinds):
-        if kind == "interior":
+        if kind == "sampled" and j in sampled:  # non-convex arc (D'' < 0 on it): samples with their bulge bound
+            p_ = sampled.index(j)
+            n_s = (G["samp_up"].stop - G["samp_up"].start) // len(sampled)
+            idx = G["samp_up"].start + p_ + len(sampled) * np.arange(n_s)
+            ubg[idx] = problem.d_max_m / DS - m0_arc[j]
+            idx = G["samp_lo"].start + p_ + len(sampled) * np.arange(n_s)
+            lbg[idx] = problem.d_min_m / DS + m0_arc[j]
+        elif kind == "interior":
             lbg[G["tm_lo"].start + j] = 0.0
             lbg[G["tm_hi"].start + j] = 0.0
             lbg[G["slope_tm"].start + j] = 0.0
@@ -532,8 +604,9 @@ def _bounds(problem: ControlProblem, lay: _Layout, ws: WarmStart, elastic: Liter
             lbg[G["low_tm"].start + j] = problem.d_min_m / DS + m0_arc[j]
         elif kind == "increasing":
             lbg[G["slope_a"].start + j] = 0.0
-        else:
+        elif kind == "decreasing":
             ubg[G["slope_b"].start + j] = 0.0
+        # "sampled" without samples (samples_per_arc = 0): only the end nodes are bounded
     if K:
         lbg[G["epi_pos"]] = 0.0
         lbg[G["epi_neg"]] = 0.0
@@ -586,11 +659,17 @@ def _solve_once(problem: ControlProblem, built: _Built, ws: WarmStart, elastic: 
     return _Solution(status, rs, x, f, int(st.get("iter_count", -1)), solve_s, ws, lay)
 
 
-def _get_built(problem: ControlProblem, K: int, options: PlanOptions, cache: SolverCache) -> _Built:
-    key = (K, _grid_key(problem.model.ddot), options.tol, options.max_iter, options.time_limit_s, options.hessian)
+def _sampled(ws: WarmStart) -> tuple[int, ...]:
+    return tuple(j for j, k in enumerate(ws.arc_kinds) if k == "sampled")
+
+
+def _get_built(problem: ControlProblem, K: int, options: PlanOptions, cache: SolverCache,
+               sampled: tuple[int, ...] = ()) -> _Built:
+    key = (K, _grid_key(problem.model.ddot), options.tol, options.max_iter, options.time_limit_s, options.hessian,
+           _samples_per_arc(problem.model.ddot, options), sampled)
     built = cache.get(key)
     if built is None:
-        built = _build(problem.model, K, options)
+        built = _build(problem.model, K, options, sampled)
         cache.put(key, built)
     return built
 
@@ -786,7 +865,7 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
                                                 "the free drift leaves the dead-band and no burn is planned")
         return _finish(problem, opts, strategy, st, (), inf, "no burn needed over the horizon", lb, diag, t_wall,
                        satellite)
-    built = _get_built(problem, K, opts, cache)
+    built = _get_built(problem, K, opts, cache, _sampled(ws))
     diag["nlp_build_s"] = built.build_s
     starts = [ws]
     if ws.source == "greedy":
@@ -794,15 +873,18 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
     elif opts.n_starts > 1 and greedy.feasible and greedy.count == K:
         starts.append(WarmStart.from_greedy(greedy))
     best: _Solution | None = None
+    last_sol: _Solution | None = None
     tried: list[dict[str, Any]] = []
     for w in starts[: opts.n_starts]:
+        if _sampled(w) != built.layout.sampled:
+            continue  # another start with other non-convex arcs would need another NLP structure
         weights = (opts.regularization, opts.first_burn_late_weight, 1.0 if opts.terminal == "drift_rate" else 0.0)
         sol = _solve_once(problem, built, w, "none", (1.0, 0.0, 0.0, 0.0, 0.0), *weights)
         if sol.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and opts.hessian == "limited-memory":
             # L-BFGS misses the curvature of strongly nonlinear e-constraints: retry with the exact Hessian
             from dataclasses import replace as _replace
 
-            built_x = _get_built(problem, K, _replace(opts, hessian="exact"), cache)
+            built_x = _get_built(problem, K, _replace(opts, hessian="exact"), cache, _sampled(ws))
             sol_x = _solve_once(problem, built_x, w, "none", (1.0, 0.0, 0.0, 0.0, 0.0), *weights)
             tried.append({"source": w.source, "return_status": sol.return_status, "status": str(sol.status),
                           "objective_mps": float(np.sum(sol.x[sol.lay.s]) * SS), "iterations": sol.iterations,
@@ -819,6 +901,8 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
         good = status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and ver.ok
         if good and (best is None or sol.f < best.f - 1e-9):
             best = sol
+        if ver.ok and sol.status == PlanStatus.LIMIT:
+            last_sol = sol
     diag["starts"] = tried
     if best is not None:
         ep, da, dex, dey = _extract(best)
@@ -831,7 +915,30 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
         mans = _maneuvers(problem, ep, da, dex, dey, satellite, strategy)
         return _finish(problem, opts, strategy, status, mans, None, f"IPOPT {best.return_status}", lb, diag, t_wall,
                        satellite)
-    # no start converged: phase 1
+    # no start converged. A usable plan is still returned as "degraded" when one passes the independent check:
+    # the solver's last iterate if it improves on the warm start, else the (feasible) warm start itself.
+    for sol_c, label in ((last_sol, "IPOPT's last iterate"), (None, "the warm start")):
+        if sol_c is not None:
+            ep, da, dex, dey = _extract(sol_c)
+            wins = _window_bounds(problem, sol_c.warm.epochs_s)
+            ep = np.array([min(max(e, lo), hi) for e, (lo, hi) in zip(ep, wins, strict=True)])
+        else:
+            w0 = starts[0]
+            ep, da, dex, dey = (np.array(w0.epochs_s), np.array(w0.delta_a_m), np.array(w0.delta_ex),
+                                np.array(w0.delta_ey))
+        if len(ep) == 0:
+            continue
+        ver = verify_schedule(problem, ep, da, dex, dey, opts.verify_step_s)
+        if ver.ok and not (sol_c is not None and float(np.sum(sol_c.x[sol_c.lay.s]) * SS)
+                           > sum(problem.dv_for(a, b, c) for a, b, c in zip(starts[0].delta_a_m, starts[0].delta_ex,
+                                                                            starts[0].delta_ey, strict=True))):
+            diag["verification"] = ver.to_dict()
+            diag["fallback"] = label
+            mans = _maneuvers(problem, ep, da, dex, dey, satellite, f"{strategy} ({label})")
+            return _finish(problem, opts, strategy, PlanStatus.DEGRADED, mans, None,
+                           f"IPOPT {tried[-1]['return_status']}: returning {label}, verified feasible but not "
+                           "proven optimal", lb, diag, t_wall, satellite)
+    # phase 1
     first = tried[0]
     inf, sol1 = _phase1(problem, built, starts[0])
     if inf is not None:

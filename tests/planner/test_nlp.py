@@ -231,7 +231,7 @@ def test_mpc_keeps_the_band_on_the_prediction_plant() -> None:
     dd = C * (1.0 + 0.3 * np.sin(2 * np.pi * t / (27 * DAY)))
     forecast = DdotProfile(t, dd)
     plant = PredictionModel.from_reference(REF, DdotProfile(t, 1.05 * dd))
-    ctl = NlpMpcController(MpcSettings(-100.0, 100.0, xi=0.1), REF, forecast)
+    ctl = NlpMpcController(MpcSettings(-100.0, 100.0, xi=0.1, replan_interval_s=12 * 3600.0), REF, forecast)
     rng = np.random.default_rng(5)
     x0 = DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey)
     burns: list[tuple[float, float, float, float]] = []
@@ -253,3 +253,18 @@ def test_mpc_keeps_the_band_on_the_prediction_plant() -> None:
     assert np.all(np.diff([b[0] for b in burns]) >= DAY - 1.0)
     solve = [d.solve_s for d in ctl.decisions]
     assert float(np.median(solve)) < 1.0
+
+
+def test_negative_ddot_segments_are_handled_and_flagged() -> None:
+    """Luni-solar terms can make D'' < 0 at low activity: arcs are then not convex, the NLP bounds them at
+    interior samples (with the bulge bound), the independent check still passes and the bound is unproven."""
+    t = np.arange(0.0, 61 * DAY + 1.0, 6 * 3600.0)
+    dd = C * (0.4 + 0.8 * np.sin(2 * np.pi * t / (14 * DAY)))  # negative for part of every 14 days
+    plan = plan_optimal(REF, t, dd, 0.0, 0.0, (-100.0, 100.0), 60 * DAY, SAT)
+    assert plan.status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED)
+    assert plan.diagnostics["lower_bound"]["proven"] is False
+    assert plan.maneuver_count >= plan.count_lower_bound
+    assert plan.diagnostics["verification"]["band_violation_m"] == 0.0
+    model = PredictionModel.from_reference(REF, DdotProfile(t, dd))
+    d = model.predict(DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey), plan.maneuvers, np.linspace(0, 60 * DAY, 30001)).d_m
+    assert np.max(np.abs(d)) <= 100.0 + 0.6
