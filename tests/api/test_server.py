@@ -21,7 +21,7 @@ from fastapi.testclient import TestClient
 from api.opm import validate_opm
 from api.schemas import PlanRequest
 from api.server import create_app
-from api.service import PlanOutcome, Registry, Scenario, build_scenario, plan_local, run_strategy
+from api.service import PlanOutcome, Registry, Scenario, build_scenario, default_registry, plan_local, run_strategy
 from api.settings import Settings
 from api.storage import Storage, StorageError
 from planner.plan import Plan, PlanStatus
@@ -35,11 +35,20 @@ def _inline_days(start: date, n: int, f107: float = 150.0, ap: float = 12.0) -> 
             for k in range(n)]
 
 
+def _registry_without_closed_loop_laws() -> Registry:
+    """The default registry minus ``galski``/``constant`` (year-long closed loops, tests/api/test_strategies.py
+    covers them): the "strategy not available in this build" paths are tested with a real registry."""
+    reg = default_registry()
+    for name in ("galski", "constant"):
+        reg.strategies.pop(name, None)
+    return reg
+
+
 @pytest.fixture(scope="module")
 def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
     d = tmp_path_factory.mktemp("api")
     app = create_app(Settings(data_dir=d, workers=1, max_horizon_days=400.0, max_budget_years=3,
-                              body_limit_bytes=256 * 1024))
+                              body_limit_bytes=256 * 1024), _registry_without_closed_loop_laws())
     with TestClient(app) as c:
         yield c
 
@@ -64,7 +73,7 @@ def test_healthz_lists_strategies_and_limits(client: TestClient) -> None:
     h = client.get("/healthz").json()
     assert h["status"] == "ok" and h["database"] == "ok"
     assert h["strategies_available"] == ["kuga", "milp", "nlp"]
-    assert set(h["strategies_unavailable"]) == {"galski", "constant"}  # closed-loop laws: `simulate`
+    assert set(h["strategies_unavailable"]) == {"galski", "constant"}  # removed from this test's registry
     assert {"budget", "comparison"} <= set(h["job_kinds"])
     assert h["limits"]["max_horizon_days"] == 400.0 and h["auth_required_for_writes"] is False
 
@@ -377,7 +386,7 @@ def test_plan_local_matches_the_service_contract() -> None:
     assert p.id.startswith("local_") and p.status in ("degraded", "optimal")
     assert validate_opm(__import__("api.opm", fromlist=["plan_to_opm"]).plan_to_opm(p)) == []
     with pytest.raises(Exception, match="not available in this build"):
-        plan_local(PlanRequest.model_validate({"strategy": "constant"}))
+        plan_local(PlanRequest.model_validate({"strategy": "constant"}), _registry_without_closed_loop_laws())
 
 
 def test_local_helpers_for_the_command_line() -> None:
