@@ -163,9 +163,13 @@ def build_controller(sc: Scenario, ref: ReferenceOrbit, ddot: DdotModel,
     if sc.law == "kuga":
         return KugaController(ref, ddot, d_min, d_max, d_s, dd_s, xi=sc.xi, epsilon_m=sc.epsilon_m)
     from planner.mpc import MpcSettings, NlpMpcController
+    from planner.prediction import drift_gain_from_mean_model
 
     horizon_s = min(90.0, max(sc.days, 2.0)) * 86400.0
-    settings = MpcSettings(d_min_m=d_min, d_max_m=d_max, horizon_s=horizon_s)
+    src = getattr(ddot, "source", ddot)  # the physics D-ddot's mean-element model also gives the prior dDdot/da
+    gain = (drift_gain_from_mean_model(src.mean_propagator, ref, src.x_ref) if isinstance(src, PhysicsDdot)
+            else None)
+    settings = MpcSettings(d_min_m=d_min, d_max_m=d_max, horizon_s=horizon_s, gain_per_s=gain)
     return NlpMpcController(settings, ref, ddot)
 
 

@@ -1,7 +1,9 @@
 """Benchmarks of the optimal planner (issue 5): solve times, counts against the proven lower bound, and the
 open-loop plan executed in the Cowell truth simulator.
 
-    PYTHONPATH=. python -m benchmarks.planner [--quick] [--skip-truth] [--out benchmarks/results/planner.md]
+    PYTHONPATH=. python -m benchmarks.planner [--quick] [--sections speed,truth,closed-loop] [--workers 2]
+
+Each section writes benchmarks/results/planner_<section>.md.
 
 Sections (tables printed and written as Markdown):
 
@@ -12,16 +14,16 @@ Sections (tables printed and written as Markdown):
 2. Counts: maneuver_count vs count_lower_bound (proven, window greedy) and Galski & Orlando's counts.
 3. Open-loop verification in the truth (TruthPropagator, full force model, NRLMSIS 2.1): each maneuver is
    executed as its two tangential burns centred on the planned epoch (t − P/4, t + P/4; Δe = 0 so any
-   phase works); D is the orbit average (models.propagator.orbit_average). Two levels of knowledge:
+   phase works); D is the orbit average (models.propagator.orbit_average). The planner's model: D'' from
+   the mean-element model for the true solar profile (held at the reference a) and the mean-element
+   model's dḊ/dΔa. Two executions:
 
-   * *forecast model*: D'' from the mean-element model for the true solar profile (held at the reference
-     a), Galski's Eq 13 gain, Ḋ0 from the mean model;
-   * *perfect knowledge*: the prediction model identified from the truth itself — least squares of the
-     truth's D(t) for the initial D, Ḋ, a daily piecewise-linear D'' (second-difference regularised) and
-     the realised Ḋ jump of every burn — iterated (plan → truth → identify), then a safety margin equal
-     to the identified model's residual error on the last run, and executed burn sizes "shot" against the
-     truth so that every arc minimum lands where the plan put it (one linear correction per iteration, a
-     step kept only if it reduces the violation).
+   * *as planned*: the sizes as planned, no feedback at all for a year;
+   * *perfect knowledge*: the plan made with a small margin (1 % of the half band, ≥ 5 m, for the in-arc
+     model error), then executed with the true state known at every burn: each size is re-aimed in order
+     against the truth so the arc to the next planned burn is centred in the band (``retarget``); epochs
+     and count stay the plan's.
+4. Closed loop (``--sections closed-loop``): nlp-mpc against the Galski law, same truth, noise and seed.
 """
 
 from __future__ import annotations
@@ -29,11 +31,12 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import os
 import platform
 import statistics
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -41,7 +44,6 @@ from typing import Any
 import numpy as np
 
 from models import spaceweather
-from models.drift import drift_rate_change_per_delta_a
 from models.elements import nonsingular_arrays
 from models.propagator import Burn, orbit_average
 from models.reference import ReferenceOrbit, design_reference
@@ -57,6 +59,7 @@ from planner.prediction import (
     Margins,
     PredictionModel,
     ddot_profile_from_mean_model,
+    drift_gain_from_mean_model,
     drift_rate_from_mean_model,
 )
 
@@ -66,6 +69,7 @@ REFERENCE_CSV = Path(__file__).resolve().parents[2] / "shared" / "reference" / "
 SCENARIOS = (("moderate", 3900.0), ("moderate", 100.0), ("critical", 3900.0), ("critical", 100.0))
 GRID_STEP_S = 6 * 3600.0  # D'' forecast grid
 TRUTH_SAMPLE_S = 120.0
+MARGIN_FRACTION = 0.01  # perfect-knowledge margin: 1 % of the half-band (in-arc model error), >= 5 m
 
 
 def galski_rows() -> dict[tuple[str, float], dict[str, str]]:
@@ -221,32 +225,96 @@ def execute(sc: Scenario, epochs: np.ndarray, da_exec: np.ndarray) -> tuple[np.n
     return t, d
 
 
-def identify(t: np.ndarray, d: np.ndarray, epochs: np.ndarray, t_end: float,
-             lam: float = 1e3) -> tuple[DdotProfile, float, float, np.ndarray, float]:
-    """Least squares D(t) = d0 + v0 t + Σ c_j Φ_j(t) + Σ g_k (t − t_k)+ (daily D'' nodes, regularised)."""
-    sel = slice(None, None, 15)
-    tt, dd = t[sel], d[sel]
-    grid = np.arange(0.0, t_end + DAY, DAY)
-    cols = [np.ones_like(tt), tt / DAY]
-    for j in range(grid.size):
-        e = np.zeros(grid.size)
-        e[j] = 1.0 / DAY**2
-        cols.append(DdotProfile(grid, e).i2(tt))
-    cols += [np.maximum(tt - ep, 0.0) / DAY for ep in epochs]
-    a = np.column_stack(cols)
-    n = grid.size
-    pen = np.zeros((n - 2, a.shape[1]))
-    for j in range(n - 2):
-        pen[j, 2 + j:5 + j] = (1.0, -2.0, 1.0)
-    x, *_ = np.linalg.lstsq(np.vstack([a, math.sqrt(lam) * pen]), np.concatenate([dd, np.zeros(n - 2)]),
-                            rcond=None)
-    rms = float(np.sqrt(np.mean((dd - a @ x) ** 2)))
-    return DdotProfile(grid, x[2:2 + n] / DAY**2, source="identified from the truth"), x[0], x[1] / DAY, \
-        x[2 + n:] / DAY, rms
-
-
 def stats(t: np.ndarray, d: np.ndarray, half: float) -> tuple[float, float, float]:
     return float(np.min(d)), float(np.max(d)), float(np.sum((d > half) | (d < -half)) * TRUTH_SAMPLE_S)
+
+
+def forecast_model(sc: Scenario) -> PredictionModel:
+    """The planner's model for the true solar profile: mean-element D'' (reference a) and the mean-element
+    model's own dḊ/da (0.48 % above Galski's Eq 13)."""
+    base = PredictionModel.from_reference(sc.ref, sc.profile)
+    return replace(base, gain_per_s=drift_gain_from_mean_model(sc.mp, sc.ref, sc.ini.mean.as_array()))
+
+
+def retarget(sc: Scenario, epochs: np.ndarray, da_plan: np.ndarray, half: float, gain: float,
+             d_end_plan: np.ndarray, min_clear_m: float) -> tuple[np.ndarray, list[float]]:
+    """Execution with perfect state knowledge: each maneuver's size is re-aimed, in order, against the truth.
+
+    For maneuver k the truth is propagated from its first half-burn (t_k − P/4) to the next maneuver's epoch
+    t_{k+1} with trial sizes, under the linear sensitivity ∂D/∂Δa (first γ (t − t_k), then from the two
+    runs). The size kept makes the truth reach the plan's D at t_{k+1} (``d_end_plan``: the next arc then
+    starts where the plan starts it) unless that leaves less than ``min_clear_m`` to the band somewhere on
+    (t_k + P, t_{k+1}] (D orbit-averaged); then it maximises the smallest clearance
+    ``min(half − max D, min D + half)`` (concave in the size). Three truth runs per arc; epochs and count
+    are the plan's. Returns the executed sizes and each arc's smallest clearance."""
+    ref, prop = sc.ref, sc.prop
+    period = 2 * math.pi / ref.u_dot
+    ends = [*epochs[1:], sc.days * DAY]
+    st = prop.stepper(sc.ini.y0, 0.0)
+    done: list[float] = []
+    clear: list[float] = []
+
+    def run(y: np.ndarray, mass: float, t1: float, da: float, t_end: float, t_next: float | None):
+        s = prop.stepper(y, t1, mass)
+        dv = ref.speed_mps * da / (2.0 * ref.a_m)
+        s.apply_impulse(np.array([0.0, dv / 2, 0.0]))
+        s.advance_to(t1 + period / 2)
+        s.apply_impulse(np.array([0.0, dv / 2, 0.0]))
+        ts = np.arange(t1 + period / 2, t_end, TRUTH_SAMPLE_S)
+        if t_next is not None:
+            ts = np.union1d(ts, [t_next])
+        x = s.states_at(ts)
+        el = nonsingular_arrays(x)
+        d = sc.ini.track.drift_m(ts, orbit_average(ts, el["raan"], period), orbit_average(ts, el["u"], period))
+        y_next = x[int(np.searchsorted(ts, t_next))] if t_next is not None else None
+        return ts, d, y_next, s.mass_kg
+
+    y, mass = None, prop.satellite.mass_kg
+    for k, (t_k, t_e) in enumerate(zip(epochs, ends, strict=True)):
+        t1 = float(t_k - period / 4)
+        if y is None:
+            y = st.advance_to(t1)
+        last = k == len(epochs) - 1
+        t_next = None if last else float(ends[k] - period / 4)
+        t_stop = min(sc.days * DAY, t_e + (period / 2 if not last else 0.0))
+        trials: list[tuple[float, np.ndarray]] = []
+        da = float(da_plan[k])
+        sens = None
+        for it in range(3):
+            ts, d, y_n, m_n = run(y, mass, t1, da, t_stop, t_next)
+            w = (ts > t_k + period) & (ts <= t_e)
+            trials.append((da, d))
+            if it == 2:
+                break
+            if sens is None:
+                sens = gain * (ts - t_k)
+            else:
+                (a0, d0), (a1, d1) = trials[-2], trials[-1]
+                sens = (d1 - d0) / (a1 - a0) if abs(a1 - a0) > 1e-6 else sens
+            dw, sw = d[w], sens[w]
+
+            def clearance(x: float, dw: np.ndarray = dw, sw: np.ndarray = sw, x0: float = da) -> float:
+                dd = dw + sw * (x - x0)
+                return float(min(half - np.max(dd), np.min(dd) + half))
+
+            j_end = int(np.argmin(np.abs(ts - t_e)))
+            x_end = da + (float(d_end_plan[k]) - float(d[j_end])) / float(sens[j_end]) if sens[j_end] else da
+            if clearance(x_end) >= min_clear_m:
+                da = x_end
+                continue
+            lo, hi = da - 0.3 * abs(da) - 5.0, da + 0.3 * abs(da) + 5.0
+            for _ in range(80):  # ternary search on the concave clearance
+                m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
+                if clearance(m1) < clearance(m2):
+                    lo = m1
+                else:
+                    hi = m2
+            da = 0.5 * (lo + hi)
+        w = (ts > t_k + period) & (ts <= t_e)
+        clear.append(float(min(half - np.max(d[w]), np.min(d[w]) + half)) if np.any(w) else math.nan)
+        done.append(da)
+        y, mass = y_n, m_n
+    return np.array(done), clear
 
 
 def truth_section(quick: bool) -> str:
@@ -254,118 +322,138 @@ def truth_section(quick: bool) -> str:
     rows_pk: list[list[Any]] = []
     log: list[str] = []
     sat = preset("cbers")
-    for name, half in SCENARIOS:
+    for name, half in SCENARIOS[: 2 if quick else 4]:
         sc = build(name, 365)
-        g_galski = drift_rate_change_per_delta_a(sc.ref)
-        model = PredictionModel.from_reference(sc.ref, sc.profile)
+        model = forecast_model(sc)
         x0 = DriftState(0.0, 0.0, sc.v0, sc.ref.ex, sc.ref.ey)
-        pb = ControlProblem(model, x0, -half, half, 365 * DAY)
-        plan = solve_problem(pb, PlanOptions(), satellite=sat)
+        # ---- the plan as it is, executed open loop ----
+        plan = solve_problem(ControlProblem(model, x0, -half, half, 365 * DAY), PlanOptions(), satellite=sat)
         ep = np.array([m.epoch_s for m in plan.maneuvers])
         da = np.array([m.delta_a_m for m in plan.maneuvers])
         wall = time.perf_counter()
         t, d = execute(sc, ep, da)
         truth_s = time.perf_counter() - wall
         lo, hi, out = stats(t, d, half)
-        rows_nom.append([name, f"±{half:.0f}", plan.maneuver_count, plan.count_lower_bound, round(lo, 1), round(hi, 1),
-                         round(out / DAY, 2), round(truth_s, 1)])
-        # ---- perfect knowledge: identification iterations ----
-        scales = np.ones(da.size)
-        err = 0.0
-        n_id = 2 if quick else 3
-        for it in range(n_id):
-            prof_id, d0, v0, jumps, rms = identify(t, d, ep, 366 * DAY)
-            ghat = jumps / (da * scales)
-            gam = float(np.median(ghat))
-            model = PredictionModel(prof_id, gam, model.argp_rate_rad_s, model.ey_frozen, model.a_m, model.v_mps)
-            x0 = DriftState(0.0, float(d0), float(v0), sc.ref.ex, sc.ref.ey)
-            scales_prev = gam / ghat
-            plan = solve_problem(ControlProblem(model, x0, -half, half, 365 * DAY), PlanOptions(), satellite=sat)
-            ep = np.array([m.epoch_s for m in plan.maneuvers])
-            da = np.array([m.delta_a_m for m in plan.maneuvers])
-            scales = scales_prev if scales_prev.size == da.size else np.ones(da.size)
-            t, d = execute(sc, ep, da * scales)
-            lo, hi, out = stats(t, d, half)
-            pred = model.predict(x0, list(zip(ep, da, [0.0] * da.size, [0.0] * da.size, strict=True)), t).d_m
-            err = float(np.max(np.abs(d - pred)))
-            log.append(f"{name} ±{half:.0f} identification {it + 1}: count {plan.maneuver_count} (bound "
-                       f"{plan.count_lower_bound}), gain/Galski {gam / g_galski:.5f}, fit rms {rms:.2f} m, truth D "
-                       f"[{lo:.1f}, {hi:.1f}] m, outside {out / DAY:.3f} d, max |truth − prediction| {err:.1f} m")
-        # ---- margin = residual error of the identified model, then size shooting on arc minima ----
-        prof_id, d0, v0, jumps, rms = identify(t, d, ep, 366 * DAY)
-        ghat = jumps / (da * scales)
-        gam = float(np.median(ghat))
-        model = PredictionModel(prof_id, gam, model.argp_rate_rad_s, model.ey_frozen, model.a_m, model.v_mps)
-        x0 = DriftState(0.0, float(d0), float(v0), sc.ref.ex, sc.ref.ey)
-        margin = min(0.3 * half, max(5.0, 1.2 * err))
+        rows_nom.append([name, f"±{half:.0f}", plan.maneuver_count, plan.count_lower_bound, round(lo, 1),
+                         round(hi, 1), round(out / DAY, 2), round(truth_s, 1)])
+        # ---- perfect knowledge: a margin for the in-arc model error, sizes re-aimed with the true state ----
+        margin = max(5.0, MARGIN_FRACTION * half)
         pbm = ControlProblem(model, x0, -half, half, 365 * DAY, margins=Margins(sigma_d_m=margin / 3.0))
         plan = solve_problem(pbm, PlanOptions(), satellite=sat)
         lb_nominal = count_lower_bound(ControlProblem(model, x0, -half, half, 365 * DAY)).count
         ep = np.array([m.epoch_s for m in plan.maneuvers])
         da = np.array([m.delta_a_m for m in plan.maneuvers])
-        scales = (gam / ghat) if ghat.size == da.size else np.ones(da.size)
-        da_exec = da * scales
-        tt = np.linspace(0.0, 365 * DAY, 200001)
-        tr = model.predict(x0, plan.maneuvers, tt)
-        ends = [*ep[1:], 365 * DAY]
-        t_min = np.array([tt[(tt > a) & (tt <= b)][int(np.argmin(tr.d_m[(tt > a) & (tt <= b)]))]
-                          for a, b in zip(ep, ends, strict=True)])
-        d_min_plan = model.predict(x0, plan.maneuvers, t_min).d_m
-        jac = np.array([[gam * (t_min[k] - ep[j]) if j <= k else 0.0 for j in range(ep.size)] for k in range(ep.size)])
-        best: tuple[float, float, float, float] | None = None
-        for s in range(3 if quick else 4):
-            t, d = execute(sc, ep, da_exec)
-            lo, hi, out = stats(t, d, half)
-            viol = max(0.0, hi - half, -half - lo)
-            log.append(f"{name} ±{half:.0f} margin {margin:.1f} m, shooting {s}: truth D [{lo:.1f}, {hi:.1f}] m, "
-                       f"outside {out / DAY:.4f} d")
-            if best is None or viol < best[0]:
-                best = (viol, lo, hi, out)
-            else:
-                break
-            if out == 0.0:
-                break
-            e = np.interp(t_min, t, d) - d_min_plan
-            da_exec = da_exec + np.linalg.solve(jac, -e)
-        assert best is not None
-        rows_pk.append([name, f"±{half:.0f}", plan.maneuver_count, plan.count_lower_bound, lb_nominal,
-                        round(margin, 1), round(best[1], 1), round(best[2], 1), round(best[3] / DAY, 4)])
+        wall = time.perf_counter()
+        ends = np.array([*ep[1:], 365 * DAY])
+        d_end = model.predict(x0, plan.maneuvers, ends).d_m  # pre-burn D at each next epoch, D(T) for the last
+        da_exec, clear = retarget(sc, ep, da, half, model.gain_per_s, d_end, 0.5 * margin)
+        shoot_s = time.perf_counter() - wall
+        t, d = execute(sc, ep, da_exec)
+        lo, hi, out = stats(t, d, half)
+        rel = (da_exec - da) / np.where(da == 0.0, 1.0, da)
+        log.append(f"{name} ±{half:.0f}: margin {margin:.1f} m; executed/planned size − 1: median "
+                   f"{np.median(rel):+.4f}, range [{np.min(rel):+.4f}, {np.max(rel):+.4f}]; smallest arc clearance "
+                   f"{np.nanmin(clear):.1f} m; ΣΔa planned {np.sum(da):.1f} m, executed {np.sum(da_exec):.1f} m; "
+                   f"re-aiming {shoot_s:.0f} s")
+        rows_pk.append([name, f"±{half:.0f}", plan.status.value, plan.maneuver_count, plan.count_lower_bound,
+                        lb_nominal, round(margin, 1), round(lo, 1), round(hi, 1), round(out / DAY, 4),
+                        round(float(np.sum(da_exec)), 1)])
     return "\n".join([
         "## Open-loop plans in the truth simulator (1 year, full force model, NRLMSIS 2.1)", "",
-        "### Forecast model (mean-element D'' for the true profile, Galski Eq 13 gain)", "",
+        "The planner's model: D'' from the mean-element model for the true solar profile (held at the reference a), "
+        "the mean-element model's dḊ/da. Each maneuver is executed as two tangential half-burns at t ± P/4.", "",
+        "### As planned, no feedback", "",
         md_table(["profile", "band m", "count", "lower bound", "truth min D m", "truth max D m", "days outside",
                   "truth run s"], rows_nom), "",
-        "### Perfect knowledge (prediction identified from the truth; margin = its residual error; burn sizes shot "
-        "against the truth)", "",
-        md_table(["profile", "band m", "count", "lower bound (with margin)", "lower bound (no margin)", "margin m",
-                  "truth min D m", "truth max D m", "days outside"], rows_pk), "",
-        "Iteration log:", "", *[f"- {line}" for line in log], ""])
+        "Open loop over a year the small model errors (≈0.4 % in dḊ/da, density at the actual height) accumulate "
+        "through every Ḋ jump: this is why trackkeeper verifies in closed loop and re-plans (nlp-mpc).", "",
+        "### Perfect knowledge (true profile, true state at each burn; burn sizes re-aimed, epochs and count as "
+        "planned)", "",
+        md_table(["profile", "band m", "status", "count", "lower bound (with margin)", "lower bound (no margin)",
+                  "margin m", "truth min D m", "truth max D m", "days outside", "ΣΔa executed m"], rows_pk), "",
+        *[f"- {line}" for line in log], ""])
+
+
+def _closed_loop_case(args: tuple[str, str, float, int]) -> dict[str, Any]:
+    from analytics.scenario import Scenario as Sim
+    from analytics.scenario import run_scenario
+
+    law, profile, half, seed = args
+    wall = time.perf_counter()
+    res = run_scenario(Sim(law=law, profile=profile, deadband_m=half, days=365.0, seed=seed,
+                           ddot_mode="arc", match_ripple=True))
+    out = dict(res.summary)
+    out["wall_s"] = time.perf_counter() - wall
+    return out
+
+
+def closed_loop_section(quick: bool, workers: int) -> str:
+    """nlp-mpc vs the Galski law in the closed loop (same truth, GPS noise, navigation and seed)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    scen = SCENARIOS[:1] if quick else SCENARIOS
+    cases = [(law, name, half, 1) for name, half in scen for law in ("galski", "nlp-mpc")]
+    with ProcessPoolExecutor(max_workers=workers) as ex:
+        results = dict(zip(cases, ex.map(_closed_loop_case, cases), strict=True))
+    rows = []
+    for name, half in scen:
+        sc = build(name, 365)
+        model = forecast_model(sc)
+        lb = count_lower_bound(ControlProblem(model, DriftState(0.0, 0.0, sc.v0, sc.ref.ex, sc.ref.ey), -half, half,
+                                              365 * DAY)).count
+        g, m = results[("galski", name, half, 1)], results[("nlp-mpc", name, half, 1)]
+        target = max(lb + 1, math.floor(1.1 * lb))
+        rows.append([name, f"±{half:.0f}", lb, target, g["maneuver_count"], m["maneuver_count"],
+                     round(g["total_delta_a_m"], 1), round(m["total_delta_a_m"], 1),
+                     f"{g['min_drift_m']:.0f} .. {g['max_drift_m']:.0f}",
+                     f"{m['min_drift_m']:.0f} .. {m['max_drift_m']:.0f}",
+                     round(g["time_outside_band_s"] / DAY, 2), round(m["time_outside_band_s"] / DAY, 2),
+                     round(g["wall_s"], 0), round(m["wall_s"], 0)])
+    return "\n".join([
+        "## Closed loop: nlp-mpc vs the Galski law (1 year, truth + GPS noise + on-board navigation, seed 1)", "",
+        "Both laws run in `analytics.closed_loop.simulate` on the same truth, noise and seed; Galski with Eq 12 over "
+        "the coming arc and ripple-matched windows (the better of our two variants, "
+        "benchmarks/results/galski_year.md). "
+        "nlp-mpc re-plans every 6 h over 90 days from its own fit of the navigation D and learns dḊ/dΔa from the "
+        "Ḋ jump of each executed burn (prior: the mean-element model's). Target: count ≤ max(LB + 1, 1.1 LB).", "",
+        md_table(["profile", "band m", "lower bound", "target ≤", "Galski count", "nlp-mpc count", "Galski ΣΔa m",
+                  "nlp-mpc ΣΔa m", "Galski D range m", "nlp-mpc D range m", "Galski days outside",
+                  "nlp-mpc days outside", "Galski wall s", "nlp-mpc wall s"], rows), ""])
+
+
+SECTIONS = ("speed", "truth", "closed-loop")
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer repetitions and iterations")
-    ap.add_argument("--skip-truth", action="store_true", help="skip the truth-simulator section (minutes)")
-    ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "results" / "planner.md"))
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions, scenarios and iterations")
+    ap.add_argument("--sections", default=",".join(SECTIONS), help=f"comma-separated subset of {', '.join(SECTIONS)}")
+    ap.add_argument("--workers", type=int, default=2, help="processes for the closed-loop runs")
+    ap.add_argument("--out-dir", default=str(Path(__file__).resolve().parent / "results"))
     args = ap.parse_args(argv)
-    t0 = time.perf_counter()
-    cmd = "PYTHONPATH=. python -m benchmarks.planner" + (" --quick" if args.quick else "") + (
-        " --skip-truth" if args.skip_truth else "")
-    head = ["# Planner benchmarks (issue 5)", "", f"Command: `{cmd}`", "",
-            f"Machine: {platform.machine()}, {platform.processor() or 'cpu'}, Python {platform.python_version()}; "
-            f"run {datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}. Solve times are wall-clock on a shared "
-            "2-core machine (other jobs were running).", ""]
-    speed, _ = speed_section(args.quick)
-    print(speed, flush=True)
-    parts = [*head, speed]
-    if not args.skip_truth:
-        truth = truth_section(args.quick)
-        print(truth, flush=True)
-        parts.append(truth)
-    parts.append(f"Total wall time {time.perf_counter() - t0:.0f} s.")
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text("\n".join(parts) + "\n")
-    print(f"written {args.out}", file=sys.stderr)
+    sections = [x.strip() for x in args.sections.split(",") if x.strip()]
+    unknown = sorted(set(sections) - set(SECTIONS))
+    if unknown:
+        ap.error(f"--sections: {', '.join(unknown)} not among {', '.join(SECTIONS)}")
+    for name in sections:
+        t0 = time.perf_counter()
+        if name == "speed":
+            body, _ = speed_section(args.quick)
+        elif name == "truth":
+            body = truth_section(args.quick)
+        else:
+            body = closed_loop_section(args.quick, args.workers)
+        cmd = f"PYTHONPATH=. python -m benchmarks.planner --sections {name}" + (" --quick" if args.quick else "")
+        head = [f"# Planner benchmarks (issue 5): {name}", "", f"Command: `{cmd}`", "",
+                f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; run "
+                f"{datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}, wall {time.perf_counter() - t0:.0f} s. Times are "
+                "wall-clock on a shared machine (other jobs were running).", ""]
+        text = "\n".join([*head, body]) + "\n"
+        print(text, flush=True)
+        out = Path(args.out_dir) / f"planner_{name.replace('-', '_')}.md"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text)
+        print(f"written {out}", file=sys.stderr)
 
 
 if __name__ == "__main__":

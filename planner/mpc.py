@@ -25,12 +25,13 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from models.drift import drift_rate_change_per_delta_a
 from models.errors import InputError
 from models.reference import ReferenceOrbit
 from planner.controller import ManeuverCommand, Observation
@@ -74,6 +75,9 @@ class MpcSettings:
     e_tolerance: float | None = None
     n_starts: int = 1
     max_delta_a_m: float = 1000.0
+    gain_per_s: float | None = None  # prior dḊ/dΔa (1/s); None: Galski Eq 13 for the reference
+    learn_gain: bool = True  # re-estimate dḊ/dΔa from the Ḋ jump of every executed burn
+    gain_prior_weight_m: float = 30.0  # the prior counts as one burn of this size in the gain estimate
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.d_min_m) and math.isfinite(self.d_max_m) and self.d_min_m < self.d_max_m):
@@ -85,10 +89,14 @@ class MpcSettings:
                   30 * DAY), ("min_fit_s", self.min_fit_s, 600.0, 30 * DAY),
                   ("ddot_step_s", self.ddot_step_s, 600.0, 5 * DAY), ("n_sigma", self.n_sigma, 0.0, 10.0),
                   ("xi", self.xi, 0.0, 0.9), ("epsilon_m", self.epsilon_m, 0.0, 1000.0),
-                  ("max_delta_a_m", self.max_delta_a_m, 1.0, 1e4))
+                  ("max_delta_a_m", self.max_delta_a_m, 1.0, 1e4), ("gain_prior_weight_m",
+                  self.gain_prior_weight_m, 1e-3, 1e4))
         for name, value, lo, hi in checks:
             if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
                 raise InputError(f"settings.{name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
+        g = self.gain_per_s
+        if g is not None and not (isinstance(g, int | float) and math.isfinite(g) and -1e-3 <= g < 0.0):
+            raise InputError(f"settings.gain_per_s = {g!r} 1/s is outside the allowed range [-1e-3, 0) 1/s")
 
 
 @dataclass(frozen=True)
@@ -106,6 +114,7 @@ class MpcDecision:
     first_burn_s: float | None
     first_delta_a_m: float | None
     solve_s: float
+    gain_per_s: float = math.nan
 
 
 @dataclass
@@ -139,6 +148,14 @@ class NlpMpcController:
         self._steady: tuple[float, float] | None = None
         self.decisions: list[MpcDecision] = []
         self.executed: list[ManeuverCommand] = []
+        # dḊ/dΔa: least squares through the origin of the measured Ḋ jumps, the prior as one pseudo-burn
+        g0 = settings.gain_per_s if settings.gain_per_s is not None else drift_rate_change_per_delta_a(ref)
+        self.gain_prior_per_s = g0
+        self._gain_num = g0 * settings.gain_prior_weight_m ** 2
+        self._gain_den = settings.gain_prior_weight_m ** 2
+        self.gain_samples: list[tuple[float, float, float]] = []  # (t_burn, Δa, measured jump / Δa)
+        self._last_fit: tuple[float, float, PredictionModel] | None = None  # (t, Ḋ̂, model) of the last decision
+        self._burn_rec: tuple[float, float, float] | None = None  # (t_burn, Δa, Ḋ just before the burn)
         self.last_plan: Plan | None = None
         self.last_problem: ControlProblem | None = None
         self._options = options or PlanOptions(n_starts=settings.n_starts, time_limit_s=5.0,
@@ -153,10 +170,10 @@ class NlpMpcController:
         fn = getattr(src, "ddot_mps2", src)
         return float(fn(t_s))
 
-    def _profile(self, t_now: float) -> DdotProfile:
+    def _profile(self, t_now: float, t_end: float | None = None, prune: bool = True) -> DdotProfile:
         h = self.settings.ddot_step_s
         j0 = int(math.floor(t_now / h))
-        j1 = int(math.ceil((t_now + self.settings.horizon_s) / h))
+        j1 = int(math.ceil((t_now + self.settings.horizon_s if t_end is None else t_end) / h))
         idx = range(j0, j1 + 1)
         vals = []
         for j in idx:
@@ -165,7 +182,7 @@ class NlpMpcController:
                 v = self._ddot_value(j * h)
                 self._samples[j] = v
             vals.append(v)
-        for j in [k for k in self._samples if k < j0 - 1]:
+        for j in [k for k in self._samples if prune and k < j0 - 1]:
             del self._samples[j]
         return DdotProfile(np.array([j * h for j in idx], dtype=float), np.array(vals), source="mpc forecast")
 
@@ -197,9 +214,18 @@ class NlpMpcController:
                 math.sqrt(max(cov[1, 1], 0.0)) / DAY, float(ex_c[0]), float(ey_c[0]))
 
     # ---- Controller protocol ---------------------------------------------------------------------
+    @property
+    def gain_per_s(self) -> float:
+        """Current estimate of dḊ/dΔa (1/s)."""
+        return self._gain_num / self._gain_den
+
     def notify_executed(self, cmd: ManeuverCommand, t_s: float) -> None:
         if not math.isfinite(t_s):
             raise InputError(f"t_s = {t_s!r} s is not finite; a finite time is required")
+        if self._last_fit is not None:  # Ḋ just before the burn: the last fit carried forward by the model's D̈
+            t_f, v_f, model = self._last_fit
+            v_b = v_f + float(model.ddot.i1(t_s)) - float(model.ddot.i1(t_f))
+            self._burn_rec = (t_s, cmd.delta_a_m, v_b)
         self.executed.append(cmd)
         self._last_burn_t = t_s
         self._obs.clear()
@@ -237,6 +263,9 @@ class NlpMpcController:
         model = PredictionModel.from_reference(self.ref, profile)
         d_hat, v_hat, s_d, s_v, ex, ey = self._fit(t_now, model)
         span = t_now - self._obs[0].t_s
+        self._learn_gain(t_now, v_hat, span)
+        model = replace(model, gain_per_s=self.gain_per_s)
+        self._last_fit = (t_now, v_hat, model)
         # σ of the estimate a future burn will be computed from (≥ one lock-out of data): the latest fit that
         # spanned it, else the current one extrapolated (σ_D ∝ W^-1/2, σ_Ḋ ∝ W^-3/2 for a line fit)
         w_future = max(st.lockout_s, st.min_fit_s)
@@ -286,5 +315,25 @@ class NlpMpcController:
         self.decisions.append(MpcDecision(t_now, d_hat, v_hat, s_d, s_v, str(plan.status), plan.maneuver_count,
                                           plan.count_lower_bound, None if first is None else first.epoch_s,
                                           None if first is None else first.delta_a_m,
-                                          time.perf_counter() - wall))
+                                          time.perf_counter() - wall, self.gain_per_s))
+
+    def _learn_gain(self, t_now: float, v_hat: float, span: float) -> None:
+        """Once a full lock-out of post-burn data exists, the burn's Ḋ jump (the fit carried back to the burn
+        minus the pre-burn fit carried forward) updates the gain; jumps more than 20 % off the prior (a
+        burn too small to measure, a fit upset by noise) are not used."""
+        st = self.settings
+        rec = self._burn_rec
+        if rec is None or not st.learn_gain or span < 0.99 * max(st.lockout_s, st.min_fit_s):
+            return
+        self._burn_rec = None
+        t_b, da, v_before = rec
+        if da == 0.0:
+            return
+        back = self._profile(t_b, t_now, prune=False)
+        v_after = v_hat - (float(back.i1(t_now)) - float(back.i1(t_b)))
+        g = (v_after - v_before) / da
+        self.gain_samples.append((t_b, da, g))
+        if abs(g / self.gain_prior_per_s - 1.0) <= 0.2:
+            self._gain_num += g * da * da
+            self._gain_den += da * da
 

@@ -65,6 +65,7 @@ __all__ = [
     "coast",
     "ddot_profile_from_callable",
     "ddot_profile_from_mean_model",
+    "drift_gain_from_mean_model",
     "drift_rate_from_mean_model",
     "excess",
     "propagate_nodes",
@@ -629,6 +630,19 @@ def drift_rate_from_mean_model(mean_prop: Any, ini: Any, t_s: float = 0.0) -> fl
     non-zero even on the reference)."""
     ref = ini.track.ref
     return _drift_rate(mean_prop, ref, t_s, np.array(ini.mean.as_array(), dtype=np.float64))
+
+
+def drift_gain_from_mean_model(mean_prop: Any, ref: ReferenceOrbit, x_mean: npt.ArrayLike, t_s: float = 0.0,
+                               h_m: float = 10.0) -> float:
+    """dḊ/da (1/s) of the mean-element model at the mean state ``x_mean`` (a, e_x, e_y, i, Ω, u; central
+    difference in a, ±h_m): the Ḋ jump per metre of Δa as the model the D̈ forecast comes from sees it.
+    It differs from Galski's Eq 13 (``drift_rate_change_per_delta_a``) by the J2 dependence of Ω̇ and u̇ on a
+    that Eq 13 omits (+0.48 % for CBERS)."""
+    x = np.array(x_mean, dtype=np.float64)
+    xp, xm = x.copy(), x.copy()
+    xp[0] += h_m
+    xm[0] -= h_m
+    return (_drift_rate(mean_prop, ref, t_s, xp) - _drift_rate(mean_prop, ref, t_s, xm)) / (2.0 * h_m)
 
 
 def ddot_profile_from_mean_model(mean_prop: Any, ini: Any, t_grid_s: npt.ArrayLike, hold_reference_a: bool = True,

@@ -9,6 +9,7 @@ numpy check of every constraint (never IPOPT's claim alone).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -268,3 +269,32 @@ def test_negative_ddot_segments_are_handled_and_flagged() -> None:
     model = PredictionModel.from_reference(REF, DdotProfile(t, dd))
     d = model.predict(DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey), plan.maneuvers, np.linspace(0, 60 * DAY, 30001)).d_m
     assert np.max(np.abs(d)) <= 100.0 + 0.6
+
+
+def test_mpc_learns_the_drift_gain_from_its_own_burns() -> None:
+    """A plant whose dḊ/dΔa is 3 % above the prior (Galski Eq 13): the receding-horizon controller measures
+    each executed burn's Ḋ jump from its own noisy fits and ends within 1 % of the plant's gain (a third of
+    the prior's error); the band still holds. The reference is the plant's gain, set independently here."""
+    t = np.arange(0.0, 120 * DAY + 1.0, 3 * 3600.0)
+    forecast = DdotProfile(t, np.full(t.size, C))
+    prior = PredictionModel.from_reference(REF, forecast)
+    plant = replace(prior, gain_per_s=1.03 * prior.gain_per_s)
+    ctl = NlpMpcController(MpcSettings(-1000.0, 1000.0, replan_interval_s=12 * 3600.0), REF, forecast)
+    rng = np.random.default_rng(7)
+    x0 = DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey)
+    burns: list[tuple[float, float, float, float]] = []
+    dmin, dmax = math.inf, -math.inf
+    for tk in np.arange(0.0, 90 * DAY, 300.0):
+        tr = plant.predict(x0, burns, [tk])
+        d = float(tr.d_m[0])
+        dmin, dmax = min(dmin, d), max(dmax, d)
+        u = (REF.u_dot * tk) % (2 * math.pi)
+        obs = Observation(float(tk), d + rng.normal(0.0, 20.0), 20.0, REF.a_m, float(tr.ex[0]), float(tr.ey[0]), u)
+        cmd = ctl.observe(obs)
+        if cmd is not None:
+            burns.append((float(tk), cmd.delta_a_m, cmd.delta_ex, cmd.delta_ey))
+            ctl.notify_executed(cmd, float(tk))
+    assert len(ctl.gain_samples) >= 3
+    assert abs(ctl.gain_per_s / plant.gain_per_s - 1.0) < 0.01
+    assert ctl.decisions[-1].gain_per_s == ctl.gain_per_s
+    assert -1000.0 <= dmin and dmax <= 1000.0
