@@ -16,7 +16,11 @@ models/truth.initial_state_on_reference, epoch 2001-01-01):
   * CBERS preset ballistic coefficient (IsotropicDrag with area and C_D, mass 1450 kg);
   * Dormand-Prince 8(5,3) with the same scalar tolerances on the Cartesian state, at trackkeeper's
     defaults (rtol 1e-10, atol 1e-4) and tight (rtol 1e-12, atol 1e-7) to measure each tool's own
-    integration error.
+    integration error; trackkeeper with both its integrators (``cyrk``: CyRK's compiled DOP853, the
+    default; ``dop853``: scipy's, stepped from Python), timed in the same process as Orekit;
+  * a work-precision comparison: each tool at several tolerances, run time against the error in
+    mean a and D after 30 days relative to the tool's own reference run at rtol 1e-13, atol 1e-8, and
+    trackkeeper's run time interpolated (log-log) at each Orekit run's error ("equal accuracy").
 Orekit needs no orekit-data files for this case: it uses TAI, EME2000 and a user frame only.
 
     pip install -r benchmarks/requirements-orekit.txt
@@ -56,7 +60,12 @@ SAMPLE_S = 60.0  # s, output sampling for orbit averaging
 # Vallado (2013) Table 8-4, 700 km row: base altitude m, density kg/m^3, scale height m
 LAYER = (700e3, 3.614e-14, 88.667e3)
 TOLERANCES = {"default": (1e-10, 1e-4), "tight": (1e-12, 1e-7)}  # rtol, atol (m, m/s)
-TIMING_RUNS = 3
+# work-precision ladder (rtol, atol) and the reference each tool's error is measured against
+LADDER = ((1e-8, 1e-2), (1e-9, 1e-3), (1e-10, 1e-4), (1e-11, 1e-5), (1e-12, 1e-7))
+REFERENCE_TOL = (1e-13, 1e-8)
+TIMING_RUNS = 5
+TOOLS = ("cyrk", "dop853", "orekit")  # trackkeeper's two integrators, then Orekit
+LABEL = {"cyrk": "trackkeeper cyrk", "dop853": "trackkeeper scipy dop853", "orekit": "Orekit"}
 RESULTS = Path(__file__).parent / "results" / "orekit.md"
 COMMAND = "PYTHONPATH=. python -m benchmarks.orekit_compare"
 
@@ -64,15 +73,16 @@ COMMAND = "PYTHONPATH=. python -m benchmarks.orekit_compare"
 # --- trackkeeper -----------------------------------------------------------------------------------
 
 
-def trackkeeper_propagator(rtol: float, atol: float) -> TruthPropagator:
+def trackkeeper_propagator(rtol: float, atol: float, integrator: str = "cyrk") -> TruthPropagator:
     fm = ForceModel(zonal_degree=2, drag="exponential", third_body=False, srp=False)
     density = DensitySource(np.zeros((1, 2, 2)), np.ascontiguousarray([LAYER], dtype=float))
-    return TruthPropagator(fm, preset("cbers"), EPOCH, density=density, rtol=rtol, atol=atol)
+    return TruthPropagator(fm, preset("cbers"), EPOCH, density=density, rtol=rtol, atol=atol, integrator=integrator)
 
 
-def trackkeeper_run(y0: np.ndarray, t_s: np.ndarray, rtol: float, atol: float) -> tuple[float, np.ndarray, int]:
+def trackkeeper_run(y0: np.ndarray, t_s: np.ndarray, rtol: float, atol: float,
+                    integrator: str = "cyrk") -> tuple[float, np.ndarray, int]:
     """Wall time, states at t_s, integrator steps."""
-    st = trackkeeper_propagator(rtol, atol).stepper(y0)
+    st = trackkeeper_propagator(rtol, atol, integrator).stepper(y0)
     t0 = time.perf_counter()
     out = st.states_at(t_s)
     return time.perf_counter() - t0, out, st.n_steps
@@ -265,130 +275,206 @@ def main() -> None:
          f"(min step 1 ms, scalar tolerances), J2OnlyPerturbation, DragForce + IsotropicDrag, "
          f"SimpleExponentialAtmosphere on a OneAxisEllipsoid whose frame co-rotates with omega_E about z. "
          f"trackkeeper: TruthPropagator(ForceModel(zonal_degree=2, drag='exponential', third_body=False), "
-         f"DensitySource(expo=one row)), scipy DOP853.")
+         f"DensitySource(expo=one row)) with integrator='cyrk' (CyRK's compiled C++ DOP853, the default) and "
+         f"integrator='dop853' (scipy's DOP853 stepped from Python).")
+    emit()
+    emit("The machine (2 cores) was shared with other engineers' jobs during the run: every time is the median of "
+         f"{TIMING_RUNS} runs, the tools alternating run by run in this one process, so the ratios are meaningful "
+         "even where the absolute times are inflated.")
     emit()
 
-    # warm-up: numba kernels and the JVM's JIT (one full 30-day run each, untimed)
-    trackkeeper_run(y0, np.array([t_end]), *TOLERANCES["default"])
-    orekit.end_state(y0, t_end, *TOLERANCES["default"])
+    def run_end(tool: str, rtol: float, atol: float) -> tuple[float, np.ndarray, int]:
+        if tool == "orekit":
+            w, ye = orekit.end_state(y0, t_end, rtol, atol)
+            return w, ye, -1
+        w, out, n = trackkeeper_run(y0, np.array([t_end]), rtol, atol, tool)
+        return w, out[0], n
+
+    def run_series(tool: str, rtol: float, atol: float) -> tuple[np.ndarray, float, float]:
+        """States every SAMPLE_S, wall of the run, wall of sampling (Orekit: ephemeris sampled from Python)."""
+        if tool == "orekit":
+            w, ws, out = orekit.sampled(y0, t, rtol, atol)
+            return out, w, ws
+        w, out, _ = trackkeeper_run(y0, t, rtol, atol, tool)
+        return out, w, 0.0
+
+    # warm-up: numba kernels, CyRK's callback and the JVM's JIT (one full 30-day run each, untimed)
+    for tool in TOOLS:
+        run_end(tool, *TOLERANCES["default"])
 
     # --- timing: integration only, state at day 30, same process, alternating -----------------------
-    timing: dict[str, dict[str, list[float]]] = {k: {"tk": [], "ok": []} for k in TOLERANCES}
-    end_states: dict[tuple[str, str], np.ndarray] = {}
-    tk_steps: dict[str, int] = {}
-    for name, (rtol, atol) in TOLERANCES.items():
-        for _ in range(TIMING_RUNS):
-            w, out, n = trackkeeper_run(y0, np.array([t_end]), rtol, atol)
-            timing[name]["tk"].append(w)
-            end_states[("tk", name)], tk_steps[name] = out[0], n
-            w, ye = orekit.end_state(y0, t_end, rtol, atol)
-            timing[name]["ok"].append(w)
-            end_states[("ok", name)] = ye
-    ok_steps = {name: orekit.steps(y0, t_end, *tol) for name, tol in TOLERANCES.items()}
+    tols = sorted(set(LADDER) | set(TOLERANCES.values()), reverse=True)
+    walls: dict[tuple[str, tuple[float, float]], list[float]] = {(k, tol): [] for k in TOOLS for tol in tols}
+    end_states: dict[tuple[str, tuple[float, float]], np.ndarray] = {}
+    steps: dict[tuple[str, tuple[float, float]], int] = {}
+    load_start = os.getloadavg()[0]
+    for _ in range(TIMING_RUNS):
+        for tol in tols:
+            for tool in TOOLS:
+                w, ye, n = run_end(tool, *tol)
+                walls[(tool, tol)].append(w)
+                end_states[(tool, tol)], steps[(tool, tol)] = ye, n
+    for tol in tols:
+        steps[("orekit", tol)] = orekit.steps(y0, t_end, *tol)
+    med = {k: statistics.median(v) for k, v in walls.items()}
+    for tool in TOOLS:  # references (untimed)
+        end_states[(tool, REFERENCE_TOL)] = run_end(tool, *REFERENCE_TOL)[1]
 
     # --- sampled series (60 s) for mean a and D --------------------------------------------------
-    series: dict[tuple[str, str], np.ndarray] = {}
-    sampled_walls: dict[tuple[str, str], tuple[float, float]] = {}
-    for name, (rtol, atol) in TOLERANCES.items():
-        w, series[("tk", name)], _ = trackkeeper_run(y0, t, rtol, atol)
-        sampled_walls[("tk", name)] = (w, 0.0)
-        w, ws, series[("ok", name)] = orekit.sampled(y0, t, rtol, atol)
-        sampled_walls[("ok", name)] = (w, ws)
+    series: dict[tuple[str, tuple[float, float]], np.ndarray] = {}
+    sampled_walls: dict[tuple[str, tuple[float, float]], tuple[float, float]] = {}
+    for tol in [*tols, REFERENCE_TOL]:
+        for tool in TOOLS:
+            series[(tool, tol)], w, ws = run_series(tool, *tol)
+            sampled_walls[(tool, tol)] = (w, ws)
     derived = {k: mean_a_and_drift(t, s, ini, period) for k, s in series.items()}
+    load_end = os.getloadavg()[0]
 
+    dflt, tight = TOLERANCES["default"], TOLERANCES["tight"]
     emit("## Run time (same process, warm: one untimed 30-day run of each first)")
     emit()
-    emit(f"Integration only, 30 days to the final state, median of {TIMING_RUNS} alternating runs.")
+    emit(f"Integration only, 30 days to the final state, median of {TIMING_RUNS} alternating runs (1-minute load "
+         f"average {load_start:.2f} before the timed runs, {load_end:.2f} after).")
     emit()
-    emit("| tolerances (rtol / atol) | trackkeeper s | Orekit s | ratio trackkeeper / Orekit | "
-         "trackkeeper steps | Orekit steps |")
-    emit("|---|---|---|---|---|---|")
-    for name, (rtol, atol) in TOLERANCES.items():
-        wt, wo = statistics.median(timing[name]["tk"]), statistics.median(timing[name]["ok"])
-        emit(f"| {name} ({rtol:g} / {atol:g}) | {wt:.3f} | {wo:.3f} | {wt / wo:.2f} | {tk_steps[name]} | "
-             f"{ok_steps[name]} |")
+    emit("| tolerances (rtol / atol) | cyrk s | scipy dop853 s | Orekit s | cyrk / Orekit | scipy dop853 / Orekit | "
+         "cyrk steps | scipy steps | Orekit steps |")
+    emit("|---|---|---|---|---|---|---|---|---|")
+    for name, tol in TOLERANCES.items():
+        wc, ws_, wo = med[("cyrk", tol)], med[("dop853", tol)], med[("orekit", tol)]
+        emit(f"| {name} ({tol[0]:g} / {tol[1]:g}) | {wc:.3f} | {ws_:.3f} | {wo:.3f} | {wc / wo:.2f} | {ws_ / wo:.2f} | "
+             f"{steps[('cyrk', tol)]} | {steps[('dop853', tol)]} | {steps[('orekit', tol)]} |")
     emit()
-    emit("Both are single-threaded integrations; the JVM's JIT compiler and garbage collector may use the second "
-         "core.")
+    emit("Single-threaded integrations; the JVM's JIT compiler and garbage collector may use the second core. cyrk "
+         "integrates in solves from 3 h doubling to 1 day and may run up to a day past the last sample: its step "
+         "count includes that look-ahead (the 30-day case ends inside its last 1-day solve).")
     emit()
     emit(f"With output every {SAMPLE_S:.0f} s ({t.size} samples): trackkeeper dense output inside the run; "
-         "Orekit's ephemeris generator during the run, then sampled from Python (JPype call per sample).")
+         "Orekit's ephemeris generator during the run, then sampled from Python (JPype call per sample). One run each.")
     emit()
-    emit("| tolerances | trackkeeper s | Orekit propagation + ephemeris s | Orekit sampling from Python s |")
-    emit("|---|---|---|---|")
-    for name in TOLERANCES:
-        emit(f"| {name} | {sampled_walls[('tk', name)][0]:.3f} | {sampled_walls[('ok', name)][0]:.3f} | "
-             f"{sampled_walls[('ok', name)][1]:.3f} |")
+    emit("| tolerances | cyrk s | scipy dop853 s | Orekit propagation + ephemeris s | Orekit sampling from Python s |")
+    emit("|---|---|---|---|---|")
+    for name, tol in TOLERANCES.items():
+        emit(f"| {name} | {sampled_walls[('cyrk', tol)][0]:.3f} | {sampled_walls[('dop853', tol)][0]:.3f} | "
+             f"{sampled_walls[('orekit', tol)][0]:.3f} | {sampled_walls[('orekit', tol)][1]:.3f} |")
     emit()
 
-    def diff_row(label: str, ka: tuple[str, str], kb: tuple[str, str]) -> str:
+    def diffs(ka: tuple[str, tuple[float, float]], kb: tuple[str, tuple[float, float]]) -> tuple[float, ...]:
         a_a, d_a = derived[ka]
         a_b, d_b = derived[kb]
         dpos = float(np.linalg.norm(end_states[ka][:3] - end_states[kb][:3]))
         dvel = float(np.linalg.norm(end_states[ka][3:] - end_states[kb][3:]))
-        return (f"| {label} | {a_a[-1] - a_b[-1]:+.4f} | {d_a[-1] - d_b[-1]:+.4f} | "
-                f"{float(np.max(np.abs(d_a - d_b))):.4f} | {dpos:.3f} | {dvel * 1e3:.3f} |")
+        return (float(a_a[-1] - a_b[-1]), float(d_a[-1] - d_b[-1]), float(np.max(np.abs(d_a - d_b))), dpos, dvel)
 
-    a_tk, d_tk = derived[("tk", "tight")]
+    def diff_row(label: str, ka: tuple[str, tuple[float, float]], kb: tuple[str, tuple[float, float]]) -> str:
+        da, dd, dmax, dpos, dvel = diffs(ka, kb)
+        return f"| {label} | {da:+.4f} | {dd:+.4f} | {dmax:.4f} | {dpos:.3f} | {dvel * 1e3:.3f} |"
+
+    a_tk, d_tk = derived[("cyrk", REFERENCE_TOL)]
     emit("## Differences after 30 days")
     emit()
     emit(f"Mean a: orbit-averaged osculating a (one-orbit window, one-sided at the end of the series); D: Galski "
          f"Eq 1 from orbit-averaged RAAN and u against models.drift.ReferenceTrack of the reference state. "
-         f"Over the 30 days the (tight trackkeeper) mean a changes by {a_tk[-1] - a_tk[0]:+.2f} m and D by "
-         f"{d_tk[-1] - d_tk[0]:+.1f} m (J2 only: the reference state is tuned for J2..J6, hence the D trend).")
+         f"Over the 30 days the (reference-tolerance trackkeeper) mean a changes by {a_tk[-1] - a_tk[0]:+.2f} m and D "
+         f"by {d_tk[-1] - d_tk[0]:+.1f} m (J2 only: the reference state is tuned for J2..J6, hence the D trend).")
     emit()
     emit("| comparison | mean a m | D m | max abs D diff over 30 d m | position m | velocity mm/s |")
     emit("|---|---|---|---|---|---|")
-    emit(diff_row("trackkeeper - Orekit, default tolerances", ("tk", "default"), ("ok", "default")))
-    emit(diff_row("trackkeeper - Orekit, tight tolerances", ("tk", "tight"), ("ok", "tight")))
-    emit(diff_row("trackkeeper default - trackkeeper tight (own integration error)", ("tk", "default"),
-                  ("tk", "tight")))
-    emit(diff_row("Orekit default - Orekit tight (own integration error)", ("ok", "default"), ("ok", "tight")))
+    for name, tol in TOLERANCES.items():
+        emit(diff_row(f"trackkeeper cyrk - Orekit, {name} tolerances", ("cyrk", tol), ("orekit", tol)))
+    emit(diff_row("trackkeeper cyrk - Orekit, reference tolerances (1e-13 / 1e-8)", ("cyrk", REFERENCE_TOL),
+                  ("orekit", REFERENCE_TOL)))
+    for name, tol in TOLERANCES.items():
+        emit(diff_row(f"trackkeeper cyrk - scipy dop853, {name} tolerances", ("cyrk", tol), ("dop853", tol)))
+    for tool in TOOLS:
+        emit(diff_row(f"{LABEL[tool]} default - {LABEL[tool]} tight (own integration error)", (tool, dflt),
+                      (tool, tight)))
     emit()
 
-    # --- geodetic altitude: trackkeeper's first-order formula vs Orekit's exact transform --------
+    # --- work-precision ---------------------------------------------------------------------------
+    err: dict[tuple[str, tuple[float, float]], tuple[float, ...]] = {
+        (tool, tol): diffs((tool, tol), (tool, REFERENCE_TOL)) for tool in TOOLS for tol in tols}
+    emit("## Work-precision: run time against own integration error")
+    emit()
+    emit(f"Error of each run against the same tool at the reference tolerances (rtol {REFERENCE_TOL[0]:g}, atol "
+         f"{REFERENCE_TOL[1]:g}) after 30 days: |D| and |mean a| as above, position at day 30; time = integration "
+         f"only, median of {TIMING_RUNS}.")
+    emit()
+    emit("| rtol / atol | tool | s | steps | us per step | abs D error m | abs mean a error m | position error m |")
+    emit("|---|---|---|---|---|---|---|---|")
+    for tol in tols:
+        for tool in TOOLS:
+            e = err[(tool, tol)]
+            emit(f"| {tol[0]:g} / {tol[1]:g} | {LABEL[tool]} | {med[(tool, tol)]:.3f} | {steps[(tool, tol)]} | "
+                 f"{1e6 * med[(tool, tol)] / steps[(tool, tol)]:.1f} | {abs(e[1]):.4f} | {abs(e[0]):.5f} | "
+                 f"{e[3]:.3f} |")
+    emit()
+
+    def time_at_error(tool: str, target: float, k: int) -> float:
+        """Run time of ``tool`` at error ``target`` (column k of diffs), log-log interpolation of its ladder."""
+        pts = sorted((max(abs(err[(tool, tol)][k]), 1e-12), med[(tool, tol)]) for tol in tols)
+        le = np.log([p[0] for p in pts])
+        lt = np.log([p[1] for p in pts])
+        x = float(np.log(max(target, 1e-12)))
+        if x <= le[0] or x >= le[-1]:
+            return math.nan  # outside the measured range: no extrapolation
+        return float(np.exp(np.interp(x, le, lt)))
+
+    emit("### trackkeeper time at Orekit's accuracy")
+    emit()
+    emit("For each Orekit run: the time trackkeeper needs for the same error (its own ladder, log-log interpolation; "
+         "'-' where Orekit's error lies outside trackkeeper's measured range), by position error after 30 days and "
+         "by |D| error after 30 days.")
+    emit()
+    emit("| Orekit rtol / atol | Orekit s | Orekit position error m | cyrk s at that error | cyrk / Orekit | "
+         "scipy s at that error | scipy / Orekit | Orekit abs D error m | cyrk / Orekit at that D error |")
+    emit("|---|---|---|---|---|---|---|---|---|")
+    ratios: list[float] = []
+    for tol in tols:
+        wo = med[("orekit", tol)]
+        e_pos, e_d = err[("orekit", tol)][3], abs(err[("orekit", tol)][1])
+        tc, tsp, tcd = time_at_error("cyrk", e_pos, 3), time_at_error("dop853", e_pos, 3), time_at_error("cyrk", e_d, 1)
+
+        def fmt(x: float, nd: int = 3) -> str:
+            return "-" if math.isnan(x) else f"{x:.{nd}f}"
+
+        emit(f"| {tol[0]:g} / {tol[1]:g} | {wo:.3f} | {e_pos:.3f} | {fmt(tc)} | {fmt(tc / wo, 2)} | {fmt(tsp)} | "
+             f"{fmt(tsp / wo, 2)} | {e_d:.4f} | {fmt(tcd / wo, 2)} |")
+        ratios += [r for r in (tc / wo, tcd / wo) if not math.isnan(r)]
+    emit()
+
+    # --- geodetic altitude: trackkeeper's Bowring iteration vs Orekit's transform ---------------
     idx = np.linspace(0, t.size - 1, 2000).astype(int)
-    st = series[("tk", "tight")]
-    tk_params = trackkeeper_propagator(*TOLERANCES["tight"]).params
-    dh = np.array([F.geodetic_altitude_approx(st[k, :3], tk_params) - orekit.geodetic_altitude(st[k, :3])
-                   for k in idx])
-    rho = np.array([LAYER[1] * math.exp(-(orekit.geodetic_altitude(st[k, :3]) - LAYER[0]) / LAYER[2]) for k in idx])
-    weighted = float(np.sum(rho * dh) / np.sum(rho))
-    emit("## Known model difference: geodetic altitude")
+    st = series[("cyrk", tight)]
+    tk_params = trackkeeper_propagator(*tight).params
+    dh = np.array([F.geodetic_altitude(st[k, :3], tk_params) - orekit.geodetic_altitude(st[k, :3]) for k in idx])
+    emit("## Geodetic altitude: trackkeeper vs Orekit")
     emit()
-    emit(f"trackkeeper computes the height above the ellipsoid to first order in the flattening "
-         f"(models/forces.geodetic_altitude_approx); Orekit exactly. Along this orbit (2000 samples) "
-         f"trackkeeper - Orekit = {dh.min():+.1f} .. {dh.max():+.1f} m, density-weighted mean {weighted:+.2f} m, "
-         f"i.e. a drag bias of {-100 * weighted / LAYER[2]:+.4f} % "
-         f"(~{-weighted / LAYER[2] * (a_tk[-1] - a_tk[0]):+.4f} m of mean a over 30 days).")
-    emit()
-    n_mean = ref.u_dot
-    drag_da = -weighted / LAYER[2] * (a_tk[-1] - a_tk[0])
-    emit(f"A mean-a offset growing linearly to {drag_da:+.4f} m over T = 30 days shifts the satellite along track "
-         f"by about (3/4) n |da| T = {0.75 * n_mean * abs(drag_da) * t_end:.1f} m, against the measured "
-         f"trackkeeper - Orekit position difference of "
-         f"{np.linalg.norm(end_states[('tk', 'tight')][:3] - end_states[('ok', 'tight')][:3]):.1f} m (tight): "
-         f"the altitude formula accounts for the whole difference between the two tools.")
+    emit(f"trackkeeper computes the height above the ellipsoid with two Bowring iterations "
+         f"(models/forces.geodetic_altitude); Orekit with its OneAxisEllipsoid transform. Along this orbit (2000 "
+         f"samples) trackkeeper - Orekit = {dh.min() * 1e3:+.3f} .. {dh.max() * 1e3:+.3f} mm.")
     emit()
     # --- where trackkeeper's time goes -----------------------------------------------------------
-    p_vec, tk_dens = tk_params, trackkeeper_propagator(*TOLERANCES["default"]).density
+    p_vec, tk_dens = tk_params, trackkeeper_propagator(*dflt).density
     F.rhs(0.0, y0, p_vec, tk_dens.logrho, tk_dens.expo)
     n_calls = 20000
     t0 = time.perf_counter()
     for _ in range(n_calls):
         F.rhs(0.0, y0, p_vec, tk_dens.logrho, tk_dens.expo)
     per_call = (time.perf_counter() - t0) / n_calls
-    wt = statistics.median(timing["default"]["tk"])
-    rhs_share = 12 * tk_steps["default"] * per_call
-    emit("## Where trackkeeper's time goes (default tolerances)")
+    us = {tool: 1e6 * med[(tool, dflt)] / steps[(tool, dflt)] for tool in TOOLS}
+    met = bool(ratios) and max(ratios) <= 1.0
+    emit("## Where the time goes (default tolerances)")
     emit()
-    emit(f"{1e6 * wt / tk_steps['default']:.1f} us per DOP853 step (Orekit "
-         f"{1e6 * statistics.median(timing['default']['ok']) / ok_steps['default']:.1f} us). The compiled force "
-         f"model costs {1e6 * per_call:.2f} us per call from Python, x 12 calls per step = "
-         f"{rhs_share:.2f} s of the {wt:.2f} s ({100 * rhs_share / wt:.0f} %); the rest is scipy's DOP853 "
-         f"stepping in Python (small-array numpy operations per step). Target 'no slower than Orekit for equal "
-         f"accuracy' (issue 2): {'met' if wt <= statistics.median(timing['default']['ok']) else 'NOT met'} "
-         f"(both tools take the same steps and have the same own integration error, table above).")
+    emit(f"Per DOP853 step: trackkeeper cyrk {us['cyrk']:.1f} us, scipy dop853 {us['dop853']:.1f} us, Orekit "
+         f"{us['orekit']:.1f} us. The force model costs {1e6 * per_call:.2f} us per call from Python (12 calls "
+         f"per step); scipy's DOP853 adds its per-step Python and small-array numpy work on top, while cyrk's C++ "
+         f"DOP853 calls the compiled force model directly (numba C callback), so no Python runs per step.")
+    emit()
+    emit(f"Target 'no slower than Orekit for equal accuracy' (issue 2): {'met' if met else 'NOT met'} with the "
+         f"default integrator cyrk (largest cyrk / Orekit time ratio at matched error above: "
+         f"{max(ratios) if ratios else math.nan:.2f}; at equal tolerances cyrk / Orekit = "
+         f"{med[('cyrk', dflt)] / med[('orekit', dflt)]:.2f} (default) and "
+         f"{med[('cyrk', tight)] / med[('orekit', tight)]:.2f} (tight), with the same own integration error).")
     emit()
     emit("Notes: `orekitdata` (the orekit-data bundle on PyPI named in the brief) is not installable here: "
          "`pip install orekitdata` -> `ERROR: Could not find a version that satisfies the requirement orekitdata "
