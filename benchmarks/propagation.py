@@ -6,8 +6,9 @@ One year of the CBERS reference state (2001-01-01, `moderate` profile) in
   * the mean-element model (models/mean_elements.py),
 each compared with a tighter-tolerance truth reference run (rtol 1e-12, atol 1e-7) on the same
 density table: differences of the orbit-averaged mean a and of Galski's D (orbit-averaged RAAN and
-u) after 30 days and one year. Targets (this 2-core machine): truth year <= 60 s (aim <= 10 s),
-mean-element year <= 0.5 s.
+u) after 30 days and one year. The truth model runs with both integrators (``cyrk``, the default:
+CyRK's compiled DOP853; ``dop853``: scipy's, stepped from Python), timed alternately in this process.
+Targets (this 2-core machine): truth year <= 60 s (aim <= 10 s), mean-element year <= 0.5 s.
 
     PYTHONPATH=. python -m benchmarks.propagation
 
@@ -69,17 +70,25 @@ def main() -> None:
     prop = default_truth(sat, EPOCH, prof, ref, fm)
     t_build = time.perf_counter() - t_build
     tight = TruthPropagator(fm, sat, EPOCH, density=prop.density, rtol=TIGHT_TOL[0], atol=TIGHT_TOL[1])
+    scipy_prop = TruthPropagator(fm, sat, EPOCH, density=prop.density, integrator="dop853")
     ini = initial_state_on_reference(ref, EPOCH)  # also compiles / loads the numba kernels
     t_end = np.array([DAYS * DAY_S])
 
-    # --- truth: integration only (state at the end of the year), 2 runs ------------------------------
-    truth_walls, truth_steps = [], 0
-    for _ in range(2):
+    # --- truth: integration only (state at the end of the year), alternating runs ------------------
+    truth_walls, truth_steps, scipy_walls, scipy_steps = [], 0, [], 0
+    prop.stepper(ini.y0).states_at(np.array([DAY_S]))  # warm: CyRK's compiled callback
+    for _ in range(3):
         st = prop.stepper(ini.y0)
         t0 = time.perf_counter()
         y_end = st.states_at(t_end)[0]
         truth_walls.append(time.perf_counter() - t0)
         truth_steps = st.n_steps
+        if len(scipy_walls) < 2:
+            st = scipy_prop.stepper(ini.y0)
+            t0 = time.perf_counter()
+            y_end_scipy = st.states_at(t_end)[0]
+            scipy_walls.append(time.perf_counter() - t0)
+            scipy_steps = st.n_steps
     st = tight.stepper(ini.y0)
     t0 = time.perf_counter()
     y_end_tight = st.states_at(t_end)[0]
@@ -90,6 +99,9 @@ def main() -> None:
     t0 = time.perf_counter()
     run: NaturalRun = natural_run(prop, ref, DAYS + 1, sample_s=SAMPLE_S)
     run_wall = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    scipy_run: NaturalRun = natural_run(scipy_prop, ref, DAYS + 1, sample_s=SAMPLE_S)
+    scipy_run_wall = time.perf_counter() - t0
     t0 = time.perf_counter()
     ref_run: NaturalRun = natural_run(tight, ref, DAYS + 1, sample_s=SAMPLE_S)
     ref_run_wall = time.perf_counter() - t0
@@ -112,9 +124,12 @@ def main() -> None:
 
     # position difference, same state of the same run
     pos_30 = prop.stepper(ini.y0).states_at(np.array([30 * DAY_S]))[0]
+    pos_30_scipy = scipy_prop.stepper(ini.y0).states_at(np.array([30 * DAY_S]))[0]
     pos_30_tight = tight.stepper(ini.y0).states_at(np.array([30 * DAY_S]))[0]
     dpos = {30: float(np.linalg.norm(pos_30[:3] - pos_30_tight[:3])),
             DAYS: float(np.linalg.norm(y_end[:3] - y_end_tight[:3]))}
+    dpos_scipy = {30: float(np.linalg.norm(pos_30_scipy[:3] - pos_30_tight[:3])),
+                  DAYS: float(np.linalg.norm(y_end_scipy[:3] - y_end_tight[:3]))}
 
     emit("# Propagation benchmark (issue 2, section 4)")
     emit()
@@ -128,7 +143,12 @@ def main() -> None:
          f"{prop.density.logrho.shape[1]} u x {prop.density.logrho.shape[2]} altitudes, built in "
          f"{t_build:.2f} s, not included below). Reference: the same truth model at rtol {TIGHT_TOL[0]:g}, "
          f"atol {TIGHT_TOL[1]:g} (default rtol {DEFAULT_TOL[0]:g}, atol {DEFAULT_TOL[1]:g}). "
-         f"Mean a and D are orbit-averaged from samples every {SAMPLE_S:.0f} s.")
+         f"Mean a and D are orbit-averaged from samples every {SAMPLE_S:.0f} s. Truth integrator: cyrk (CyRK's "
+         f"compiled DOP853, the default) unless the row says scipy dop853 (scipy's DOP853 stepped from Python, the "
+         f"same method); the reference is cyrk at the tight tolerances.")
+    emit()
+    emit("The machine (2 cores) was shared with other engineers' jobs: the two integrators' year runs alternate in "
+         "this one process, so their ratio is meaningful even where the absolute times are inflated.")
     emit()
     emit("## Speed")
     emit()
@@ -139,8 +159,11 @@ def main() -> None:
         else "MISSES target"
     emit(f"| truth year, integration only (runs: {', '.join(f'{w:.2f}' for w in truth_walls)}) | "
          f"{truth_best:.2f} | {truth_steps} | <= {TRUTH_TARGET_S:.0f} s (aim <= {TRUTH_AIM_S:.0f} s) | {status} |")
+    emit(f"| truth year, scipy dop853, integration only (runs: {', '.join(f'{w:.2f}' for w in scipy_walls)}) | "
+         f"{min(scipy_walls):.2f} | {scipy_steps} | | cyrk {min(scipy_walls) / truth_best:.1f}x faster |")
     emit(f"| truth {DAYS + 1} days, {SAMPLE_S:.0f} s sampling + initial state + orbit averaging (natural_run) | "
          f"{run_wall:.2f} | {run.steps} | | |")
+    emit(f"| truth {DAYS + 1} days, scipy dop853, natural_run | {scipy_run_wall:.2f} | {scipy_run.steps} | | |")
     emit(f"| tight reference year, integration only | {tight_wall:.2f} | {tight_steps} | | |")
     emit(f"| tight reference {DAYS + 1} days, natural_run | {ref_run_wall:.2f} | {ref_run.steps} | | |")
     mstatus = "meets target" if mean_wall <= MEAN_TARGET_S else "MISSES target"
@@ -159,13 +182,15 @@ def main() -> None:
     emit("|---|---|---|---|---|---|---|")
     a0_ref = float(ref_run.mean_a_m[k_half])
     a0_run = float(run.mean_a_m[k_half])
-    for day in CHECK_DAYS:
-        da_ref = _at(ref_run.t_s, ref_run.mean_a_m, day) - a0_ref
-        d_ref = _at(ref_run.t_s, ref_run.drift_m, day)
-        dda = (_at(run.t_s, run.mean_a_m, day) - a0_run) - da_ref
-        dd = _at(run.t_s, run.drift_m, day) - d_ref
-        emit(f"| truth, default tolerances | {day} | {da_ref:.2f} | {d_ref:.1f} | {dda:+.4f} | {dd:+.3f} | "
-             f"{dpos[day]:.1f} |")
+    for label, r, dp in (("truth cyrk", run, dpos), ("truth scipy dop853", scipy_run, dpos_scipy)):
+        a0_r = float(r.mean_a_m[k_half])
+        for day in CHECK_DAYS:
+            da_ref = _at(ref_run.t_s, ref_run.mean_a_m, day) - a0_ref
+            d_ref = _at(ref_run.t_s, ref_run.drift_m, day)
+            dda = (_at(r.t_s, r.mean_a_m, day) - a0_r) - da_ref
+            dd = _at(r.t_s, r.drift_m, day) - d_ref
+            emit(f"| {label}, default tolerances | {day} | {da_ref:.2f} | {d_ref:.1f} | {dda:+.4f} | {dd:+.3f} | "
+                 f"{dp[day]:.1f} |")
     for day in CHECK_DAYS:
         da_ref = _at(ref_run.t_s, ref_run.mean_a_m, day) - a0_ref
         d_ref = _at(ref_run.t_s, ref_run.drift_m, day)
