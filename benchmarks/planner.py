@@ -21,8 +21,9 @@ Sections (tables printed and written as Markdown):
    * *as planned*: the sizes as planned, no feedback at all for a year;
    * *perfect knowledge*: the plan made with a small margin (1 % of the half band, ≥ 5 m, for the in-arc
      model error), then executed with the true state known at every burn: each size is re-aimed in order
-     against the truth so the arc to the next planned burn is centred in the band (``retarget``); epochs
-     and count stay the plan's.
+     against the truth so the arc reaches the plan's D at the next planned burn (``retarget``); epochs
+     and count stay the plan's. Round 0 plans on the forecast model; round 1 re-plans on D'' and dḊ/dΔa
+     identified from round 0's truth run (``identify``) — the model a perfectly informed planner has.
 4. Closed loop (``--sections closed-loop``): nlp-mpc against the Galski law, same truth, noise and seed.
 """
 
@@ -225,6 +226,32 @@ def execute(sc: Scenario, epochs: np.ndarray, da_exec: np.ndarray) -> tuple[np.n
     return t, d
 
 
+def identify(t: np.ndarray, d: np.ndarray, epochs: np.ndarray, t_end: float,
+             lam: float = 1e3) -> tuple[DdotProfile, float, float, np.ndarray, float]:
+    """Least squares of a truth run's D(t) = d0 + v0 t + Σ c_j Φ_j(t) + Σ g_k (t − t_k)+: daily
+    piecewise-linear D'' nodes c_j (second differences regularised, weight ``lam``) and the realised Ḋ jump
+    g_k of every burn. Returns (D'' profile, d0, v0, jumps, rms of the fit)."""
+    sel = slice(None, None, 15)
+    tt, dd = t[sel], d[sel]
+    grid = np.arange(0.0, t_end + DAY, DAY)
+    cols = [np.ones_like(tt), tt / DAY]
+    for j in range(grid.size):
+        e = np.zeros(grid.size)
+        e[j] = 1.0 / DAY**2
+        cols.append(DdotProfile(grid, e).i2(tt))
+    cols += [np.maximum(tt - ep, 0.0) / DAY for ep in epochs]
+    a = np.column_stack(cols)
+    n = grid.size
+    pen = np.zeros((n - 2, a.shape[1]))
+    for j in range(n - 2):
+        pen[j, 2 + j:5 + j] = (1.0, -2.0, 1.0)
+    x, *_ = np.linalg.lstsq(np.vstack([a, math.sqrt(lam) * pen]), np.concatenate([dd, np.zeros(n - 2)]),
+                            rcond=None)
+    rms = float(np.sqrt(np.mean((dd - a @ x) ** 2)))
+    return (DdotProfile(grid, x[2:2 + n] / DAY**2, source="identified from the truth"), float(x[0]),
+            float(x[1]) / DAY, x[2 + n:] / DAY, rms)
+
+
 def stats(t: np.ndarray, d: np.ndarray, half: float) -> tuple[float, float, float]:
     return float(np.min(d)), float(np.max(d)), float(np.sum((d > half) | (d < -half)) * TRUTH_SAMPLE_S)
 
@@ -336,25 +363,36 @@ def truth_section(quick: bool) -> str:
         lo, hi, out = stats(t, d, half)
         rows_nom.append([name, f"±{half:.0f}", plan.maneuver_count, plan.count_lower_bound, round(lo, 1),
                          round(hi, 1), round(out / DAY, 2), round(truth_s, 1)])
-        # ---- perfect knowledge: a margin for the in-arc model error, sizes re-aimed with the true state ----
+        # ---- perfect knowledge: a margin for the in-arc model error, sizes re-aimed with the true state. Round 0
+        # plans on the forecast model; round 1 on D'' and dḊ/dΔa identified from round 0's truth run ----
         margin = max(5.0, MARGIN_FRACTION * half)
-        pbm = ControlProblem(model, x0, -half, half, 365 * DAY, margins=Margins(sigma_d_m=margin / 3.0))
-        plan = solve_problem(pbm, PlanOptions(), satellite=sat)
-        lb_nominal = count_lower_bound(ControlProblem(model, x0, -half, half, 365 * DAY)).count
-        ep = np.array([m.epoch_s for m in plan.maneuvers])
-        da = np.array([m.delta_a_m for m in plan.maneuvers])
-        wall = time.perf_counter()
-        ends = np.array([*ep[1:], 365 * DAY])
-        d_end = model.predict(x0, plan.maneuvers, ends).d_m  # pre-burn D at each next epoch, D(T) for the last
-        da_exec, clear = retarget(sc, ep, da, half, model.gain_per_s, d_end, 0.5 * margin)
-        shoot_s = time.perf_counter() - wall
-        t, d = execute(sc, ep, da_exec)
-        lo, hi, out = stats(t, d, half)
-        rel = (da_exec - da) / np.where(da == 0.0, 1.0, da)
-        log.append(f"{name} ±{half:.0f}: margin {margin:.1f} m; executed/planned size − 1: median "
-                   f"{np.median(rel):+.4f}, range [{np.min(rel):+.4f}, {np.max(rel):+.4f}]; smallest arc clearance "
-                   f"{np.nanmin(clear):.1f} m; ΣΔa planned {np.sum(da):.1f} m, executed {np.sum(da_exec):.1f} m; "
-                   f"re-aiming {shoot_s:.0f} s")
+        model_pk, x0_pk = model, x0
+        for rnd in range(2):
+            pbm = ControlProblem(model_pk, x0_pk, -half, half, 365 * DAY, margins=Margins(sigma_d_m=margin / 3.0))
+            plan = solve_problem(pbm, PlanOptions(), satellite=sat)
+            lb_nominal = count_lower_bound(ControlProblem(model_pk, x0_pk, -half, half, 365 * DAY)).count
+            ep = np.array([m.epoch_s for m in plan.maneuvers])
+            da = np.array([m.delta_a_m for m in plan.maneuvers])
+            ends = np.array([*ep[1:], 365 * DAY])
+            d_end = model_pk.predict(x0_pk, plan.maneuvers, ends).d_m  # pre-burn D at each next epoch, D(T) last
+            wall = time.perf_counter()
+            da_exec, clear = retarget(sc, ep, da, half, model_pk.gain_per_s, d_end, 0.5 * margin)
+            shoot_s = time.perf_counter() - wall
+            t, d = execute(sc, ep, da_exec)
+            lo, hi, out = stats(t, d, half)
+            rel = (da_exec - da) / np.where(da == 0.0, 1.0, da)
+            log.append(f"{name} ±{half:.0f} round {rnd} ({'forecast model' if rnd == 0 else 'identified model'}): "
+                       f"count {plan.maneuver_count} (bound {plan.count_lower_bound}), margin {margin:.1f} m; "
+                       f"executed/planned size − 1: median {np.median(rel):+.4f}, range [{np.min(rel):+.4f}, "
+                       f"{np.max(rel):+.4f}]; smallest arc clearance {np.nanmin(clear):.1f} m; truth D "
+                       f"[{lo:.1f}, {hi:.1f}] m, {out / DAY:.3f} d outside; re-aiming {shoot_s:.0f} s")
+            if rnd == 0:
+                prof_id, d0, v0, jumps, rms = identify(t, d, ep, 366 * DAY)
+                gam = float(np.median(jumps / da_exec))
+                model_pk = replace(model, ddot=prof_id, gain_per_s=gam)
+                x0_pk = DriftState(0.0, d0, v0, sc.ref.ex, sc.ref.ey)
+                log.append(f"{name} ±{half:.0f} identification: fit rms {rms:.2f} m, dḊ/dΔa {gam:.5e} 1/s "
+                           f"({gam / model.gain_per_s:.4f} x the mean-element model's)")
         rows_pk.append([name, f"±{half:.0f}", plan.status.value, plan.maneuver_count, plan.count_lower_bound,
                         lb_nominal, round(margin, 1), round(lo, 1), round(hi, 1), round(out / DAY, 4),
                         round(float(np.sum(da_exec)), 1)])
@@ -368,7 +406,7 @@ def truth_section(quick: bool) -> str:
         "Open loop over a year the small model errors (≈0.4 % in dḊ/da, density at the actual height) accumulate "
         "through every Ḋ jump: this is why trackkeeper verifies in closed loop and re-plans (nlp-mpc).", "",
         "### Perfect knowledge (true profile, true state at each burn; burn sizes re-aimed, epochs and count as "
-        "planned)", "",
+        "planned; D'' and dḊ/dΔa identified from a first truth run)", "",
         md_table(["profile", "band m", "status", "count", "lower bound (with margin)", "lower bound (no margin)",
                   "margin m", "truth min D m", "truth max D m", "days outside", "ΣΔa executed m"], rows_pk), "",
         *[f"- {line}" for line in log], ""])
