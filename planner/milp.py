@@ -821,7 +821,8 @@ def milp_plan(problem: ControlProblem, grid_step_s: float = 6 * 3600.0, time_lim
     dual = float(info.mip_dual_bound) if math.isfinite(info.mip_dual_bound) else None
     wall = time.perf_counter() - t_wall
     diag: dict[str, Any] = {"rows": len(rlo), "cols": ncol, "big_m_max_m": float(np.max(big_m)) if nb else 0.0,
-                            "tightening_m": mu, "mip_gap": float(info.mip_gap), "nodes": int(info.mip_node_count),
+                            "tightening_m": mu, "mip_gap": float(info.mip_gap) if math.isfinite(info.mip_gap) else None,
+                            "nodes": int(info.mip_node_count),
                             "cuts": n_cuts, "window_cuts": g_relaxed is not None, "grid_greedy_count": diag_start}
     has_sol = info.primal_solution_status == 2  # kSolutionStatusFeasible
     if ms == highspy.HighsModelStatus.kInfeasible:

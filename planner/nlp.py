@@ -886,22 +886,28 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
 
             built_x = _get_built(problem, K, _replace(opts, hessian="exact"), cache, _sampled(ws))
             sol_x = _solve_once(problem, built_x, w, "none", (1.0, 0.0, 0.0, 0.0, 0.0), *weights)
+            obj0 = float(np.sum(sol.x[sol.lay.s]) * SS)
             tried.append({"source": w.source, "return_status": sol.return_status, "status": str(sol.status),
-                          "objective_mps": float(np.sum(sol.x[sol.lay.s]) * SS), "iterations": sol.iterations,
+                          "objective_mps": obj0 if math.isfinite(obj0) else None, "iterations": sol.iterations,
                           "solve_s": sol.solve_s, "verified": False, "hessian": "limited-memory (retried)"})
             sol = sol_x
         ep, da, dex, dey = _extract(sol)
-        ver = verify_schedule(problem, ep, da, dex, dey, opts.verify_step_s)
-        status = sol.status
-        if status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and not ver.ok:
-            status = PlanStatus.DEGRADED if ver.band_violation_m < 0.01 * problem.width_m else PlanStatus.NUMERICAL
+        finite = bool(np.all(np.isfinite(sol.x))) and math.isfinite(sol.f)
+        # a non-finite iterate is a solver fault, never verified (nor reported as bad input)
+        ver_k = verify_schedule(problem, ep, da, dex, dey, opts.verify_step_s) if finite else None
+        ok = ver_k is not None and ver_k.ok
+        status = sol.status if finite else PlanStatus.NUMERICAL
+        if status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and not ok:
+            status = (PlanStatus.DEGRADED if ver_k is not None and ver_k.band_violation_m < 0.01 * problem.width_m
+                      else PlanStatus.NUMERICAL)
+        objective = float(np.sum(sol.x[sol.lay.s]) * SS)
         tried.append({"source": w.source, "return_status": sol.return_status, "status": str(status),
-                      "objective_mps": float(np.sum(sol.x[sol.lay.s]) * SS), "iterations": sol.iterations,
-                      "solve_s": sol.solve_s, "verified": ver.ok})
-        good = status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and ver.ok
+                      "objective_mps": objective if math.isfinite(objective) else None, "iterations": sol.iterations,
+                      "solve_s": sol.solve_s, "verified": ok})
+        good = status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and ok
         if good and (best is None or sol.f < best.f - 1e-9):
             best = sol
-        if ver.ok and sol.status == PlanStatus.LIMIT:
+        if ok and sol.status == PlanStatus.LIMIT:
             last_sol = sol
     diag["starts"] = tried
     if best is not None:
@@ -917,7 +923,8 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
                        satellite)
     # no start converged. A usable plan is still returned as "degraded" when one passes the independent check:
     # the solver's last iterate if it improves on the warm start, else the (feasible) warm start itself.
-    for sol_c, label in ((last_sol, "IPOPT's last iterate"), (None, "the warm start")):
+    fallbacks: list[tuple[_Solution | None, str]] = [(last_sol, "IPOPT's last iterate")] if last_sol else []
+    for sol_c, label in [*fallbacks, (None, "the warm start")]:
         if sol_c is not None:
             ep, da, dex, dey = _extract(sol_c)
             wins = _window_bounds(problem, sol_c.warm.epochs_s)

@@ -21,7 +21,6 @@ import math
 from typing import Any
 
 import numpy as np
-import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
@@ -124,7 +123,6 @@ def test_milp_plan_is_verified_inside_the_band_or_infeasible_with_a_reason(req: 
     _check(plan, req, options)
 
 
-@pytest.mark.xfail(strict=True, reason="planner/milp.py: diagnostics['milp']['mip_gap'] = inf for an infeasible MILP")
 def test_milp_infeasible_diagnostics_are_finite() -> None:
     """A 60-day plan on ±500 m with a 0.01 m/s budget: the grid MILP is infeasible, HiGHS has no incumbent."""
     t = np.arange(0.0, 61 * DAY + 1.0, STEP)

@@ -108,16 +108,10 @@ def _corrupting(real: Any) -> Any:
     return solve_once
 
 
-# Known bug (planner/nlp.py, solve_problem): a start whose IPOPT answer is non-finite (status NUMERICAL,
-# set by _solve_once itself) is still passed to verify_schedule (line "ver = verify_schedule(problem, ep,
-# ...)" in the loop over starts); PredictionModel.predict rejects the NaN epochs with an InputError
-# ("burn epochs: times nan..nan s are outside the allowed range"), so a solver fault escapes plan_optimal
-# as *bad input* (HTTP 422 through the API) instead of a fallback or a numerical status.
-NAN_ITERATE_BUG = pytest.mark.xfail(strict=True, raises=InputError,
-                                    reason="planner/nlp.py verifies non-finite IPOPT iterates (InputError)")
+# A start whose IPOPT answer is non-finite is a solver fault: never verified (PredictionModel.predict would
+# reject NaN epochs as *bad input*), answered by the verified fallback or a numerical status.
 
 
-@NAN_ITERATE_BUG
 def test_nan_iterates_from_ipopt_fall_back_to_the_warm_start(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(nlp, "_solve_once", _corrupting(nlp._solve_once))
     plan = _plan(PlanOptions(n_starts=1))
@@ -125,7 +119,6 @@ def test_nan_iterates_from_ipopt_fall_back_to_the_warm_start(monkeypatch: pytest
     assert plan.diagnostics["fallback"] == "the warm start"  # the NaN iterate itself is never used
 
 
-@NAN_ITERATE_BUG
 def test_failure_with_nothing_verifiable_is_a_numerical_status(monkeypatch: pytest.MonkeyPatch) -> None:
     """IPOPT fails everywhere (phase 1 too) and no candidate passes the independent check: a status and a
     message, no maneuvers, no NaN -- never a plan the planner cannot stand behind."""
