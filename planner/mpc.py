@@ -14,10 +14,18 @@ D̂ and Ḋ̂ from the fit's covariance feed the robust margins (``Margins.sigma
 ``sigma_d_dot_mps``) when ``robust`` is on.
 
 Decisions: every ``replan_interval_s`` (6 h) once ``min_fit_s`` of post-burn data exist and the
-lock-out after the last burn (24 h, Galski & Orlando) has passed; the plan covers ``horizon_s`` (90 days)
-with the D̈ forecast sampled on a ``ddot_step_s`` grid aligned to the simulation epoch (samples are
-cached). If the plan's first burn falls before the next decision time it is scheduled, and the command
-is issued at the first observation at or after its epoch.
+lock-out after the last burn (24 h, Galski & Orlando) has passed — every ``coast_replan_s`` (1 day) while
+the next planned burn is more than 2 days away; the plan covers ``horizon_s`` (90 days) with the D̈
+forecast sampled on a ``ddot_step_s`` grid aligned to the simulation epoch (samples are cached). If the
+plan's first burn falls before the next decision time it is scheduled, and the command is issued at the
+first observation at or after its epoch. The top of the band is lowered by the drift during
+``execution_latency_s`` (the two half-burns and their phasing), since the track keeps rising until the
+burn is complete.
+
+dḊ/dΔa is learnt from the controller's own burns: once a full lock-out of post-burn data exists, the
+fitted Ḋ carried back to the burn minus the pre-burn fit carried forward is the burn's jump; the gain is
+the least squares through the origin of the jumps against Δa, with the prior (``gain_per_s``, default
+Galski Eq 13) as one pseudo-burn of ``gain_prior_weight_m``.
 """
 
 from __future__ import annotations
@@ -78,6 +86,8 @@ class MpcSettings:
     gain_per_s: float | None = None  # prior dḊ/dΔa (1/s); None: Galski Eq 13 for the reference
     learn_gain: bool = True  # re-estimate dḊ/dΔa from the Ḋ jump of every executed burn
     gain_prior_weight_m: float = 30.0  # the prior counts as one burn of this size in the gain estimate
+    execution_latency_s: float = 6000.0  # epoch → burn complete (two half-burns half an orbit apart, phasing)
+    coast_replan_s: float = DAY  # re-plan interval while the next planned burn is > 2 days away
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.d_min_m) and math.isfinite(self.d_max_m) and self.d_min_m < self.d_max_m):
@@ -90,7 +100,8 @@ class MpcSettings:
                   ("ddot_step_s", self.ddot_step_s, 600.0, 5 * DAY), ("n_sigma", self.n_sigma, 0.0, 10.0),
                   ("xi", self.xi, 0.0, 0.9), ("epsilon_m", self.epsilon_m, 0.0, 1000.0),
                   ("max_delta_a_m", self.max_delta_a_m, 1.0, 1e4), ("gain_prior_weight_m",
-                  self.gain_prior_weight_m, 1e-3, 1e4))
+                  self.gain_prior_weight_m, 1e-3, 1e4), ("execution_latency_s", self.execution_latency_s, 0.0,
+                  DAY), ("coast_replan_s", self.coast_replan_s, 60.0, 30 * DAY))
         for name, value, lo, hi in checks:
             if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
                 raise InputError(f"settings.{name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
@@ -286,7 +297,12 @@ class NlpMpcController:
         m0 = margins.offset_m(False)
         d_clip = min(max(d_hat, st.d_min_m + m0), st.d_max_m - m0)
         earliest = max(t_now, self._last_burn_t + st.lockout_s)
-        problem = ControlProblem(model, DriftState(t_now, d_clip, v_hat, ex, ey), st.d_min_m, st.d_max_m,
+        # the track keeps drifting while a commanded burn is executed: the top of the band, where burns
+        # happen, is lowered by the fastest drift the band allows, sqrt(2 max D'' W), times that latency
+        rise = math.sqrt(2.0 * max(float(np.max(profile.ddot_mps2)), 0.0) * (st.d_max_m - st.d_min_m))
+        d_top = st.d_max_m - min(rise * st.execution_latency_s, 0.1 * (st.d_max_m - st.d_min_m))
+        d_clip = min(d_clip, d_top - m0)
+        problem = ControlProblem(model, DriftState(t_now, d_clip, v_hat, ex, ey), st.d_min_m, d_top,
                                  st.horizon_s, margins=margins, min_spacing_s=st.min_spacing_s,
                                  earliest_burn_s=earliest, max_dv_per_burn_mps=st.max_dv_per_burn_mps,
                                  e_tolerance=st.e_tolerance)
@@ -297,6 +313,9 @@ class NlpMpcController:
         usable = plan.status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) or (
             plan.status == PlanStatus.INFEASIBLE and first is not None)
         horizon_next = t_now + st.replan_interval_s
+        first_t = plan.maneuvers[0].epoch_s if plan.maneuvers else math.inf
+        if first_t - t_now > 2 * DAY:  # coasting: re-plan less often, and again a day before the burn
+            horizon_next = t_now + max(st.replan_interval_s, min(st.coast_replan_s, first_t - t_now - DAY))
         source = "nlp"
         if not usable:  # fall back to the window greedy's first burn (always feasible when it exists)
             g = greedy_plan(problem)
