@@ -19,7 +19,7 @@ Sections (tables printed and written as Markdown):
    model's dḊ/dΔa. Two executions:
 
    * *as planned*: the sizes as planned, no feedback at all for a year;
-   * *perfect knowledge*: the plan made with a small margin (1 % of the half band, ≥ 5 m, for the in-arc
+   * *perfect knowledge*: the plan made with a small margin (1 % of the half band, ≥ 7 m, for the in-arc
      model error), then executed with the true state known at every burn: each size is re-aimed in order
      against the truth so the arc reaches the plan's D at the next planned burn (``retarget``); epochs
      and count stay the plan's. Round 0 plans on the forecast model; round 1 re-plans on D'' and dḊ/dΔa
@@ -70,7 +70,8 @@ REFERENCE_CSV = Path(__file__).resolve().parents[2] / "shared" / "reference" / "
 SCENARIOS = (("moderate", 3900.0), ("moderate", 100.0), ("critical", 3900.0), ("critical", 100.0))
 GRID_STEP_S = 6 * 3600.0  # D'' forecast grid
 TRUTH_SAMPLE_S = 120.0
-MARGIN_FRACTION = 0.01  # perfect-knowledge margin: 1 % of the half-band (in-arc model error), >= 5 m
+MARGIN_FRACTION = 0.01  # perfect-knowledge margin: 1 % of the half-band (in-arc model error) ...
+MARGIN_MIN_M = 7.0  # ... and at least this (orbit-averaged D keeps a few metres of unmodelled terms)
 
 
 def galski_rows() -> dict[tuple[str, float], dict[str, str]]:
@@ -226,11 +227,12 @@ def execute(sc: Scenario, epochs: np.ndarray, da_exec: np.ndarray) -> tuple[np.n
     return t, d
 
 
-def identify(t: np.ndarray, d: np.ndarray, epochs: np.ndarray, t_end: float,
-             lam: float = 1e3) -> tuple[DdotProfile, float, float, np.ndarray, float]:
-    """Least squares of a truth run's D(t) = d0 + v0 t + Σ c_j Φ_j(t) + Σ g_k (t − t_k)+: daily
-    piecewise-linear D'' nodes c_j (second differences regularised, weight ``lam``) and the realised Ḋ jump
-    g_k of every burn. Returns (D'' profile, d0, v0, jumps, rms of the fit)."""
+def identify(t: np.ndarray, d: np.ndarray, epochs: np.ndarray, da: np.ndarray, t_end: float,
+             lam: float = 1e3) -> tuple[DdotProfile, float, float, float, float]:
+    """Least squares of a truth run's D(t) = d0 + v0 t + Σ c_j Φ_j(t) + γ Σ Δa_k (t − t_k)+: daily
+    piecewise-linear D'' nodes c_j (second differences regularised, weight ``lam``) and one dḊ/dΔa γ for
+    all burns (a free jump per burn is nearly collinear with the D'' nodes). Returns (D'' profile, d0, v0,
+    γ, rms of the fit)."""
     sel = slice(None, None, 15)
     tt, dd = t[sel], d[sel]
     grid = np.arange(0.0, t_end + DAY, DAY)
@@ -239,7 +241,9 @@ def identify(t: np.ndarray, d: np.ndarray, epochs: np.ndarray, t_end: float,
         e = np.zeros(grid.size)
         e[j] = 1.0 / DAY**2
         cols.append(DdotProfile(grid, e).i2(tt))
-    cols += [np.maximum(tt - ep, 0.0) / DAY for ep in epochs]
+    g_col = sum((np.maximum(tt - ep, 0.0) * a_k for ep, a_k in zip(epochs, da, strict=True)), np.zeros_like(tt))
+    g_scale = float(np.max(np.abs(g_col))) or 1.0  # columns of comparable size for the SVD
+    cols.append(g_col / g_scale)
     a = np.column_stack(cols)
     n = grid.size
     pen = np.zeros((n - 2, a.shape[1]))
@@ -249,7 +253,7 @@ def identify(t: np.ndarray, d: np.ndarray, epochs: np.ndarray, t_end: float,
                             rcond=None)
     rms = float(np.sqrt(np.mean((dd - a @ x) ** 2)))
     return (DdotProfile(grid, x[2:2 + n] / DAY**2, source="identified from the truth"), float(x[0]),
-            float(x[1]) / DAY, x[2 + n:] / DAY, rms)
+            float(x[1]) / DAY, float(x[2 + n]) / g_scale, rms)
 
 
 def stats(t: np.ndarray, d: np.ndarray, half: float) -> tuple[float, float, float]:
@@ -303,7 +307,7 @@ def retarget(sc: Scenario, epochs: np.ndarray, da_plan: np.ndarray, half: float,
             y = st.advance_to(t1)
         last = k == len(epochs) - 1
         t_next = None if last else float(ends[k] - period / 4)
-        t_stop = min(sc.days * DAY, t_e + (period / 2 if not last else 0.0))
+        t_stop = max(min(sc.days * DAY, t_e + (period / 2 if not last else 0.0)), t1 + 2.5 * period)  # ≥ 2 orbits
         trials: list[tuple[float, np.ndarray]] = []
         da = float(da_plan[k])
         sens = None
@@ -311,7 +315,7 @@ def retarget(sc: Scenario, epochs: np.ndarray, da_plan: np.ndarray, half: float,
             ts, d, y_n, m_n = run(y, mass, t1, da, t_stop, t_next)
             w = (ts > t_k + period) & (ts <= t_e)
             trials.append((da, d))
-            if it == 2:
+            if it == 2 or not np.any(w):  # nothing to aim at on an arc shorter than an orbit
                 break
             if sens is None:
                 sens = gain * (ts - t_k)
@@ -365,7 +369,7 @@ def truth_section(quick: bool) -> str:
                          round(hi, 1), round(out / DAY, 2), round(truth_s, 1)])
         # ---- perfect knowledge: a margin for the in-arc model error, sizes re-aimed with the true state. Round 0
         # plans on the forecast model; round 1 on D'' and dḊ/dΔa identified from round 0's truth run ----
-        margin = max(5.0, MARGIN_FRACTION * half)
+        margin = max(MARGIN_MIN_M, MARGIN_FRACTION * half)
         model_pk, x0_pk = model, x0
         for rnd in range(2):
             pbm = ControlProblem(model_pk, x0_pk, -half, half, 365 * DAY, margins=Margins(sigma_d_m=margin / 3.0))
@@ -387,8 +391,7 @@ def truth_section(quick: bool) -> str:
                        f"{np.max(rel):+.4f}]; smallest arc clearance {np.nanmin(clear):.1f} m; truth D "
                        f"[{lo:.1f}, {hi:.1f}] m, {out / DAY:.3f} d outside; re-aiming {shoot_s:.0f} s")
             if rnd == 0:
-                prof_id, d0, v0, jumps, rms = identify(t, d, ep, 366 * DAY)
-                gam = float(np.median(jumps / da_exec))
+                prof_id, d0, v0, gam, rms = identify(t, d, ep, da_exec, 366 * DAY)
                 model_pk = replace(model, ddot=prof_id, gain_per_s=gam)
                 x0_pk = DriftState(0.0, d0, v0, sc.ref.ex, sc.ref.ey)
                 log.append(f"{name} ±{half:.0f} identification: fit rms {rms:.2f} m, dḊ/dΔa {gam:.5e} 1/s "

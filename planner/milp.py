@@ -43,6 +43,7 @@ Consequences used here:
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Sequence
@@ -374,6 +375,13 @@ class _Greedy:
             else:
                 t_lo = p.first_burn_s if t_prev is None else t_prev + spacing
             if kind == "upper":
+                m_after = self.p.margins.offset_m(True)
+                if m_after > arc.margin(t_x) + _TOL_M:  # the new arc starts with a larger reserve (hysteresis):
+                    probe = copy.copy(arc)  # burn before D reaches D_max − m_after
+                    probe.m0, probe.m1, probe.xi = m_after, 0.0, 0.0
+                    ex_p = self.first_exit(probe, t_scan)
+                    if ex_p is not None and ex_p[1] == "upper":
+                        t_x = min(t_x, ex_p[0])
                 t_b = self.latest_allowed(t_lo, t_x)
                 cands = [] if t_b is None else [t_b]
             else:

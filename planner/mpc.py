@@ -18,7 +18,9 @@ lock-out after the last burn (24 h, Galski & Orlando) has passed — every ``coa
 the next planned burn is more than 2 days away; the plan covers ``horizon_s`` (90 days) with the D̈
 forecast sampled on a ``ddot_step_s`` grid aligned to the simulation epoch (samples are cached). If the
 plan's first burn falls before the next decision time it is scheduled, and the command is issued at the
-first observation at or after its epoch. The top of the band is lowered by the drift during
+first observation at or after its epoch. Arcs after a planned burn keep a reserve of
+``hysteresis_fraction`` of the band width that the current arc does not (hysteresis: a small error of
+an executed burn is absorbed, not corrected by another burn). The top of the band is lowered by the drift during
 ``execution_latency_s`` (the two half-burns and their phasing), since the track keeps rising until the
 burn is complete.
 
@@ -88,6 +90,7 @@ class MpcSettings:
     gain_prior_weight_m: float = 30.0  # the prior counts as one burn of this size in the gain estimate
     execution_latency_s: float = 6000.0  # epoch → burn complete (two half-burns half an orbit apart, phasing)
     coast_replan_s: float = DAY  # re-plan interval while the next planned burn is > 2 days away
+    hysteresis_fraction: float = 0.02  # reserve (fraction of the band width) kept by arcs after planned burns
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.d_min_m) and math.isfinite(self.d_max_m) and self.d_min_m < self.d_max_m):
@@ -101,7 +104,8 @@ class MpcSettings:
                   ("xi", self.xi, 0.0, 0.9), ("epsilon_m", self.epsilon_m, 0.0, 1000.0),
                   ("max_delta_a_m", self.max_delta_a_m, 1.0, 1e4), ("gain_prior_weight_m",
                   self.gain_prior_weight_m, 1e-3, 1e4), ("execution_latency_s", self.execution_latency_s, 0.0,
-                  DAY), ("coast_replan_s", self.coast_replan_s, 60.0, 30 * DAY))
+                  DAY), ("coast_replan_s", self.coast_replan_s, 60.0, 30 * DAY),
+                  ("hysteresis_fraction", self.hysteresis_fraction, 0.0, 0.2))
         for name, value, lo, hi in checks:
             if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
                 raise InputError(f"settings.{name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
@@ -287,11 +291,15 @@ class NlpMpcController:
         else:
             r = max(span, 1.0) / w_future
             post_d, post_v = s_d * math.sqrt(r), s_v * r ** 1.5
-        if st.robust:
-            margins = Margins(st.xi, st.epsilon_m, post_d, post_v, st.n_sigma, sigma_d0_m=s_d, sigma_d_dot0_mps=s_v)
-        else:
-            margins = Margins()
         half = 0.5 * (st.d_max_m - st.d_min_m)
+        # hysteresis: arcs after a planned burn keep a reserve the current arc does not, so a small error of
+        # the executed burn is absorbed instead of answered by a corrective burn at the bottom of the band
+        reserve = st.hysteresis_fraction * 2.0 * half / max(st.n_sigma, 1.0)
+        if st.robust:
+            margins = Margins(st.xi, st.epsilon_m, post_d + reserve, post_v, max(st.n_sigma, 1.0), sigma_d0_m=s_d,
+                              sigma_d_dot0_mps=s_v)
+        else:
+            margins = Margins(sigma_d_m=reserve, n_sigma=max(st.n_sigma, 1.0), sigma_d0_m=0.0)
         if max(margins.offset_m(True), margins.offset_m(False)) >= 0.5 * half:  # navigation too poor: nominal D
             margins = Margins(st.xi, st.epsilon_m, 0.0, post_v, st.n_sigma, sigma_d0_m=0.0, sigma_d_dot0_mps=s_v)
         m0 = margins.offset_m(False)
@@ -306,8 +314,12 @@ class NlpMpcController:
                                  st.horizon_s, margins=margins, min_spacing_s=st.min_spacing_s,
                                  earliest_burn_s=earliest, max_dv_per_burn_mps=st.max_dv_per_burn_mps,
                                  e_tolerance=st.e_tolerance)
-        self.last_problem = problem
         plan = solve_problem(problem, self._options, self._cache, strategy_label="nlp-mpc")
+        if plan.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and reserve > 0.0:
+            # the reserve is a preference: without room for it (e.g. already above D_max − reserve) plan without
+            problem = replace(problem, margins=replace(margins, sigma_d_m=max(margins.sigma_d_m - reserve, 0.0)))
+            plan = solve_problem(problem, self._options, self._cache, strategy_label="nlp-mpc")
+        self.last_problem = problem
         self.last_plan = plan
         first = plan.maneuvers[0] if plan.maneuvers else None
         usable = plan.status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) or (
@@ -319,7 +331,7 @@ class NlpMpcController:
         source = "nlp"
         if not usable:  # fall back to the window greedy's first burn (always feasible when it exists)
             g = greedy_plan(problem)
-            first_g = g.burns[0] if g.burns else None
+            first_g = g.burns[0] if g.burns and g.feasible else None
             if first_g is not None:
                 first = Maneuver(first_g.t_s, first_g.delta_a_m, first_g.delta_ex, first_g.delta_ey)
                 usable, source = True, "greedy fallback"

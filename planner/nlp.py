@@ -893,6 +893,9 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
             sol = sol_x
         ep, da, dex, dey = _extract(sol)
         finite = bool(np.all(np.isfinite(sol.x))) and math.isfinite(sol.f)
+        if finite:  # IPOPT relaxes bounds by 1e-8: snap the epochs back inside their windows
+            wins = _window_bounds(problem, sol.warm.epochs_s)
+            ep = np.array([min(max(e, lo), hi) for e, (lo, hi) in zip(ep, wins, strict=True)])
         # a non-finite iterate is a solver fault, never verified (nor reported as bad input)
         ver_k = verify_schedule(problem, ep, da, dex, dey, opts.verify_step_s) if finite else None
         ok = ver_k is not None and ver_k.ok
