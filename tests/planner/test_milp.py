@@ -14,7 +14,7 @@ from models.reference import design_reference
 from planner import kuga
 from planner.milp import count_lower_bound, greedy_plan, kuga_cover_bound, milp_plan
 from planner.plan import PlanStatus
-from planner.prediction import ControlProblem, DdotProfile, DriftState, PredictionModel
+from planner.prediction import ControlProblem, DdotProfile, DriftState, Margins, PredictionModel
 
 DAY = 86400.0
 REF = design_reference(14, 9, 26, 10.5)
@@ -148,3 +148,18 @@ def test_milp_input_errors() -> None:
         milp_plan(p, grid_step_s=1.0)
     with pytest.raises(InputError, match="time_limit_s"):
         milp_plan(p, time_limit_s=0.0)
+
+
+def test_greedy_burns_before_the_after_burn_reserve_is_used_up() -> None:
+    """Hysteresis margins (planner/mpc.py): arcs after a burn keep a 156 m reserve, the current arc 3 m. The
+    constrained greedy must burn while D is still ≤ D_max − 156 m (the new arc starts inside its own band);
+    it used to burn at D_max − 3 m and declare the schedule infeasible. Reference: the band arithmetic."""
+    t = np.arange(0.0, 91 * DAY + 1.0, 6 * 3600.0)
+    model = PredictionModel.from_reference(REF, DdotProfile(t, np.full(t.size, C)))
+    margins = Margins(sigma_d_m=52.0, n_sigma=3.0, sigma_d0_m=1.0, sigma_d_dot0_mps=0.0)
+    p = ControlProblem(model, DriftState(0.0, 3000.0, 0.004, REF.ex, REF.ey), -3900.0, 3900.0, 90 * DAY,
+                       margins=margins, min_spacing_s=DAY)
+    g = greedy_plan(p)
+    assert g.feasible and g.count >= 2
+    for b in g.burns:
+        assert b.d_m <= 3900.0 - 156.0 + 1e-3
