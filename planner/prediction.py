@@ -277,7 +277,23 @@ class NumpyOps:
         return np.sqrt(x)
 
 
-class CasadiOps:
+class _CasadiMath:
+    """cos/sin/sqrt on CasADi symbols (shared by :class:`CasadiOps` and :class:`MemoOps`)."""
+
+    @staticmethod
+    def cos(x: Scalar) -> Scalar:
+        return ca.cos(x)
+
+    @staticmethod
+    def sin(x: Scalar) -> Scalar:
+        return ca.sin(x)
+
+    @staticmethod
+    def sqrt(x: Scalar) -> Scalar:
+        return ca.sqrt(x)
+
+
+class CasadiOps(_CasadiMath):
     """Symbolic evaluation: ``casadi.low`` index lookup (arithmetic on uniform grids) and gathers from the
     node tables. ``tables`` may be a CasADi symbol of shape ``(5 (n + 2), 1)`` laid out row by row
     (:meth:`DdotProfile.tables` flattened; parametric D̈: one NLP reused for new forecasts on the same
@@ -314,20 +330,8 @@ class CasadiOps:
     def i2(self, t: Scalar) -> Scalar:
         return _piecewise(self, t)[1]
 
-    @staticmethod
-    def cos(x: Scalar) -> Scalar:
-        return ca.cos(x)
 
-    @staticmethod
-    def sin(x: Scalar) -> Scalar:
-        return ca.sin(x)
-
-    @staticmethod
-    def sqrt(x: Scalar) -> Scalar:
-        return ca.sqrt(x)
-
-
-class MemoOps:
+class MemoOps(_CasadiMath):
     """Wraps :class:`CasadiOps` so repeated ``i1``/``i2`` calls on the *same* symbol share one lookup and one
     set of gathers (MX graphs do not merge identical sub-expressions by themselves)."""
 
@@ -348,18 +352,6 @@ class MemoOps:
 
     def i2(self, t: Scalar) -> Scalar:
         return self._get(t)[1]
-
-    @staticmethod
-    def cos(x: Scalar) -> Scalar:
-        return ca.cos(x)
-
-    @staticmethod
-    def sin(x: Scalar) -> Scalar:
-        return ca.sin(x)
-
-    @staticmethod
-    def sqrt(x: Scalar) -> Scalar:
-        return ca.sqrt(x)
 
 
 Ops = NumpyOps | CasadiOps | MemoOps
