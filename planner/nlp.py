@@ -294,11 +294,15 @@ def _build(model: PredictionModel, K: int, options: PlanOptions, sampled: tuple[
     prof = model.ddot
     n_tab = int(prof.tables.size)
     tab = ca.MX.sym("tables", n_tab)
-    ops = MemoOps(CasadiOps(prof, None if options.fixed_tables else tab))
+    # the arc functions in SX (scalar graphs: their derivatives evaluate several times faster than MX) unless
+    # they need MX: parametric tables (gathers with a symbolic index) or a non-uniform grid (casadi.low)
+    sym: Any = ca.SX if options.fixed_tables and prof.uniform else ca.MX
+    tab_a = sym.sym("tables", n_tab)
+    ops = MemoOps(CasadiOps(prof, None if options.fixed_tables else tab_a))
     gain = model.gain_per_s
     eyf = model.ey_frozen
     # ---- the arc function (mapped over the K + 1 arcs) ----
-    a_in = ca.MX.sym("a_in", 13)  # ta, Da, Va, qxa, qya, tb, tm, Dn, Vn, qxn, qyn, m1, xi  (scaled units)
+    a_in = sym.sym("a_in", 13)  # ta, Da, Va, qxa, qya, tb, tm, Dn, Vn, qxn, qyn, m1, xi  (scaled units)
     ta, Da, Va, qxa, qya, tb_, tm_, Dn, Vn, qxn, qyn, m1, xi = ca.vertsplit(a_in)
     ta_s, tb_s, tm_s = TD * ta, TD * tb_, TD * tm_
     x_a = ArcState(ta_s, DS * Da, VS * Va, ES * qxa, eyf + ES * qya)
@@ -340,8 +344,8 @@ def _build(model: PredictionModel, K: int, options: PlanOptions, sampled: tuple[
             dip = c_abs * (TD * h_d / (n_samp + 1.0)) ** 2 / 8.0 / DS
             rows_up.append(d_s + m_s + dip)
             rows_lo.append(d_s - m_s - dip)
-        f_samp = ca.Function("arc_samples", [a_in, tab], [ca.vertcat(*rows_up, *rows_lo)])
-    f_arc = ca.Function("arc", [a_in, tab], [out])
+        f_samp = ca.Function("arc_samples", [a_in, tab_a], [ca.vertcat(*rows_up, *rows_lo)])
+    f_arc = ca.Function("arc", [a_in, tab_a], [out])
     f_map = f_arc.map(K + 1, [False, True], [False], {})  # the tables are shared, not repeated per arc
     # ---- decision vector ----
     sizes = {"tb": K, "da": K, "dex": K, "dey": K, "s": K, "D": K + 1, "V": K + 1, "qx": K + 1, "qy": K + 1,

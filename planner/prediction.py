@@ -294,10 +294,15 @@ class _CasadiMath:
 
 
 class CasadiOps(_CasadiMath):
-    """Symbolic evaluation: ``casadi.low`` index lookup (arithmetic on uniform grids) and gathers from the
-    node tables. ``tables`` may be a CasADi symbol of shape ``(5 (n + 2), 1)`` laid out row by row
+    """Symbolic evaluation: ``casadi.low`` index lookup (arithmetic on uniform grids) and the node values at
+    that index. ``tables`` may be a CasADi symbol of shape ``(5 (n + 2), 1)`` laid out row by row
     (:meth:`DdotProfile.tables` flattened; parametric D̈: one NLP reused for new forecasts on the same
-    grid) or default to the profile's numbers."""
+    grid; the values are then gathered from it) or default to the profile's numbers, read through a linear
+    ``casadi.interpolant`` over the node index evaluated at the (integer) index: it returns the node values
+    exactly, and its sparsity is one entry per call, where a gather with a symbolic index is seen by CasADi's
+    sparsity propagation as depending on the whole table (an NLP build over a 5-year 6 h grid spent seconds
+    there). With fixed tables on a uniform grid the symbols may be SX as well as MX (the interpolant is a call
+    node)."""
 
     def __init__(self, profile: DdotProfile, tables: Any = None) -> None:
         tab = profile.tables
@@ -306,9 +311,16 @@ class CasadiOps(_CasadiMath):
         self._t0 = float(tab[0][0])
         self._h = float(tab[0][1] - tab[0][0])
         self._grid = ca.DM(tab[0])
-        # one constant (or parameter) vector holding the rows a, b, I1, I2 back to back: one node, one copy
-        self._flat = ca.MX(ca.DM(tab[1:].ravel())) if tables is None else tables[self._n:]
         self._times = ca.MX(self._grid)
+        self._flat: Any = None  # parametric tables: the rows a, b, I1, I2 back to back
+        self._nodes: Any = None  # fixed tables: node index -> (t, a, b, I1, I2)
+        if tables is None:
+            values = np.ascontiguousarray(tab.T).ravel()  # node-major: the 5 rows of node j together
+            self._nodes = ca.interpolant("ddot_nodes", "linear", [np.arange(self._n, dtype=float)], values.tolist(),
+                                         {"lookup_mode": ["exact"]})
+        else:
+            self._flat = tables[self._n:]
+        self._last: tuple[Any, Any] | None = None  # (index, node values): one interpolant call per lookup
 
     @property
     def n_params(self) -> int:
@@ -320,9 +332,13 @@ class CasadiOps(_CasadiMath):
         return ca.fmin(ca.low(self._grid, t, {"lookup_mode": "binary"}), self._n - 2)
 
     def take(self, row: int, k: Any) -> Any:
-        if row == 0:
-            return self._t0 + self._h * k if self._uniform else self._times[k]
-        return self._flat[k + (row - 1) * self._n]
+        if row == 0 and self._uniform:
+            return self._t0 + self._h * k
+        if self._nodes is None:
+            return self._times[k] if row == 0 else self._flat[k + (row - 1) * self._n]
+        if self._last is None or self._last[0] is not k:
+            self._last = (k, self._nodes(k))
+        return self._last[1][row]
 
     def i1(self, t: Scalar) -> Scalar:
         return _piecewise(self, t)[0]
