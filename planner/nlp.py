@@ -23,7 +23,9 @@ after each burn, ``Σ s_k ≤ budget``, ``s_k ≤ per-burn limit``, spacing ``t_
 inside allowed windows (blackouts removed). Scaling: days, km, km/day, Δa in 10 m, e in 1e-5, ΔV in mm/s.
 
 Solver: IPOPT with L-BFGS Hessian approximation first (fast to build, robust on this problem) and the
-exact Hessian as a retry; the warm start is feasible, so ``mu_init`` is small and bounds are not pushed.
+exact Hessian as a retry (directly from ``PlanOptions.exact_hessian_min_count`` burns on); the arc
+functions are SX graphs on uniform D̈ grids (MX otherwise) mapped over the arcs; the warm start is
+feasible, so ``mu_init`` is small and bounds are not pushed.
 Without an e tolerance Δe is fixed at the warm start's (towards the frozen point, free inside the two-burn
 cone |Δe| ≤ |Δa|/a): left free it only adds flat directions that stall IPOPT. A small secondary objective
 (ρ Σ s², a pull of e towards the frozen point) makes the optimum unique.
@@ -45,7 +47,7 @@ import hashlib
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import metadata
 from typing import Any, Literal
 
@@ -138,7 +140,8 @@ class PlanOptions:
     with the same count).
 
     Solver knobs: ``hessian`` (``'limited-memory'`` L-BFGS first, retried with the exact Hessian when it
-    fails; ``'exact'`` only); ``regularization`` ρ of the secondary objective ρ Σ(s² + (c_a Δa)²)/s_ref that
+    fails, and the exact Hessian directly from ``exact_hessian_min_count`` burns on; ``'exact'`` only);
+    ``regularization`` ρ of the secondary objective ρ Σ(s² + (c_a Δa)²)/s_ref that
     removes the flat directions of the min-ΔV problem (the horizon ΔV only depends on the final drift rate);
     ``terminal``: ``'free'`` (minimise the ΔV spent inside the horizon, the literal request) or
     ``'drift_rate'`` (add the Δa still owed for Ḋ(T), Ḋ(T)/|γ|, so nothing is gained by leaving the track
@@ -167,6 +170,10 @@ class PlanOptions:
     verify_step_s: float | None = None
     fixed_tables: bool = True
     hessian: Literal["limited-memory", "exact"] = "limited-memory"
+    # from this count on 'limited-memory' starts with the exact Hessian: L-BFGS ran out of its 150 iterations on
+    # every measured plan with >= 100 burns and non-convex arcs (2-5 years at ±100/±300 m; the retry then
+    # rebuilt and re-solved), while the 1-year plans (10-70 burns) converge as fast or faster with it
+    exact_hessian_min_count: int = 100
     regularization: float = 1e-3
     first_burn_late_weight: float = 0.0
     terminal: Literal["free", "drift_rate"] = "free"
@@ -193,6 +200,9 @@ class PlanOptions:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
                 raise InputError(f"options.{name} = {v!r} is outside the allowed range [{lo:g}, {hi:g}]")
+        if not (isinstance(self.exact_hessian_min_count, int) and 0 <= self.exact_hessian_min_count <= 100000):
+            raise InputError(f"options.exact_hessian_min_count = {self.exact_hessian_min_count!r} is outside the "
+                             "allowed range 0..100000")
         if not (isinstance(self.samples_per_arc, int) and 0 <= self.samples_per_arc <= 100):
             raise InputError(f"options.samples_per_arc = {self.samples_per_arc!r} is outside the allowed range 0..100")
         if self.propellant_budget_kg is not None and not (
@@ -869,8 +879,12 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
                                                 "the free drift leaves the dead-band and no burn is planned")
         return _finish(problem, opts, strategy, st, (), inf, "no burn needed over the horizon", lb, diag, t_wall,
                        satellite)
-    built = _get_built(problem, K, opts, cache, _sampled(ws))
+    s_opts = opts  # the solver's options: the exact Hessian directly for large counts (PlanOptions)
+    if opts.hessian == "limited-memory" and K >= opts.exact_hessian_min_count:
+        s_opts = replace(opts, hessian="exact")
+    built = _get_built(problem, K, s_opts, cache, _sampled(ws))
     diag["nlp_build_s"] = built.build_s
+    diag["hessian"] = s_opts.hessian
     starts = [ws]
     if ws.source == "greedy":
         starts += _extra_starts(problem, greedy, opts.n_starts)
@@ -884,11 +898,9 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
             continue  # another start with other non-convex arcs would need another NLP structure
         weights = (opts.regularization, opts.first_burn_late_weight, 1.0 if opts.terminal == "drift_rate" else 0.0)
         sol = _solve_once(problem, built, w, "none", (1.0, 0.0, 0.0, 0.0, 0.0), *weights)
-        if sol.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and opts.hessian == "limited-memory":
+        if sol.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and s_opts.hessian == "limited-memory":
             # L-BFGS misses the curvature of strongly nonlinear e-constraints: retry with the exact Hessian
-            from dataclasses import replace as _replace
-
-            built_x = _get_built(problem, K, _replace(opts, hessian="exact"), cache, _sampled(ws))
+            built_x = _get_built(problem, K, replace(s_opts, hessian="exact"), cache, _sampled(ws))
             sol_x = _solve_once(problem, built_x, w, "none", (1.0, 0.0, 0.0, 0.0, 0.0), *weights)
             obj0 = float(np.sum(sol.x[sol.lay.s]) * SS)
             tried.append({"source": w.source, "return_status": sol.return_status, "status": str(sol.status),

@@ -35,6 +35,7 @@ from. Both ``D_nom + m`` and ``D_nom − m`` (for ξ < 1) are convex when D̈ �
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -249,6 +250,8 @@ class NumpyOps:
     def __init__(self, profile: DdotProfile) -> None:
         self._tab = profile.tables
         self._n_int = self._tab.shape[1] - 1
+        self._times: list[float] | None = None  # the scalar path's tables (built on its first use)
+        self._nodes: list[tuple[float, float, float, float, float]] = []
 
     def lookup(self, t: Scalar) -> Any:
         return np.clip(np.searchsorted(self._tab[0], t, side="right") - 1, 0, self._n_int - 1)
@@ -256,11 +259,27 @@ class NumpyOps:
     def take(self, row: int, k: Any) -> Any:
         return self._tab[row][k]
 
+    def _scalar(self, t: float) -> tuple[float, float]:
+        """(I1, I2) at one time in plain floats: the same lookup and the same operations as
+        :func:`_piecewise` on arrays (identical results), without numpy's per-call overhead (the greedy's
+        searches evaluate one time at a time)."""
+        if self._times is None:
+            self._times = self._tab[0].tolist()
+            self._nodes = list(zip(*self._tab.tolist(), strict=True))
+        k = min(max(bisect.bisect_right(self._times, t) - 1, 0), self._n_int - 1)
+        tk, a, b, i1, i2 = self._nodes[k]
+        tau = t - tk
+        return i1 + tau * (a + 0.5 * b * tau), i2 + tau * (i1 + tau * (0.5 * a + b * tau / 6.0))
+
     def i1(self, t: Scalar) -> Scalar:
+        if isinstance(t, float):
+            return self._scalar(float(t))[0]
         out = _piecewise(self, np.asarray(t, dtype=float))[0]
         return float(out) if np.ndim(out) == 0 else np.asarray(out)
 
     def i2(self, t: Scalar) -> Scalar:
+        if isinstance(t, float):
+            return self._scalar(float(t))[1]
         out = _piecewise(self, np.asarray(t, dtype=float))[1]
         return float(out) if np.ndim(out) == 0 else np.asarray(out)
 

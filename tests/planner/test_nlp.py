@@ -188,6 +188,26 @@ def test_nlp_jacobian_matches_finite_differences() -> None:
         assert np.allclose(jac[:, c], fd, rtol=1e-5, atol=1e-6)
 
 
+def test_nlp_variants_agree_and_large_counts_start_with_the_exact_hessian() -> None:
+    """The SX arc functions (uniform grid, fixed tables), the MX ones (parametric tables; a non-uniform grid) and
+    the exact Hessian from the start (``exact_hessian_min_count``) plan the same count and ΔV."""
+    t, dd = _samples(61.0)
+    base = plan_optimal(REF, t, dd, 0.0, 0.0, (-100.0, 100.0), 60 * DAY, SAT)
+    assert base.status == PlanStatus.OPTIMAL and base.diagnostics["hessian"] == "limited-memory"
+    t2 = np.sort(np.append(t, t[10] + 1000.0))  # the same piecewise-linear D'' on a non-uniform grid
+    runs = [(t, dd, PlanOptions(fixed_tables=False)), (t, dd, PlanOptions(exact_hessian_min_count=base.maneuver_count)),
+            (t2, np.interp(t2, t, dd), PlanOptions())]
+    for tt, dd_, opts in runs:
+        plan = plan_optimal(REF, tt, dd_, 0.0, 0.0, (-100.0, 100.0), 60 * DAY, SAT, opts)
+        assert plan.status == PlanStatus.OPTIMAL
+        assert plan.maneuver_count == base.maneuver_count == plan.count_lower_bound
+        assert plan.total_dv_mps == pytest.approx(base.total_dv_mps, rel=1e-4)
+        assert plan.diagnostics["hessian"] == ("exact" if opts.exact_hessian_min_count == base.maneuver_count
+                                               else "limited-memory")
+    with pytest.raises(InputError, match="exact_hessian_min_count"):
+        PlanOptions(exact_hessian_min_count=-1)
+
+
 def test_status_vocabulary_and_input_errors() -> None:
     assert map_ipopt_status("Solve_Succeeded") == PlanStatus.OPTIMAL
     assert map_ipopt_status("Solved_To_Acceptable_Level") == PlanStatus.DEGRADED
