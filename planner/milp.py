@@ -149,11 +149,18 @@ class _Arc:
     def margin(self, t: float) -> float:
         return self.m0 + self.m1 * (t - self.t_s) + self.xi * self.excess(t)
 
+    def _d_and_margin(self, t: float) -> tuple[float, float]:
+        """``(d(t), margin(t))`` with one evaluation of the excess (the same values as the two methods)."""
+        e = self.excess(t)
+        return self.d_m + self.v_mps * (t - self.t_s) + e, self.m0 + self.m1 * (t - self.t_s) + self.xi * e
+
     def upper_violation(self, t: float) -> float:
-        return self.d(t) + self.margin(t) - self.g.d_max
+        d, m = self._d_and_margin(t)
+        return d + m - self.g.d_max
 
     def lower_violation(self, t: float) -> float:
-        return self.g.d_min - (self.d(t) - self.margin(t))
+        d, m = self._d_and_margin(t)
+        return self.g.d_min - (d - m)
 
     def lower_slope(self, t: float) -> float:
         """d/dt of the lower envelope D − m."""
@@ -184,29 +191,43 @@ class _Greedy:
     # ---- searches --------------------------------------------------------------------------------
     def first_exit(self, arc: _Arc, t_from: float) -> tuple[float, Literal["upper", "lower"]] | None:
         """First time ≥ t_from the envelope leaves the band (refined continuously), or None before T."""
+        return self.first_exits(arc, t_from, [arc.v_mps])[0]
+
+    def first_exits(self, arc: _Arc, t_from: float,
+                    v_starts: Sequence[float] | FloatArray) -> list[tuple[float, Literal["upper", "lower"]] | None]:
+        """:meth:`first_exit` of the arcs that differ from ``arc`` only in their initial Ḋ (``v_starts``), scanned
+        together on the grid (the same values element by element), each refined continuously on its own."""
         tf = self.tf
+        vs = np.asarray(v_starts, dtype=float)
+        out: list[tuple[float, Literal["upper", "lower"]] | None] = [None] * vs.size
+        todo = np.arange(vs.size)
         j = int(np.searchsorted(tf, t_from, side="right"))
-        while j < tf.size:
+        while j < tf.size and todo.size:
             sl = slice(j, min(tf.size, j + self.chunk))
             e = arc.excess_grid(sl)
             tau = tf[sl] - arc.t_s
-            d = arc.d_m + arc.v_mps * tau + e
+            d = arc.d_m + vs[todo, None] * tau + e
             m = arc.m0 + arc.m1 * tau + arc.xi * e
             up = d + m - self.d_max > _TOL_M
             lo = self.d_min - (d - m) > _TOL_M
             bad = up | lo
-            if np.any(bad):
-                k = int(np.argmax(bad))
-                t_hi = float(tf[sl][k])
-                t_lo = float(tf[sl][k - 1]) if k > 0 else (float(tf[j - 1]) if j > 0 else arc.t_s)
-                t_lo = max(t_lo, t_from)
-                kind: Literal["upper", "lower"] = "upper" if up[k] else "lower"
-                fn = arc.upper_violation if kind == "upper" else arc.lower_violation
-                if fn(t_lo) >= 0.0:
-                    return t_lo, kind
-                return float(brentq(fn, t_lo, t_hi, xtol=1e-3, rtol=1e-12)), kind
+            hit = np.any(bad, axis=1)
+            for r in np.flatnonzero(hit):
+                k = int(np.argmax(bad[r]))
+                i = int(todo[r])
+                a = arc
+                if float(vs[i]) != arc.v_mps:
+                    a = copy.copy(arc)
+                    a.v_mps = float(vs[i])
+                t_hi = float(tf[j + k])
+                t_lo = max(float(tf[j + k - 1]) if j + k > 0 else a.t_s, t_from)
+                kind: Literal["upper", "lower"] = "upper" if up[r, k] else "lower"
+                fn = a.upper_violation if kind == "upper" else a.lower_violation
+                out[i] = (t_lo, kind) if fn(t_lo) >= 0.0 else (
+                    float(brentq(fn, t_lo, t_hi, xtol=1e-3, rtol=1e-12)), kind)
+            todo = todo[~hit]
             j = sl.stop
-        return None
+        return out
 
     def tangent_from(self, t_b: float, d_b: float, v_before: float) -> tuple[float, float]:
         """Lowest new Ḋ after a burn at (t_b, d_b) whose lower envelope stays ≥ D_min up to T:
@@ -220,8 +241,11 @@ class _Greedy:
         j = int(np.searchsorted(tf, t_b, side="right"))
         best_ratio, best_t = -math.inf, math.nan
         at_end = False
+        # chunks only to stop early past the maximum of a unimodal F/τ (D'' ≥ 0); otherwise one pass over the rest
+        # (the first largest ratio either way)
+        chunk = self.chunk if self.cmin >= 0.0 else tf.size
         while j < tf.size:
-            sl = slice(j, min(tf.size, j + self.chunk))
+            sl = slice(j, min(tf.size, j + chunk))
             tau = tf[sl] - t_b
             ok = tau > 1.0
             if np.any(ok):
@@ -270,22 +294,23 @@ class _Greedy:
         """Ḋ⁺ maximising the time the new arc stays in the band (scan of [min(v_low, 0) − 2 sqrt(2 c W),
         max(v_low, 0) + 2 sqrt(2 c W)] and refine; an arc may now leave through D_min and need a left-boundary
         burn), with that reach: the tangent rule is only optimal for D'' ≥ 0."""
-        def reach(v: float) -> float:
-            ex = self.first_exit(_Arc(self, t_b, d_b, v, after_burn=True), t_b)
-            return self.p.t_end_s + 1.0 if ex is None else ex[0]
+        arc = _Arc(self, t_b, d_b, 0.0, after_burn=True)
+
+        def reach(vs: FloatArray) -> FloatArray:  # exit time of each Ḋ⁺ (T + 1 s if none)
+            return np.array([self.p.t_end_s + 1.0 if ex is None else ex[0] for ex in self.first_exits(arc, t_b, vs)])
 
         v_scale = math.sqrt(2.0 * max(abs(self.cmin), float(np.max(self.ddf)), 1e-15) * self.p.width_m)
         lo, hi = min(v_low, 0.0) - 2.0 * v_scale, max(v_low, 0.0) + 2.0 * v_scale  # either sign: D'' < 0 may
         # need a lowering burn at the bottom of the band
         vs = np.linspace(lo, hi, n)
-        r = np.array([reach(float(v)) for v in vs])
+        r = reach(vs)
         k = int(np.argmax(r))
         a, b = float(vs[max(k - 1, 0)]), float(vs[min(k + 1, n - 1)])
         best_v, best_r = float(vs[k]), float(r[k])
-        for v in np.linspace(a, b, 12):
-            rv = reach(float(v))
+        v_fine = np.linspace(a, b, 12)
+        for v, rv in zip(v_fine, reach(v_fine), strict=True):
             if rv > best_r:
-                best_v, best_r = float(v), rv
+                best_v, best_r = float(v), float(rv)
         return best_v, best_r
 
     def highest_until_end(self, t_b: float, d_b: float) -> float | None:
