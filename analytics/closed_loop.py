@@ -50,6 +50,7 @@ from scipy.interpolate import CubicSpline
 
 from analytics.gps import GpsReceiver, GpsSettings
 from analytics.navigator import Navigator, NavigatorSettings, _observe
+from models import forces as F
 from models.constants import MU_EARTH, R_EARTH
 from models.drift import ReferenceTrack
 from models.elements import nonsingular_arrays
@@ -390,7 +391,8 @@ class _Loop:
         ss = np.random.SeedSequence(config.seed).spawn(4)
         self.rng_noise, self.rng_bias, self.rng_exec, self.rng_init = (np.random.default_rng(s) for s in ss)
         self.gps = GpsReceiver(config.gps, self.rng_noise, self.rng_bias)
-        self.nav = Navigator(config.navigator_settings()) if config.navigation else None
+        self.nav = (Navigator(config.navigator_settings(), float(truth.params[F.P_JD0])) if config.navigation
+                    else None)
         self.truth_pending: list[_Impulse] = []
         self.nav_pending: list[_Impulse] = []
         self.logs: list[_CommandLog] = []

@@ -6,11 +6,19 @@ State (9): ECI position r (3), velocity v (3), GPS position bias b (3).
 * Dynamics of (r, v): zonal gravity to ``zonal_degree`` (6 by default; 2 gives the simplest
   on-board model: at the same cost it leaves a slowly varying 23 m error in the D the controller
   sees, against 2.8 m with J2..J6 -- measured over 2 days of full truth; the truth has J2..J6,
-  drag, Sun and Moon), integrated between fixes by a numba-compiled RK4 with
+  drag, Sun and Moon), plus the Sun and Moon (``third_body``, on by default: the same analytic
+  ephemerides as the truth), integrated between fixes by a numba-compiled RK4 with
   steps <= ``max_step_s``, together with the 6x6 transition matrix (variational equations; the
   gravity gradient by central differences of the compiled zonal acceleration of models/forces.py).
-* Unmodelled accelerations: white acceleration noise of power spectral density ``accel_psd``
-  (m^2/s^3), discretised with the kinematic (constant-velocity) model.
+* Unmodelled accelerations (drag, ~3e-8 m/s^2 along-track for CBERS at 165 sfu): white acceleration
+  noise of power spectral density ``accel_psd`` (m^2/s^3), discretised with the kinematic
+  (constant-velocity) model.
+  Measured error of the D the controller sees (estimate - truth, 10-day moderate run, seed 1, 100 m
+  GPS noise with 100 m steps, one fix per 180 s): 7.9 m rms with J2..J6 only (psd 1e-8, the best
+  without the Sun and Moon; lower psd is worse), 1.7 m with the Sun and Moon at psd 1e-10 (the
+  default: 1e-11 lowers the scatter but the unmodelled drag biases D by 2.2 m); processing every 9 s
+  fix (``SimulationConfig.nav_every_fix``) gives 0.7 m. Over a year of the critical profile (up to
+  ~300 sfu) the monthly rms stays 1.4-3.1 m (one fix per 180 s).
 * Bias: first-order Gauss-Markov process, time constant ``bias_tau_s`` and steady-state sigma
   ``bias_sigma_m`` per axis, so it can follow the steps of the GPS solution (for
   ``bias_tau_s`` much longer than the fix interval it is a random walk of PSD
@@ -33,7 +41,8 @@ import numpy as np
 
 from analytics.gps import GpsSettings
 from models import forces as F
-from models.constants import MU_EARTH, R_EARTH, ZONALS
+from models.constants import MU_EARTH, MU_MOON, MU_SUN, R_EARTH, ZONALS
+from models.ephemeris import moon_position_m, sun_position_m
 from models.errors import InputError
 
 __all__ = ["Navigator", "NavigatorSettings", "osculating_drift"]
@@ -53,10 +62,11 @@ class NavigatorSettings:
     sigma_pos_m: float = 100.0  # assumed white noise of a GPS position, per axis
     bias_sigma_m: float = 100.0 / math.sqrt(3.0)  # steady-state bias sigma, per axis
     bias_tau_s: float = 480.0  # Gauss-Markov time constant (mean step duration of the GPS model)
-    accel_psd: float = 1.0e-8  # m^2/s^3, unmodelled drag, Sun, Moon: minimises the orbit-mean D error (10 d runs)
+    accel_psd: float = 1.0e-10  # m^2/s^3, unmodelled drag (module docstring: measured D error)
     init_sigma_vel_mps: float = 1.0
     zonal_degree: int = 6
     max_step_s: float = 60.0
+    third_body: bool = True  # Sun and Moon in the filter dynamics (needs the epoch)
 
     def __post_init__(self) -> None:
         for name, (lo, hi, unit) in _LIMITS.items():
@@ -65,6 +75,8 @@ class NavigatorSettings:
                 raise InputError(f"navigator.{name}: {v!r} is outside the allowed range {lo:g}..{hi:g} {unit}")
         if self.zonal_degree not in (0, 2, 3, 4, 5, 6):
             raise InputError(f"navigator.zonal_degree: {self.zonal_degree!r} is outside 0, 2..6")
+        if not isinstance(self.third_body, bool):
+            raise InputError(f"navigator.third_body: {self.third_body!r} is not a bool")
 
     @classmethod
     def matching(cls, gps: GpsSettings, **overrides: float) -> NavigatorSettings:
@@ -84,6 +96,7 @@ class NavigatorSettings:
     def to_dict(self) -> dict[str, float]:
         d = {name: float(getattr(self, name)) for name in _LIMITS}
         d["zonal_degree"] = float(self.zonal_degree)
+        d["third_body"] = float(self.third_body)
         return d
 
 
@@ -110,6 +123,18 @@ def _accel_into(r0: float, r1: float, r2: float, p: np.ndarray, out: np.ndarray)
 
 
 @numba.njit(cache=True)
+def _dyn_accel_into(t: float, r0: float, r1: float, r2: float, p: np.ndarray, out: np.ndarray) -> None:
+    """The filter's dynamics: zonal gravity, plus Sun and Moon when ``p[P_THIRD]`` is set (t: s since
+    the epoch of ``p[P_JD0]``)."""
+    _accel_into(r0, r1, r2, p, out)
+    if p[F.P_THIRD] > 0.0:
+        jd = p[F.P_JD0] + t / 86400.0
+        r = np.empty(3)
+        r[0], r[1], r[2] = r0, r1, r2
+        F.add_third_body(r, sun_position_m(jd), moon_position_m(jd), p, out)
+
+
+@numba.njit(cache=True)
 def _gravity_gradient(r: np.ndarray, p: np.ndarray) -> np.ndarray:
     """d(acceleration)/d(position) by central differences of 1 m (truncation ~ h^2 |d3a/dr3|)."""
     g = np.empty((3, 3))
@@ -127,8 +152,8 @@ def _gravity_gradient(r: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _rk4_stm(y0: np.ndarray, dt: float, p: np.ndarray, max_step: float) -> tuple[np.ndarray, np.ndarray]:
-    """State after ``dt`` (either sign) by fixed-step RK4, and the 6x6 transition matrix.
+def _rk4_stm(y0: np.ndarray, t0: float, dt: float, p: np.ndarray, max_step: float) -> tuple[np.ndarray, np.ndarray]:
+    """State at ``t0 + dt`` (either sign) from ``y0`` at ``t0`` by fixed-step RK4, and the 6x6 transition matrix.
 
     Per step the transition is exp(A h) to 4th order with A = [[0, I], [G, 0]] frozen at the step's
     midpoint estimate (G the gravity gradient): the covariance needs Phi to ~1e-4, not the state's
@@ -141,18 +166,19 @@ def _rk4_stm(y0: np.ndarray, dt: float, p: np.ndarray, max_step: float) -> tuple
     a = np.empty(3)
     m = np.empty((6, 6))
     rm = np.empty(3)
-    for _ in range(n):
-        # RK4 stages of (r, v)' = (v, a(r))
-        _accel_into(y[0], y[1], y[2], p, a)
+    for step in range(n):
+        t = t0 + step * h
+        # RK4 stages of (r, v)' = (v, a(t, r))
+        _dyn_accel_into(t, y[0], y[1], y[2], p, a)
         for i in range(3):
             k1[i], k1[3 + i] = y[3 + i], a[i]
-        _accel_into(y[0] + 0.5 * h * k1[0], y[1] + 0.5 * h * k1[1], y[2] + 0.5 * h * k1[2], p, a)
+        _dyn_accel_into(t + 0.5 * h, y[0] + 0.5 * h * k1[0], y[1] + 0.5 * h * k1[1], y[2] + 0.5 * h * k1[2], p, a)
         for i in range(3):
             k2[i], k2[3 + i] = y[3 + i] + 0.5 * h * k1[3 + i], a[i]
-        _accel_into(y[0] + 0.5 * h * k2[0], y[1] + 0.5 * h * k2[1], y[2] + 0.5 * h * k2[2], p, a)
+        _dyn_accel_into(t + 0.5 * h, y[0] + 0.5 * h * k2[0], y[1] + 0.5 * h * k2[1], y[2] + 0.5 * h * k2[2], p, a)
         for i in range(3):
             k3[i], k3[3 + i] = y[3 + i] + 0.5 * h * k2[3 + i], a[i]
-        _accel_into(y[0] + h * k3[0], y[1] + h * k3[1], y[2] + h * k3[2], p, a)
+        _dyn_accel_into(t + h, y[0] + h * k3[0], y[1] + h * k3[1], y[2] + h * k3[2], p, a)
         for i in range(3):
             k4[i], k4[3 + i] = y[3 + i] + h * k3[3 + i], a[i]
         for i in range(3):
@@ -175,12 +201,12 @@ def _rk4_stm(y0: np.ndarray, dt: float, p: np.ndarray, max_step: float) -> tuple
 
 
 @numba.njit(cache=True)
-def _predict(x: np.ndarray, P: np.ndarray, dt: float, p: np.ndarray, max_step: float, q_acc: float,
+def _predict(x: np.ndarray, P: np.ndarray, t0: float, dt: float, p: np.ndarray, max_step: float, q_acc: float,
              tau_b: float, sig_b: float) -> None:
-    """Time update in place (x: 9, P: 9x9)."""
+    """Time update in place from t0 to t0 + dt (x: 9, P: 9x9)."""
     if dt == 0.0:
         return
-    y, phi = _rk4_stm(x[0:6], dt, p, max_step)
+    y, phi = _rk4_stm(x[0:6], t0, dt, p, max_step)
     f = np.eye(9)
     f[0:6, 0:6] = phi
     beta = math.exp(-abs(dt) / tau_b)
@@ -226,7 +252,7 @@ def _process(x: np.ndarray, P: np.ndarray, t0: float, times: np.ndarray, zs: np.
              max_step: float, q_acc: float, tau_b: float, sig_b: float, sig_z: float) -> float:
     t = t0
     for k in range(times.shape[0]):
-        _predict(x, P, times[k] - t, p, max_step, q_acc, tau_b, sig_b)
+        _predict(x, P, t, times[k] - t, p, max_step, q_acc, tau_b, sig_b)
         t = times[k]
         _update(x, P, zs[k], sig_z)
     return t
@@ -323,9 +349,16 @@ def osculating_drift(state: np.ndarray, t_s: float, track_constants: np.ndarray,
 class Navigator:
     """Kalman filter on GPS positions with the GPS bias in the state (see module docstring)."""
 
-    def __init__(self, settings: NavigatorSettings) -> None:
+    def __init__(self, settings: NavigatorSettings, epoch_jd_tt: float | None = None) -> None:
+        """``epoch_jd_tt``: Julian date (TT) of t = 0, needed for the Sun and Moon (``settings.third_body``)."""
         self.settings = settings
         self._p = gravity_params(settings.zonal_degree)
+        if settings.third_body:
+            if epoch_jd_tt is None or not math.isfinite(epoch_jd_tt):
+                raise InputError(f"epoch_jd_tt: {epoch_jd_tt!r}; navigator.third_body needs the epoch as a finite "
+                                 "Julian date (TT)")
+            self._p[F.P_THIRD], self._p[F.P_JD0] = 1.0, float(epoch_jd_tt)
+            self._p[F.P_MUS], self._p[F.P_MUM] = MU_SUN, MU_MOON
         self.x = np.zeros(9)
         self.P = np.zeros((9, 9))
         self.t_s = math.nan
@@ -355,7 +388,7 @@ class Navigator:
 
     def predict_to(self, t_s: float) -> None:
         s = self.settings
-        _predict(self.x, self.P, float(t_s) - self.t_s, self._p, s.max_step_s, s.accel_psd, s.bias_tau_s,
+        _predict(self.x, self.P, self.t_s, float(t_s) - self.t_s, self._p, s.max_step_s, s.accel_psd, s.bias_tau_s,
                  self._sig_b())
         self.t_s = float(t_s)
 

@@ -62,6 +62,7 @@ class Scenario:
     match_ripple: bool = True  # windows moved to whole orbits so the J2 ripple of raw D cancels
     lag_compensation: bool = False  # smoothed D and D-dot moved to the current time (not in the paper)
     navigation: bool = True
+    nav_every_fix: bool = False  # the navigator processes every 9 s GPS fix (else one per 180 s)
     satellite: str = "cbers"
     epoch: datetime = DEFAULT_EPOCH
     magnitude_error_pct: float = 0.0
@@ -181,5 +182,6 @@ def run_scenario(sc: Scenario, progress: Callable[[float], None] | None = None) 
     ddot = ddot_model(sc.ddot, forecast, sat, ref, sc.epoch, sc.days)
     controller = build_controller(sc, ref, ddot)
     cfg = SimulationConfig(days=sc.days, deadband_m=sc.requirement_m or sc.deadband_m, navigation=sc.navigation,
-                           seed=sc.seed, magnitude_error_pct=sc.magnitude_error_pct)
+                           nav_every_fix=sc.nav_every_fix and sc.navigation, seed=sc.seed,
+                           magnitude_error_pct=sc.magnitude_error_pct)
     return simulate(cfg, controller, truth_profile, sat, ref, sc.epoch, progress, forecast_profile=forecast)

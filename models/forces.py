@@ -152,6 +152,18 @@ def density(t: float, r: np.ndarray, v: np.ndarray, p: np.ndarray, logrho: np.nd
 
 
 @numba.njit(cache=True)
+def add_third_body(r: np.ndarray, rs: np.ndarray, rm: np.ndarray, p: np.ndarray, a: np.ndarray) -> None:
+    """Add the Sun's (at ``rs``) and Moon's (at ``rm``) tidal accelerations at ``r`` to ``a`` in place."""
+    for body, mub in ((rs, p[P_MUS]), (rm, p[P_MUM])):
+        d0, d1, d2 = body[0] - r[0], body[1] - r[1], body[2] - r[2]
+        dn3 = (d0 * d0 + d1 * d1 + d2 * d2) ** 1.5
+        bn3 = (body[0] ** 2 + body[1] ** 2 + body[2] ** 2) ** 1.5
+        a[0] += mub * (d0 / dn3 - body[0] / bn3)
+        a[1] += mub * (d1 / dn3 - body[1] / bn3)
+        a[2] += mub * (d2 / dn3 - body[2] / bn3)
+
+
+@numba.njit(cache=True)
 def acceleration(t: float, y: np.ndarray, p: np.ndarray, logrho: np.ndarray, expo: np.ndarray) -> np.ndarray:
     r = y[0:3]
     v = y[3:6]
@@ -171,14 +183,7 @@ def acceleration(t: float, y: np.ndarray, p: np.ndarray, logrho: np.ndarray, exp
         jd = p[P_JD0] + t / 86400.0
         rs = sun_position_m(jd)
         if p[P_THIRD] > 0.0:
-            rm = moon_position_m(jd)
-            for body, mub in ((rs, p[P_MUS]), (rm, p[P_MUM])):
-                d0, d1, d2 = body[0] - r[0], body[1] - r[1], body[2] - r[2]
-                dn3 = (d0 * d0 + d1 * d1 + d2 * d2) ** 1.5
-                bn3 = (body[0] ** 2 + body[1] ** 2 + body[2] ** 2) ** 1.5
-                a[0] += mub * (d0 / dn3 - body[0] / bn3)
-                a[1] += mub * (d1 / dn3 - body[1] / bn3)
-                a[2] += mub * (d2 / dn3 - body[2] / bn3)
+            add_third_body(r, rs, moon_position_m(jd), p, a)
         if p[P_SRP] > 0.0:
             rsn = math.sqrt(rs[0] ** 2 + rs[1] ** 2 + rs[2] ** 2)
             proj = (r[0] * rs[0] + r[1] * rs[1] + r[2] * rs[2]) / rsn

@@ -1,28 +1,38 @@
 """Receding-horizon control: the NLP planner (``planner.nlp``) re-solved from the navigation estimate at
 each decision time, executing only the first burn (``--law nlp-mpc``).
 
-Estimation (the controller's own, not the simulator's): after each executed burn the observation buffer
-restarts. At a decision time the raw Galski D of the observations since the last burn (at most
-``fit_window_s``) is fitted by weighted least squares (weights 1/σ², σ = ``drift_sigma_m``) with
+Estimation (the controller's own, not the simulator's). At a decision time the raw Galski D of the
+observations since the last burn (at most ``fit_window_s``; with ``fit_across_burns`` also those before it,
+each burn's Ḋ jump then a parameter with a prior) is fitted by weighted least squares (weights 1/σ²,
+σ = ``drift_sigma_m``) with
 
-    D_obs(t) − E(t, t_now) = D̂ + Ḋ̂ (t − t_now) + Σ_{n=1,2} (α_n cos n u + β_n sin n u)
+    D_obs(t) − E(t, t_now) = D̂ + Ḋ̂ x + ĉ x²/2 + Σ_{n=1,2} (α_n cos n u + β_n sin n u),   x = t − t_now
 
-where ``E`` is the model's double integral of D̈ (the known curvature, ``planner.prediction.excess``) and
-the harmonics of the argument of latitude absorb the J2 short-period ripple of the osculating D
-(hundreds of metres at 2u). The mean eccentricity vector is the same fit applied to e_x, e_y. The 1-σ of
-D̂ and Ḋ̂ from the fit's covariance feed the robust margins (``Margins.sigma_d_m``,
-``sigma_d_dot_mps``) when ``robust`` is on.
+where ``E`` is the forecast's double integral of D̈ (``planner.prediction.excess``), ĉ the forecast's
+D̈ offset over the window (see below) and the harmonics of the argument of latitude absorb the J2
+short-period ripple of the osculating D (hundreds of metres at 2u). The mean eccentricity vector is the
+same fit applied to e_x, e_y. The 1-σ of D̂ and Ḋ̂ from the fit's covariance feed the robust margins
+(``Margins.sigma_d_m``, ``sigma_d_dot_mps``) when ``robust`` is on.
 
 Decisions: every ``replan_interval_s`` (6 h) once ``min_fit_s`` of post-burn data exist and the
 lock-out after the last burn (24 h, Galski & Orlando) has passed — every ``coast_replan_s`` (1 day) while
 the next planned burn is more than 2 days away; the plan covers ``horizon_s`` (90 days) with the D̈
 forecast sampled on a ``ddot_step_s`` grid aligned to the simulation epoch (samples are cached). If the
 plan's first burn falls before the next decision time it is scheduled, and the command is issued at the
-first observation at or after its epoch. Arcs after a planned burn keep a reserve of
-``hysteresis_fraction`` of the band width that the current arc does not (hysteresis: a small error of
-an executed burn is absorbed, not corrected by another burn). The top of the band is lowered by the drift during
-``execution_latency_s`` (the two half-burns and their phasing), since the track keeps rising until the
-burn is complete.
+first observation at or after its epoch less ``command_lead_s`` (None: 3/4 orbit for two-burn commands, so
+that the Ḋ jump, centred between the pair, comes at the planned epoch on average; the default 0 lets it
+come 3/4 orbit late on average, which leaves the arc ~10 m above its planned bottom at ±100 m: measured,
+fewer corrective burns than with the lead, see benchmarks/results/planner_closed_loop.md). Arcs after a
+planned burn keep a reserve of ``hysteresis_fraction`` of the band width that the current arc does not
+(hysteresis: a small error of an executed burn is absorbed, not corrected by another burn). The top of the
+band is lowered by the drift during ``execution_latency_s`` (0.75-1.25 orbit without the lead, ±1/2 orbit
+with it), since the track keeps rising until the burn is complete.
+
+The fit also estimates an offset of the D̈ forecast over its window (Bayesian, prior 1-σ
+``ddot_offset_sigma`` of max |D̈|): measured against the truth (moderate, 12 days) the forecast D̈ is off by
+up to 10 % and the Ḋ of a 2-day fit without the offset is biased by 3-4 m/day; with it the error is
+0.4 ± 1.5 m/day (9 s GPS fixes). The offset corrects the planning forecast and decays into it with
+``ddot_offset_tau_s``.
 
 dḊ/dΔa is learnt from the controller's own burns: once a full lock-out of post-burn data exists, the
 fitted Ḋ carried back to the burn minus the pre-burn fit carried forward is the burn's jump; the gain is
@@ -74,7 +84,7 @@ class MpcSettings:
     replan_interval_s: float = 6 * 3600.0
     lockout_s: float = DAY
     min_spacing_s: float = DAY
-    fit_window_s: float = 2 * DAY
+    fit_window_s: float = 2 * DAY  # observations fitted (with fit_across_burns, each burn's Ḋ jump a parameter)
     min_fit_s: float = 6 * 3600.0
     ddot_step_s: float = 6 * 3600.0
     robust: bool = True
@@ -88,9 +98,15 @@ class MpcSettings:
     gain_per_s: float | None = None  # prior dḊ/dΔa (1/s); None: Galski Eq 13 for the reference
     learn_gain: bool = True  # re-estimate dḊ/dΔa from the Ḋ jump of every executed burn
     gain_prior_weight_m: float = 30.0  # the prior counts as one burn of this size in the gain estimate
-    execution_latency_s: float = 6000.0  # epoch → burn complete (two half-burns half an orbit apart, phasing)
+    execution_latency_s: float = 6000.0  # how late the Ḋ jump can come after the planned epoch (see below)
+    command_lead_s: float | None = 0.0  # two-burn commands go out this early; None: 3/4 of an orbit
     coast_replan_s: float = DAY  # re-plan interval while the next planned burn is > 2 days away
     hysteresis_fraction: float = 0.02  # reserve (fraction of the band width) kept by arcs after planned burns
+    ddot_offset_sigma: float = 0.1  # prior 1-σ of the D̈ forecast error, fraction of max |D̈| (0: not fitted)
+    ddot_offset_tau_s: float = 3 * DAY  # the fitted D̈ offset decays into the forecast with this time constant
+    jump_prior_sigma: float = 0.03  # prior 1-σ of a burn's Ḋ jump about gain × Δa, fraction of it
+    fit_across_burns: bool = False  # fit the data before the last burn too (its Ḋ jump a parameter)
+    plan_with_ddot_offset: bool = True  # correct the planning forecast by the fitted D̈ offset
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.d_min_m) and math.isfinite(self.d_max_m) and self.d_min_m < self.d_max_m):
@@ -105,11 +121,17 @@ class MpcSettings:
                   ("max_delta_a_m", self.max_delta_a_m, 1.0, 1e4), ("gain_prior_weight_m",
                   self.gain_prior_weight_m, 1e-3, 1e4), ("execution_latency_s", self.execution_latency_s, 0.0,
                   DAY), ("coast_replan_s", self.coast_replan_s, 60.0, 30 * DAY),
-                  ("hysteresis_fraction", self.hysteresis_fraction, 0.0, 0.2))
+                  ("hysteresis_fraction", self.hysteresis_fraction, 0.0, 0.2),
+                  ("ddot_offset_sigma", self.ddot_offset_sigma, 0.0, 1.0),
+                  ("ddot_offset_tau_s", self.ddot_offset_tau_s, 3600.0, 365 * DAY),
+                  ("jump_prior_sigma", self.jump_prior_sigma, 1e-4, 1.0))
         for name, value, lo, hi in checks:
             if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
                 raise InputError(f"settings.{name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
         g = self.gain_per_s
+        lead = self.command_lead_s
+        if lead is not None and not (isinstance(lead, int | float) and math.isfinite(lead) and 0.0 <= lead <= DAY):
+            raise InputError(f"settings.command_lead_s = {lead!r} s is outside the allowed range [0, 86400] s")
         if g is not None and not (isinstance(g, int | float) and math.isfinite(g) and -1e-3 <= g < 0.0):
             raise InputError(f"settings.gain_per_s = {g!r} 1/s is outside the allowed range [-1e-3, 0) 1/s")
 
@@ -130,6 +152,29 @@ class MpcDecision:
     first_delta_a_m: float | None
     solve_s: float
     gain_per_s: float = math.nan
+    ddot_offset_mps2: float = 0.0
+    first_arc_min_m: float = math.nan  # the plan's lowest D on the arc after its first burn (model)
+
+
+@dataclass
+class _Burn:
+    t_jump_s: float  # effective time of the Ḋ jump (the middle of a two-burn pair)
+    t_first_s: float  # execution span (observations inside it are not fitted)
+    t_last_s: float
+    delta_a_m: float
+    learnt: bool = False
+
+
+@dataclass(frozen=True)
+class _Fit:
+    d_m: float
+    d_dot_mps: float
+    sigma_d_m: float
+    sigma_d_dot_mps: float
+    ex: float
+    ey: float
+    ddot_offset_mps2: float
+    jumps_mps: tuple[float, ...]  # fitted Ḋ jump of each burn in ``_burns``
 
 
 @dataclass
@@ -169,13 +214,20 @@ class NlpMpcController:
         self._gain_num = g0 * settings.gain_prior_weight_m ** 2
         self._gain_den = settings.gain_prior_weight_m ** 2
         self.gain_samples: list[tuple[float, float, float]] = []  # (t_burn, Δa, measured jump / Δa)
-        self._last_fit: tuple[float, float, PredictionModel] | None = None  # (t, Ḋ̂, model) of the last decision
-        self._burn_rec: tuple[float, float, float] | None = None  # (t_burn, Δa, Ḋ just before the burn)
+        self._burns: list[_Burn] = []  # executed burns still inside the fit window
         self.last_plan: Plan | None = None
         self.last_problem: ControlProblem | None = None
         self._options = options or PlanOptions(n_starts=settings.n_starts, time_limit_s=5.0,
                                                min_spacing_s=settings.min_spacing_s, first_burn_late_weight=1.0,
                                                terminal="drift_rate", max_iter=300)
+
+    @property
+    def command_lead_s(self) -> float:
+        """How early a two-burn command is issued: the pair's Ḋ jump is centred between its burns, a quarter
+        orbit after the first, which comes at the next pass of its argument of latitude (0-1 orbit after the
+        command): 3/4 of an orbit on average, then ±1/2 orbit (``execution_latency_s``)."""
+        lead = self.settings.command_lead_s
+        return 0.75 * 2.0 * math.pi / self.ref.u_dot if lead is None else lead
 
     # ---- forecast --------------------------------------------------------------------------------
     def _ddot_value(self, t_s: float) -> float:
@@ -197,36 +249,78 @@ class NlpMpcController:
                 v = self._ddot_value(j * h)
                 self._samples[j] = v
             vals.append(v)
-        for j in [k for k in self._samples if prune and k < j0 - 1]:
+        keep = j0 - 2 - int(math.ceil(self.settings.fit_window_s / h))  # the fit looks back one window
+        for j in [k for k in self._samples if prune and k < keep]:
             del self._samples[j]
         return DdotProfile(np.array([j * h for j in idx], dtype=float), np.array(vals), source="mpc forecast")
 
     # ---- estimation -------------------------------------------------------------------------------
-    def _fit(self, t_now: float, model: PredictionModel) -> tuple[float, float, float, float, float, float]:
-        """(D̂, Ḋ̂, σ_D, σ_Ḋ, ê_x, ê_y) at t_now from the post-burn observations."""
-        t0 = t_now - self.settings.fit_window_s
-        obs = [o for o in self._obs if o.t_s >= t0]
+    def _fit(self, t_now: float, jump_prior: bool = True) -> _Fit:
+        """Weighted least squares over the observations of the last ``fit_window_s``, across burns:
+
+            D_obs − E(t, t_now) = D̂ + Ḋ̂ x + ĉ x²/2 + Σ_n (α_n cos n u + β_n sin n u) + Σ_k J_k max(x_k − x, 0)
+
+        (x = t − t_now; E the forecast's double integral of D̈; ĉ the forecast's D̈ offset, prior
+        N(0, (``ddot_offset_sigma`` max |D̈|)²); J_k the Ḋ jump of burn k, prior N(γ Δa_k, (``jump_prior_sigma``
+        γ Δa_k)²) unless ``jump_prior`` is off). Observations inside a burn's execution are left out."""
+        st = self.settings
+        t0 = t_now - st.fit_window_s
+        if not st.fit_across_burns and not jump_prior and self._burns:  # gain learning: the last burn's jump
+            t0 = max(t0, self._burns[-1].t_first_s - st.fit_window_s)
+        elif not st.fit_across_burns and self._burns:
+            t0 = max(t0, self._burns[-1].t_last_s)
+        quiet = [(b.t_first_s - 300.0, b.t_last_s + 300.0) for b in self._burns]
+        obs = [o for o in self._obs if o.t_s >= t0 and not any(lo <= o.t_s <= hi for lo, hi in quiet)]
         t = np.array([o.t_s for o in obs])
         d = np.array([o.drift_m for o in obs])
         u = np.array([o.u_rad for o in obs])
         sig = np.array([max(o.drift_sigma_m, 1e-3) for o in obs])
-        ops = NumpyOps(model.ddot)
-        e_curv = np.asarray(excess(ops, t_now, t))
-        a = np.column_stack([np.ones_like(t), (t - t_now) / DAY, np.cos(u), np.sin(u), np.cos(2 * u), np.sin(2 * u)])
+        fit_prof = self._profile(min(t0, float(t[0])), t_now, prune=False)
+        e_curv = np.asarray(excess(NumpyOps(fit_prof), t_now, t))
+        x = (t - t_now) / DAY
+        burns = [b for b in self._burns if b.t_jump_s > float(t[0])]
+        cols = [np.ones_like(t), x, 0.5 * x * x, np.cos(u), np.sin(u), np.cos(2 * u), np.sin(2 * u)]
+        cols += [np.maximum((b.t_jump_s - t_now) / DAY - x, 0.0) for b in burns]
+        a = np.column_stack(cols)
         w = 1.0 / sig
-        aw = a * w[:, None]
-        y = (d - e_curv) * w
+        rows, ys = [a * w[:, None]], [(d - e_curv) * w]
+        n_col = a.shape[1]
+        # priors as pseudo-observations (units: m/day², m/day); σ_c = 0 drops the offset column
+        sig_c = st.ddot_offset_sigma * float(np.max(np.abs(fit_prof.ddot_mps2))) * DAY * DAY
+        rows.append(np.eye(1, n_col, 2) / max(sig_c, 1e-12))
+        ys.append(np.zeros(1))
+        if jump_prior:
+            for k, b in enumerate(burns):
+                j0 = self.gain_per_s * b.delta_a_m * DAY
+                sj = max(st.jump_prior_sigma * abs(j0), 1e-3)
+                rows.append(np.eye(1, n_col, 7 + k) / sj)
+                ys.append(np.array([j0 / sj]))
+        aw, y = np.vstack(rows), np.concatenate(ys)
         coef, *_ = np.linalg.lstsq(aw, y, rcond=None)
         resid = y - aw @ coef
-        dof = max(1, len(y) - a.shape[1])
-        chi2 = float(resid @ resid) / dof
+        chi2 = float(resid @ resid) / max(1, len(y) - n_col)
         cov = np.linalg.pinv(aw.T @ aw) * max(chi2, 1.0)
-        ae = a.copy()
-        ex_c, *_ = np.linalg.lstsq(ae, np.array([o.ex for o in obs]), rcond=None)
-        ey_c, *_ = np.linalg.lstsq(ae, np.array([o.ey for o in obs]), rcond=None)
+        # the mean eccentricity vector jumps at burns: fitted on the observations since the last one
+        post = t > (self._burns[-1].t_last_s + 300.0 if self._burns else -math.inf)
+        if np.count_nonzero(post) < 10:
+            post = np.ones_like(t, dtype=bool)
+        ae = a[post][:, [0, 1, 3, 4, 5, 6]]
+        ex_c, *_ = np.linalg.lstsq(ae, np.array([o.ex for o in obs])[post], rcond=None)
+        ey_c, *_ = np.linalg.lstsq(ae, np.array([o.ey for o in obs])[post], rcond=None)
+        all_jumps = {id(b): float(coef[7 + k]) / DAY for k, b in enumerate(burns)}
         # e rotates slowly (period ~ 120 d): the intercept of a linear fit is the mean e at t_now
-        return (float(coef[0]), float(coef[1]) / DAY, math.sqrt(max(cov[0, 0], 0.0)),
-                math.sqrt(max(cov[1, 1], 0.0)) / DAY, float(ex_c[0]), float(ey_c[0]))
+        return _Fit(float(coef[0]), float(coef[1]) / DAY, math.sqrt(max(cov[0, 0], 0.0)),
+                    math.sqrt(max(cov[1, 1], 0.0)) / DAY, float(ex_c[0]), float(ey_c[0]),
+                    float(coef[2]) / DAY**2 if sig_c > 0.0 else 0.0,
+                    tuple(all_jumps.get(id(b), math.nan) for b in self._burns))
+
+    def _corrected(self, profile: DdotProfile, t_now: float, offset: float) -> DdotProfile:
+        """The forecast plus the fitted offset, decaying with ``ddot_offset_tau_s`` after t_now."""
+        if offset == 0.0:
+            return profile
+        t = profile.t_s
+        decay = np.exp(-np.maximum(t - t_now, 0.0) / self.settings.ddot_offset_tau_s)
+        return DdotProfile(t, profile.ddot_mps2 + offset * decay, source=profile.source + " + fitted offset")
 
     # ---- Controller protocol ---------------------------------------------------------------------
     @property
@@ -237,13 +331,11 @@ class NlpMpcController:
     def notify_executed(self, cmd: ManeuverCommand, t_s: float) -> None:
         if not math.isfinite(t_s):
             raise InputError(f"t_s = {t_s!r} s is not finite; a finite time is required")
-        if self._last_fit is not None:  # Ḋ just before the burn: the last fit carried forward by the model's D̈
-            t_f, v_f, model = self._last_fit
-            v_b = v_f + float(model.ddot.i1(t_s)) - float(model.ddot.i1(t_f))
-            self._burn_rec = (t_s, cmd.delta_a_m, v_b)
+        # a two-burn pair (Δe commanded) ends half an orbit after it began; its Ḋ jump is centred between
+        half_orbit = math.pi / self.ref.u_dot if (cmd.delta_ex != 0.0 or cmd.delta_ey != 0.0) else 0.0
+        self._burns.append(_Burn(t_s - 0.5 * half_orbit, t_s - half_orbit, t_s, cmd.delta_a_m))
         self.executed.append(cmd)
         self._last_burn_t = t_s
-        self._obs.clear()
         self._pending = None
         self._next_decision_t = t_s + max(self.settings.lockout_s, self.settings.min_fit_s)
 
@@ -255,11 +347,12 @@ class NlpMpcController:
         keep = t - self.settings.fit_window_s
         if self._obs and self._obs[0].t_s < keep - 3600.0:
             self._obs = [o for o in self._obs if o.t_s >= keep]
+            self._burns = [b for b in self._burns if b.t_last_s >= keep]
         if self._pending is not None and t >= self._pending.t_s:
             p = self._pending
             self._pending = None
             return ManeuverCommand(t, p.delta_a_m, p.delta_ex, p.delta_ey, p.reason)
-        span = t - self._obs[0].t_s
+        span = t - max(self._obs[0].t_s, self._last_burn_t)
         if t < self._next_decision_t or span < self.settings.min_fit_s:
             return None
         if t < self._last_burn_t + self.settings.lockout_s:
@@ -274,13 +367,15 @@ class NlpMpcController:
     def _decide(self, t_now: float) -> None:
         st = self.settings
         wall = time.perf_counter()
+        span = t_now - max(self._obs[0].t_s, self._last_burn_t)  # post-burn data
+        self._learn_gain(t_now, span)
+        fit = self._fit(t_now)
+        d_hat, v_hat, s_d, s_v, ex, ey, c_hat = (fit.d_m, fit.d_dot_mps, fit.sigma_d_m, fit.sigma_d_dot_mps, fit.ex,
+                                                 fit.ey, fit.ddot_offset_mps2)
         profile = self._profile(t_now)
-        model = PredictionModel.from_reference(self.ref, profile)
-        d_hat, v_hat, s_d, s_v, ex, ey = self._fit(t_now, model)
-        span = t_now - self._obs[0].t_s
-        self._learn_gain(t_now, v_hat, span)
-        model = replace(model, gain_per_s=self.gain_per_s)
-        self._last_fit = (t_now, v_hat, model)
+        if st.plan_with_ddot_offset:
+            profile = self._corrected(profile, t_now, c_hat)
+        model = replace(PredictionModel.from_reference(self.ref, profile), gain_per_s=self.gain_per_s)
         # σ of the estimate a future burn will be computed from (≥ one lock-out of data): the latest fit that
         # spanned it, else the current one extrapolated (σ_D ∝ W^-1/2, σ_Ḋ ∝ W^-3/2 for a line fit)
         w_future = max(st.lockout_s, st.min_fit_s)
@@ -337,34 +432,40 @@ class NlpMpcController:
                 usable, source = True, "greedy fallback"
         if usable:
             self._pending = None
-            if first is not None and first.epoch_s <= horizon_next:
+            lead = self.command_lead_s if first is not None and (first.delta_ex or first.delta_ey) else 0.0
+            if first is not None and first.epoch_s - lead <= horizon_next:
                 da = max(-st.max_delta_a_m, min(st.max_delta_a_m, first.delta_a_m))
-                self._pending = _Pending(max(first.epoch_s, t_now), da, first.delta_ex, first.delta_ey,
+                self._pending = _Pending(max(first.epoch_s - lead, earliest), da, first.delta_ex, first.delta_ey,
                                          f"nlp-mpc ({source}): first of {plan.maneuver_count} planned burns "
                                          f"(lower bound {plan.count_lower_bound}), {plan.status}")
         self._next_decision_t = horizon_next
+        arc_min = math.nan
+        if first is not None and usable:
+            t_next = plan.maneuvers[1].epoch_s if len(plan.maneuvers) > 1 else first.epoch_s + 10 * DAY
+            t_arc = np.linspace(first.epoch_s, min(t_next, t_now + st.horizon_s), 200)[1:]
+            arc_min = float(np.min(model.predict(problem.x0, [first], t_arc).d_m))
         self.decisions.append(MpcDecision(t_now, d_hat, v_hat, s_d, s_v, str(plan.status), plan.maneuver_count,
                                           plan.count_lower_bound, None if first is None else first.epoch_s,
                                           None if first is None else first.delta_a_m,
-                                          time.perf_counter() - wall, self.gain_per_s))
+                                          time.perf_counter() - wall, self.gain_per_s, c_hat, arc_min))
 
-    def _learn_gain(self, t_now: float, v_hat: float, span: float) -> None:
-        """Once a full lock-out of post-burn data exists, the burn's Ḋ jump (the fit carried back to the burn
-        minus the pre-burn fit carried forward) updates the gain; jumps more than 20 % off the prior (a
-        burn too small to measure, a fit upset by noise) are not used."""
+    def _learn_gain(self, t_now: float, span: float) -> None:
+        """Once a full lock-out of post-burn data exists, the last burn's Ḋ jump fitted without its prior
+        (``_fit(jump_prior=False)``: the data before and after the burn) updates the gain; jumps more than
+        20 % off the prior (a burn too small to measure, a fit upset by noise) are not used."""
         st = self.settings
-        rec = self._burn_rec
-        if rec is None or not st.learn_gain or span < 0.99 * max(st.lockout_s, st.min_fit_s):
+        if not self._burns or self._burns[-1].learnt or not st.learn_gain \
+                or span < 0.99 * max(st.lockout_s, st.min_fit_s):
             return
-        self._burn_rec = None
-        t_b, da, v_before = rec
-        if da == 0.0:
+        b = self._burns[-1]
+        b.learnt = True
+        if b.delta_a_m == 0.0 or self._obs[0].t_s > b.t_first_s - st.min_fit_s:
+            return  # no pre-burn data to compare with
+        jump = self._fit(t_now, jump_prior=False).jumps_mps[-1]
+        g = jump / b.delta_a_m
+        if not math.isfinite(g):
             return
-        back = self._profile(t_b, t_now, prune=False)
-        v_after = v_hat - (float(back.i1(t_now)) - float(back.i1(t_b)))
-        g = (v_after - v_before) / da
-        self.gain_samples.append((t_b, da, g))
+        self.gain_samples.append((b.t_jump_s, b.delta_a_m, g))
         if abs(g / self.gain_prior_per_s - 1.0) <= 0.2:
-            self._gain_num += g * da * da
-            self._gain_den += da * da
-
+            self._gain_num += g * b.delta_a_m ** 2
+            self._gain_den += b.delta_a_m ** 2

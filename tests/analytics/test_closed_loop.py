@@ -205,6 +205,31 @@ def test_navigator_error_is_well_below_the_raw_gps_error(every_fix: bool) -> Non
     assert (0.1 if every_fix else 0.2) < ratio < 3.0
 
 
+def test_sun_and_moon_in_the_filter_dynamics_cut_the_drift_error() -> None:
+    """The truth has the Sun and Moon (models/forces.py); a J2..J6 filter must forget them through process
+    noise (1e-8 m²/s³ is its best tuning, analytics/navigator.py), with them in the dynamics the default
+    1e-10 holds the estimate along (it converges in ~3 days from one GPS fix). Reference: the truth
+    propagator's raw D over days 3-5."""
+    rms = {}
+    for third_body, psd in ((False, 1e-8), (True, 1e-10)):
+        nav = NavigatorSettings.matching(GpsSettings(), accel_psd=psd, third_body=third_body)
+        cfg = SimulationConfig(days=5.0, deadband_m=4000.0, force_model=EXPO, navigator=nav, seed=5)
+        smp = run(cfg, NullController()).samples
+        ok = smp.t_s > 3.0 * 86400
+        rms[third_body] = float(np.sqrt(np.mean((smp.est_drift_m[ok] - smp.raw_true_drift_m[ok]) ** 2)))
+    assert rms[True] < 4.0  # m: well inside a ±100 m dead-band's margins
+    assert rms[True] < 0.5 * rms[False]
+
+
+def test_navigator_with_third_body_needs_the_epoch() -> None:
+    from analytics.navigator import Navigator
+
+    with pytest.raises(InputError, match="epoch_jd_tt"):
+        Navigator(NavigatorSettings(third_body=True))
+    with pytest.raises(InputError, match="navigator.third_body"):
+        NavigatorSettings(third_body=1)  # type: ignore[arg-type]
+
+
 # --------------------------------------------------------------------------------------------------
 # loop behaviour
 # --------------------------------------------------------------------------------------------------

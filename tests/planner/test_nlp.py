@@ -318,3 +318,46 @@ def test_mpc_learns_the_drift_gain_from_its_own_burns() -> None:
     assert abs(ctl.gain_per_s / plant.gain_per_s - 1.0) < 0.01
     assert ctl.decisions[-1].gain_per_s == ctl.gain_per_s
     assert -1000.0 <= dmin and dmax <= 1000.0
+
+
+def _mpc_on_plant(settings: MpcSettings, forecast: DdotProfile, plant: PredictionModel, days: float,
+                  sigma_m: float, seed: int) -> tuple[NlpMpcController, list[float]]:
+    """Run the controller against ``plant`` with noisy observations; Ḋ̂ − plant Ḋ at every decision (m/day)."""
+    ctl = NlpMpcController(settings, REF, forecast)
+    rng = np.random.default_rng(seed)
+    x0 = DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey)
+    burns: list[tuple[float, float, float, float]] = []
+    errors: list[float] = []
+    for tk in np.arange(0.0, days * DAY, 300.0):
+        n_dec = len(ctl.decisions)
+        tr = plant.predict(x0, burns, [tk])
+        u = (REF.u_dot * tk) % (2 * math.pi)
+        obs = Observation(float(tk), float(tr.d_m[0]) + rng.normal(0.0, sigma_m), sigma_m, REF.a_m,
+                          float(tr.ex[0]), float(tr.ey[0]), u)
+        cmd = ctl.observe(obs)
+        if len(ctl.decisions) > n_dec:
+            errors.append((ctl.decisions[-1].d_dot_hat_mps - float(tr.d_dot_mps[0])) * DAY)
+        if cmd is not None:
+            burns.append((float(tk), cmd.delta_a_m, cmd.delta_ex, cmd.delta_ey))
+            ctl.notify_executed(cmd, float(tk))
+    return ctl, errors
+
+
+def test_mpc_fit_estimates_the_forecast_ddot_offset() -> None:
+    """The plant's D'' is 8 % above the forecast (the size of the mean-element forecast's error against the
+    truth, planner/mpc.py). Fitting the offset brings the 2-day fit's Ḋ error from the bias a constant
+    wrong D'' leaves (~ΔD'' W/2 ≈ 3 m/day here) to well under it, and the fitted offset is near the plant's."""
+    t = np.arange(0.0, 40 * DAY + 1.0, 3 * 3600.0)
+    forecast = DdotProfile(t, np.full(t.size, C))
+    plant = PredictionModel.from_reference(REF, DdotProfile(t, np.full(t.size, 1.08 * C)))
+    rms = {}
+    for sig in (0.0, 0.1):
+        st = MpcSettings(-3000.0, 3000.0, replan_interval_s=12 * 3600.0, ddot_offset_sigma=sig)
+        ctl, err = _mpc_on_plant(st, forecast, plant, 16.0, 2.0, 11)
+        late = err[len(err) // 3:]
+        rms[sig] = float(np.sqrt(np.mean(np.square(late))))
+        if sig > 0.0:
+            offsets = np.array([d.ddot_offset_mps2 for d in ctl.decisions[len(ctl.decisions) // 3:]])
+            assert abs(float(np.median(offsets)) / (0.08 * C) - 1.0) < 0.3
+    assert rms[0.0] > 1.5  # m/day: the bias without the offset
+    assert rms[0.1] < 0.5 * rms[0.0]
