@@ -246,7 +246,8 @@ class _Built:
 
 
 class SolverCache:
-    """NLP structures by (count, spline knots); reuse across calls that share the D̈ grid (MPC, benchmarks).
+    """NLP structures by (count, model constants: D̈ grid and, with fixed tables, values; γ, ω̇, e_y frozen,
+    a, V); reuse across calls that share them (benchmarks, repeated requests).
     Explicit object, no module state. Solvers are not thread-safe (MUMPS): one cache per process."""
 
     def __init__(self, max_entries: int = 32) -> None:
@@ -268,8 +269,12 @@ class SolverCache:
         self._store[key] = built
 
 
-def _grid_key(profile: DdotProfile) -> str:
-    return hashlib.sha1(profile.tables[0].tobytes()).hexdigest()
+def _model_key(model: PredictionModel, options: PlanOptions) -> tuple[Any, ...]:
+    """Everything ``_build`` embeds as a constant: the model's scalars, the D̈ grid, and with
+    ``fixed_tables`` the D̈ values too (else they are parameters)."""
+    tab = model.ddot.tables
+    digest = hashlib.sha1((tab if options.fixed_tables else tab[0]).tobytes()).hexdigest()
+    return (digest, model.gain_per_s, model.argp_rate_rad_s, model.ey_frozen, model.a_m, model.v_mps)
 
 
 def _ipopt_opts(options: PlanOptions) -> dict[str, Any]:
@@ -679,8 +684,8 @@ def _sampled(ws: WarmStart) -> tuple[int, ...]:
 
 def _get_built(problem: ControlProblem, K: int, options: PlanOptions, cache: SolverCache,
                sampled: tuple[int, ...] = ()) -> _Built:
-    key = (K, _grid_key(problem.model.ddot), options.tol, options.max_iter, options.time_limit_s, options.hessian,
-           _samples_per_arc(problem.model.ddot, options), sampled)
+    key = (K, _model_key(problem.model, options), options.fixed_tables, options.tol, options.max_iter,
+           options.time_limit_s, options.hessian, _samples_per_arc(problem.model.ddot, options), sampled)
     built = cache.get(key)
     if built is None:
         built = _build(problem.model, K, options, sampled)

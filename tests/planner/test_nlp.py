@@ -21,7 +21,15 @@ from planner import kuga
 from planner.controller import Observation
 from planner.milp import greedy_plan
 from planner.mpc import MpcSettings, NlpMpcController
-from planner.nlp import PlanOptions, WarmStart, map_ipopt_status, plan_optimal, verify_schedule
+from planner.nlp import (
+    PlanOptions,
+    SolverCache,
+    WarmStart,
+    map_ipopt_status,
+    plan_optimal,
+    solve_problem,
+    verify_schedule,
+)
 from planner.plan import PlanStatus
 from planner.prediction import ControlProblem, DdotProfile, DriftState, Margins, PredictionModel
 from planner.two_burn import cost_dv_mps
@@ -361,3 +369,25 @@ def test_mpc_fit_estimates_the_forecast_ddot_offset() -> None:
             assert abs(float(np.median(offsets)) / (0.08 * C) - 1.0) < 0.3
     assert rms[0.0] > 1.5  # m/day: the bias without the offset
     assert rms[0.1] < 0.5 * rms[0.0]
+
+
+def test_solver_cache_never_reuses_a_structure_built_for_other_constants() -> None:
+    """The NLP embeds D'' values (fixed tables) and γ as constants: a cached structure from one forecast or
+    gain must not answer a problem with another on the same grid. Reference: the same problem solved with a
+    fresh cache; the identical problem is a cache hit."""
+    t = np.arange(0.0, 200 * DAY + 1.0, 6 * 3600.0)
+    base = PredictionModel.from_reference(REF, DdotProfile(t, np.full(t.size, C)))
+    x0 = DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey)
+    opts = PlanOptions(n_starts=1)
+    cache = SolverCache()
+    p1 = ControlProblem(base, x0, -1000.0, 1000.0, 180 * DAY)
+    first = solve_problem(p1, opts, cache)
+    again = solve_problem(p1, opts, cache)
+    assert cache.hits >= 1 and again.maneuvers == first.maneuvers
+    for model in (replace(base, ddot=DdotProfile(t, np.full(t.size, 1.04 * C))),
+                  replace(base, gain_per_s=1.04 * base.gain_per_s)):
+        p2 = ControlProblem(model, x0, -1000.0, 1000.0, 180 * DAY)
+        cached, fresh = solve_problem(p2, opts, cache), solve_problem(p2, opts, SolverCache())
+        assert cached.maneuver_count == fresh.maneuver_count == first.maneuver_count
+        assert cached.total_dv_mps == pytest.approx(fresh.total_dv_mps, rel=1e-9)
+        assert cached.total_dv_mps != pytest.approx(first.total_dv_mps, rel=1e-4)
