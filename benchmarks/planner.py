@@ -422,9 +422,10 @@ def _closed_loop_case(args: tuple[str, str, float, int]) -> dict[str, Any]:
     law, profile, half, seed = args
     wall = time.perf_counter()
     res = run_scenario(Sim(law=law, profile=profile, deadband_m=half, days=365.0, seed=seed,
-                           ddot_mode="arc", match_ripple=True))
+                           ddot_mode="arc", match_ripple=True, nav_every_fix=True))
     out = dict(res.summary)
     out["wall_s"] = time.perf_counter() - wall
+    out["lowering_burns"] = sum(1 for m in res.maneuvers if m.delta_a_cmd_m < 0.0)
     return out
 
 
@@ -449,17 +450,21 @@ def closed_loop_section(quick: bool, workers: int) -> str:
                      f"{g['min_drift_m']:.0f} .. {g['max_drift_m']:.0f}",
                      f"{m['min_drift_m']:.0f} .. {m['max_drift_m']:.0f}",
                      round(g["time_outside_band_s"] / DAY, 2), round(m["time_outside_band_s"] / DAY, 2),
-                     round(g["wall_s"], 0), round(m["wall_s"], 0)])
+                     g["lowering_burns"], m["lowering_burns"], round(g["wall_s"], 0), round(m["wall_s"], 0)])
     return "\n".join([
         "## Closed loop: nlp-mpc vs the Galski law (1 year, truth + GPS noise + on-board navigation, seed 1)", "",
-        "Both laws run in `analytics.closed_loop.simulate` on the same truth, noise and seed; Galski with Eq 12 over "
-        "the coming arc and ripple-matched windows (the better of our two variants, "
+        "Both laws run in `analytics.closed_loop.simulate` on the same truth, GPS noise (100 m + 100 m steps) and "
+        "seed, with the navigator processing every 9 s fix (J2..J6 + Sun and Moon, analytics/navigator.py); Galski "
+        "with Eq 12 over the coming arc and ripple-matched windows (the better of our two variants, "
         "benchmarks/results/galski_year.md). "
-        "nlp-mpc re-plans every 6 h over 90 days from its own fit of the navigation D and learns dḊ/dΔa from the "
-        "Ḋ jump of each executed burn (prior: the mean-element model's). Target: count ≤ max(LB + 1, 1.1 LB).", "",
+        "nlp-mpc re-plans every 6 h over 90 days from its own fit of the navigation D (with the D̈ forecast's "
+        "offset), learns dḊ/dΔa from the Ḋ jump of each executed burn (prior: the mean-element model's) and keeps "
+        "the arcs after a planned burn 5 % of the band above D_min (hysteresis). Lowering burns (Δa < 0) are "
+        "corrections: with D̈ > 0 an optimal plan never lowers a. Target: count ≤ max(LB + 1, 1.1 LB).", "",
         md_table(["profile", "band m", "lower bound", "target ≤", "Galski count", "nlp-mpc count", "Galski ΣΔa m",
                   "nlp-mpc ΣΔa m", "Galski D range m", "nlp-mpc D range m", "Galski days outside",
-                  "nlp-mpc days outside", "Galski wall s", "nlp-mpc wall s"], rows), ""])
+                  "nlp-mpc days outside", "Galski lowering burns", "nlp-mpc lowering burns", "Galski wall s",
+                  "nlp-mpc wall s"], rows), ""])
 
 
 SECTIONS = ("speed", "truth", "closed-loop")

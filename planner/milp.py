@@ -128,6 +128,7 @@ class _Arc:
         self.g = g
         self.t_s, self.d_m, self.v_mps = t_s, d_m, v_mps
         self.m0 = g.margins.offset_m(after_burn)
+        self.lo_extra = g.margins.lower_offset_m(after_burn) - self.m0  # the lower reserve after a burn
         self.m1 = g.margins.rate_mps(g.gain, after_burn)
         self.xi = g.margins.xi
         self.i1_0 = float(g.ops.i1(t_s))
@@ -160,7 +161,7 @@ class _Arc:
 
     def lower_violation(self, t: float) -> float:
         d, m = self._d_and_margin(t)
-        return self.g.d_min - (d - m)
+        return self.g.d_min - (d - m - self.lo_extra)
 
     def lower_slope(self, t: float) -> float:
         """d/dt of the lower envelope D − m."""
@@ -209,7 +210,7 @@ class _Greedy:
             d = arc.d_m + vs[todo, None] * tau + e
             m = arc.m0 + arc.m1 * tau + arc.xi * e
             up = d + m - self.d_max > _TOL_M
-            lo = self.d_min - (d - m) > _TOL_M
+            lo = self.d_min - (d - m - arc.lo_extra) > _TOL_M
             bad = up | lo
             hit = np.any(bad, axis=1)
             for r in np.flatnonzero(hit):
@@ -234,7 +235,7 @@ class _Greedy:
         ``V+ = max_τ F(τ)/τ`` with ``F = D_min + m0 − d_b + m1 τ − (1 − ξ) E(τ)``. Returns (V+, t_tangent);
         ``t_tangent`` is nan if the maximum sits at the horizon end (the arc only touches D_min at T)."""
         mg = self.margins
-        m0, m1, xi = mg.offset_m(True), mg.rate_mps(self.gain, True), mg.xi
+        m0, m1, xi = mg.lower_offset_m(True), mg.rate_mps(self.gain, True), mg.xi
         tf = self.tf
         i1b, i2b = float(self.ops.i1(t_b)), float(self.ops.i2(t_b))
         c0 = self.d_min + m0 - d_b

@@ -23,8 +23,9 @@ first observation at or after its epoch less ``command_lead_s`` (None: 3/4 orbit
 that the Ḋ jump, centred between the pair, comes at the planned epoch on average; the default 0 lets it
 come 3/4 orbit late on average, which leaves the arc ~10 m above its planned bottom at ±100 m: measured,
 fewer corrective burns than with the lead, see benchmarks/results/planner_closed_loop.md). Arcs after a
-planned burn keep a reserve of ``hysteresis_fraction`` of the band width that the current arc does not
-(hysteresis: a small error of an executed burn is absorbed, not corrected by another burn). The top of the
+planned burn keep their lowest point a reserve of ``hysteresis_fraction`` of the band width above D_min
+(``Margins.lower_reserve_m``) that the current arc does not need (hysteresis: a small error of an executed
+burn is absorbed, not corrected by another burn; the tops are not lowered by it). The top of the
 band is lowered by the drift during ``execution_latency_s`` (0.75-1.25 orbit without the lead, ±1/2 orbit
 with it), since the track keeps rising until the burn is complete.
 
@@ -101,7 +102,7 @@ class MpcSettings:
     execution_latency_s: float = 6000.0  # how late the Ḋ jump can come after the planned epoch (see below)
     command_lead_s: float | None = 0.0  # two-burn commands go out this early; None: 3/4 of an orbit
     coast_replan_s: float = DAY  # re-plan interval while the next planned burn is > 2 days away
-    hysteresis_fraction: float = 0.02  # reserve (fraction of the band width) kept by arcs after planned burns
+    hysteresis_fraction: float = 0.05  # reserve above D_min (fraction of the band width) of arcs after burns
     ddot_offset_sigma: float = 0.1  # prior 1-σ of the D̈ forecast error, fraction of max |D̈| (0: not fitted)
     ddot_offset_tau_s: float = 3 * DAY  # the fitted D̈ offset decays into the forecast with this time constant
     jump_prior_sigma: float = 0.03  # prior 1-σ of a burn's Ḋ jump about gain × Δa, fraction of it
@@ -387,15 +388,15 @@ class NlpMpcController:
             r = max(span, 1.0) / w_future
             post_d, post_v = s_d * math.sqrt(r), s_v * r ** 1.5
         half = 0.5 * (st.d_max_m - st.d_min_m)
-        # hysteresis: arcs after a planned burn keep a reserve the current arc does not, so a small error of
+        # hysteresis: arcs after a planned burn keep a reserve above D_min the current arc does not, so an error of
         # the executed burn is absorbed instead of answered by a corrective burn at the bottom of the band
-        reserve = st.hysteresis_fraction * 2.0 * half / max(st.n_sigma, 1.0)
+        reserve = st.hysteresis_fraction * 2.0 * half
         if st.robust:
-            margins = Margins(st.xi, st.epsilon_m, post_d + reserve, post_v, max(st.n_sigma, 1.0), sigma_d0_m=s_d,
-                              sigma_d_dot0_mps=s_v)
+            margins = Margins(st.xi, st.epsilon_m, post_d, post_v, max(st.n_sigma, 1.0), sigma_d0_m=s_d,
+                              sigma_d_dot0_mps=s_v, lower_reserve_m=reserve)
         else:
-            margins = Margins(sigma_d_m=reserve, n_sigma=max(st.n_sigma, 1.0), sigma_d0_m=0.0)
-        if max(margins.offset_m(True), margins.offset_m(False)) >= 0.5 * half:  # navigation too poor: nominal D
+            margins = Margins(n_sigma=max(st.n_sigma, 1.0), sigma_d0_m=0.0, lower_reserve_m=reserve)
+        if max(margins.offset_m(True), margins.offset_m(False)) + reserve >= 0.5 * half:  # navigation too poor
             margins = Margins(st.xi, st.epsilon_m, 0.0, post_v, st.n_sigma, sigma_d0_m=0.0, sigma_d_dot0_mps=s_v)
         m0 = margins.offset_m(False)
         d_clip = min(max(d_hat, st.d_min_m + m0), st.d_max_m - m0)
@@ -412,7 +413,7 @@ class NlpMpcController:
         plan = solve_problem(problem, self._options, self._cache, strategy_label="nlp-mpc")
         if plan.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and reserve > 0.0:
             # the reserve is a preference: without room for it (e.g. already above D_max − reserve) plan without
-            problem = replace(problem, margins=replace(margins, sigma_d_m=max(margins.sigma_d_m - reserve, 0.0)))
+            problem = replace(problem, margins=replace(margins, lower_reserve_m=0.0))
             plan = solve_problem(problem, self._options, self._cache, strategy_label="nlp-mpc")
         self.last_problem = problem
         self.last_plan = plan

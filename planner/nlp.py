@@ -603,10 +603,11 @@ def _bounds(problem: ControlProblem, lay: _Layout, ws: WarmStart, elastic: Liter
     m0_init = problem.margins.offset_m(False) / DS
     m0_arc = np.full(K + 1, m0)
     m0_arc[0] = m0_init  # node 0 ends the first arc (from the estimate, its own σ)
+    m0_lo = m0_arc + np.where(np.arange(K + 1) > 0, problem.margins.lower_reserve_m / DS, 0.0)
     lbg[G["cont"]] = 0.0
     ubg[G["cont"]] = 0.0
     ubg[G["upper"]] = problem.d_max_m / DS - m0_arc
-    lbg[G["lower"]] = problem.d_min_m / DS + m0_arc
+    lbg[G["lower"]] = problem.d_min_m / DS + m0_lo
     for j, kind in enumerate(ws.arc_kinds):
         if kind == "sampled" and j in sampled:  # non-convex arc (D'' < 0 on it): samples with their bulge bound
             p_ = sampled.index(j)
@@ -614,13 +615,13 @@ def _bounds(problem: ControlProblem, lay: _Layout, ws: WarmStart, elastic: Liter
             idx = G["samp_up"].start + p_ + len(sampled) * np.arange(n_s)
             ubg[idx] = problem.d_max_m / DS - m0_arc[j]
             idx = G["samp_lo"].start + p_ + len(sampled) * np.arange(n_s)
-            lbg[idx] = problem.d_min_m / DS + m0_arc[j]
+            lbg[idx] = problem.d_min_m / DS + m0_lo[j]
         elif kind == "interior":
             lbg[G["tm_lo"].start + j] = 0.0
             lbg[G["tm_hi"].start + j] = 0.0
             lbg[G["slope_tm"].start + j] = 0.0
             ubg[G["slope_tm"].start + j] = 0.0
-            lbg[G["low_tm"].start + j] = problem.d_min_m / DS + m0_arc[j]
+            lbg[G["low_tm"].start + j] = problem.d_min_m / DS + m0_lo[j]
         elif kind == "increasing":
             lbg[G["slope_a"].start + j] = 0.0
         elif kind == "decreasing":
@@ -744,7 +745,7 @@ def verify_schedule(problem: ControlProblem, epochs: Vec, da: Vec, dex: Vec, dey
         after, mg.rate_mps(m.gain_per_s, True), mg.rate_mps(m.gain_per_s, False)) * (
         t - last) + mg.xi * (np.asarray(ops.i2(t)) - np.asarray(ops.i2(last)) - np.asarray(ops.i1(last)) * (t - last))
     over = tr.d_m + marg - problem.d_max_m
-    under = problem.d_min_m - (tr.d_m - marg)
+    under = problem.d_min_m - (tr.d_m - marg - np.where(after, mg.lower_reserve_m, 0.0))
     viol = np.maximum(over, under)
     tol = _VERIFY_TOL_M + 1e-4 * problem.width_m
     k = int(np.argmax(viol))

@@ -503,9 +503,11 @@ class Margins:
     n_sigma: float = 3.0
     sigma_d0_m: float | None = None
     sigma_d_dot0_mps: float | None = None
+    lower_reserve_m: float = 0.0  # extra offset below arcs after a burn only (receding-horizon hysteresis)
 
     def __post_init__(self) -> None:
         limits = {"xi": (0.0, 0.9, ""), "epsilon_m": (0.0, 1000.0, "m"), "sigma_d_m": (0.0, 1e5, "m"),
+                  "lower_reserve_m": (0.0, 1e5, "m"),
                   "sigma_d_dot_mps": (0.0, 0.1, "m/s"), "n_sigma": (0.0, 10.0, ""), "sigma_d0_m": (0.0, 1e5, "m"),
                   "sigma_d_dot0_mps": (0.0, 0.1, "m/s")}
         for name, (lo, hi, unit) in limits.items():
@@ -525,6 +527,10 @@ class Margins:
     def offset_m(self, after_burn: bool = True) -> float:
         sd = self.sigma_d_m if after_burn or self.sigma_d0_m is None else self.sigma_d0_m
         return self.n_sigma * sd
+
+    def lower_offset_m(self, after_burn: bool = True) -> float:
+        """The offset below the arc: ``offset_m`` plus ``lower_reserve_m`` after a burn."""
+        return self.offset_m(after_burn) + (self.lower_reserve_m if after_burn else 0.0)
 
     def min_offset_m(self) -> float:
         return min(self.offset_m(True), self.offset_m(False))
@@ -821,10 +827,11 @@ class ControlProblem:
                 raise InputError(f"e_tolerance = {x!r} is outside the allowed range (0, 0.1)")
         object.__setattr__(self, "windows", _intervals("windows", self.windows))
         object.__setattr__(self, "blackouts", _intervals("blackouts", self.blackouts) or ())
-        m0 = max(self.margins.offset_m(True), self.margins.offset_m(False))
+        mg = self.margins
+        m0 = max(mg.offset_m(True) + mg.lower_offset_m(True), mg.offset_m(False) + mg.lower_offset_m(False)) / 2.0
         if 2.0 * m0 >= hi - lo:
-            raise InputError(f"margins: n_sigma * sigma_d_m = {m0!r} m is outside the allowed range "
-                             f"[0, {(hi - lo) / 2!r}) m (half the dead-band)")
+            raise InputError(f"margins: n_sigma * sigma_d_m (+ lower_reserve_m / 2) = {m0!r} m is outside the allowed "
+                             f"range [0, {(hi - lo) / 2!r}) m (half the dead-band)")
 
     @property
     def t0_s(self) -> float:

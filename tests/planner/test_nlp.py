@@ -391,3 +391,31 @@ def test_solver_cache_never_reuses_a_structure_built_for_other_constants() -> No
         assert cached.maneuver_count == fresh.maneuver_count == first.maneuver_count
         assert cached.total_dv_mps == pytest.approx(fresh.total_dv_mps, rel=1e-9)
         assert cached.total_dv_mps != pytest.approx(first.total_dv_mps, rel=1e-4)
+
+
+def test_lower_reserve_raises_only_the_bottom_of_arcs_after_burns() -> None:
+    """``Margins.lower_reserve_m`` (the MPC's hysteresis): every arc after a burn keeps its lowest point
+    R above D_min, the first arc (from the current state) may still use the whole band, and the tops are
+    not lowered. Reference: the model's own numeric prediction of the planned schedule, sampled densely."""
+    t = np.arange(0.0, 200 * DAY + 1.0, 6 * 3600.0)
+    model = PredictionModel.from_reference(REF, DdotProfile(t, np.full(t.size, C)))
+    x0 = DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey)
+    res = {}
+    for r in (0.0, 30.0):
+        p = ControlProblem(model, x0, -100.0, 100.0, 180 * DAY, margins=Margins(lower_reserve_m=r))
+        plan = solve_problem(p, PlanOptions(n_starts=1))
+        assert plan.status == PlanStatus.OPTIMAL
+        ep = [m.epoch_s for m in plan.maneuvers]
+        ts = np.linspace(0.0, 180 * DAY, 40001)
+        d = model.predict(x0, plan.maneuvers, ts).d_m
+        after = ts > ep[0] + 1.0
+        res[r] = (plan.maneuver_count, float(np.min(d[after])), float(np.max(d)), float(np.min(d[~after])))
+    assert res[0.0][1] == pytest.approx(-100.0, abs=0.5)
+    assert res[30.0][1] >= -70.0 - 0.5 and res[30.0][1] == pytest.approx(-70.0, abs=2.0)
+    assert res[30.0][2] == pytest.approx(100.0, abs=0.5)  # tops unchanged
+    assert res[30.0][0] > res[0.0][0]  # a narrower band for the arcs: more burns
+    bad = ControlProblem(model, x0, -100.0, 100.0, 180 * DAY, margins=Margins(lower_reserve_m=30.0))
+    unreserved = solve_problem(replace(bad, margins=Margins()), PlanOptions(n_starts=1))
+    v = verify_schedule(bad, [m.epoch_s for m in unreserved.maneuvers], [m.delta_a_m for m in unreserved.maneuvers],
+                        [m.delta_ex for m in unreserved.maneuvers], [m.delta_ey for m in unreserved.maneuvers])
+    assert not v.ok and v.band_violation_m == pytest.approx(30.0, abs=1.0)
