@@ -33,12 +33,17 @@ The fit also estimates an offset of the D̈ forecast over its window (Bayesian, 
 ``ddot_offset_sigma`` of max |D̈|): measured against the truth (moderate, 12 days) the forecast D̈ is off by
 up to 10 % and the Ḋ of a 2-day fit without the offset is biased by 3-4 m/day; with it the error is
 0.4 ± 1.5 m/day (9 s GPS fixes). The offset corrects the planning forecast and decays into it with
-``ddot_offset_tau_s``.
+``ddot_offset_tau_s``. One 2-day fit pins the offset only to ~±5 m/day² (about its prior), and a decayed
+offset still shifts the predicted Ḋ for good by ĉτ: measured over closed-loop years (seed 1, 9 s fixes),
+τ = 3 days (the default) against τ = 1 day gave 11/75/18/84 against 12/80/13/88 burns (moderate ±3900,
+moderate ±100, critical ±3900, critical ±100 m; 82 at moderate ±100 without the correction), with
+0.7 days outside at critical ±3900 for τ = 3 days and 0.4 days at critical ±100 for τ = 1 day: the two
+differ by about what one seed's path varies, and neither holds every case.
 
 dḊ/dΔa is learnt from the controller's own burns: once a full lock-out of post-burn data exists, the
-fitted Ḋ carried back to the burn minus the pre-burn fit carried forward is the burn's jump; the gain is
-the least squares through the origin of the jumps against Δa, with the prior (``gain_per_s``, default
-Galski Eq 13) as one pseudo-burn of ``gain_prior_weight_m``.
+burn's Ḋ jump is fitted without its prior from the data before and after it (``_fit(jump_prior=False)``);
+the gain is the least squares through the origin of the jumps against Δa, with the prior (``gain_per_s``,
+default Galski Eq 13) as one pseudo-burn of ``gain_prior_weight_m``.
 """
 
 from __future__ import annotations
