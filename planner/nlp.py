@@ -5,15 +5,16 @@ Transcription ("free arc durations with exact arc evaluation"): the decision var
 its epoch t_k (continuous, bounded to the allowed window it was assigned to), Δa_k, Δe_{x,k}, Δe_{y,k},
 the two-burn cost slack s_k and the pre-burn state (D, Ḋ, e_x − 0, e_y − e_f) at t_k (multiple shooting:
 one state per node, continuity constraints between nodes). Inside each arc the prediction model of
-``planner.prediction`` is evaluated in closed form (exact integrals of the piecewise-linear D̈ through
-``casadi.bspline``), so the arcs need no integration grid. The dead-band is imposed *exactly* along every
-arc using convexity (D̈ ≥ 0): the upper bound on a convex arc only binds at its ends, and the lower bound
-at the arc's minimum, which is a decision variable t_m with ``d/dt(D − m)(t_m) = 0``,
+``planner.prediction`` is evaluated in closed form (exact integrals of the piecewise-linear D̈ from node
+tables, ``planner.prediction.CasadiOps``), so the arcs need no integration grid. The dead-band is imposed
+*exactly* along every arc using convexity (D̈ ≥ 0): the upper bound on a convex arc only binds at its
+ends, and the lower bound at the arc's minimum, which is a decision variable t_m with ``d/dt(D − m)(t_m) = 0``,
 ``t_k ≤ t_m ≤ t_{k+1}`` and ``D(t_m) − m ≥ D_min`` ("interior" arcs), or at an end node (arcs whose
 envelope is monotone: ``Ḋ⁺ − ṁ ≥ 0`` "increasing", or ``≤ 0`` at the end "decreasing"). The kinds come
 from the warm start and only change bounds, so one NLP structure per count is built and cached
-(:class:`SolverCache`); D̈ enters as spline coefficients in the parameter vector, so a new forecast on
-the same grid (MPC) reuses the solver.
+(:class:`SolverCache`, keyed by everything the structure embeds). By default (``fixed_tables``) the D̈
+tables are constants of the graph, so a new forecast builds a new structure; with ``fixed_tables=False``
+they are parameters and a new forecast on the same grid reuses the solver (slower derivatives).
 
 Cost (Kuga Eqs 51/53): ``Σ V·max(|Δa_k|/2a, |Δe_k|/2)`` through the smooth epigraph
 ``s_k ≥ ±V Δa_k/2a``, ``s_k ≥ (V/2)(sqrt(|Δe_k|² + η²) − η)`` (a smooth second-order cone, η = 1e-8),
