@@ -141,7 +141,13 @@ class SimulationConfig:
                                  f"{self.dt_c_s:g} s when nav_every_fix is on")
 
     def navigator_settings(self) -> NavigatorSettings:
-        return self.navigator if self.navigator is not None else NavigatorSettings.matching(self.gps)
+        """The given navigator, else one tuned to ``gps`` whose dynamics have the Sun and Moon when the truth
+        does (without them the best process noise is 1e-8 m²/s³, analytics/navigator.py)."""
+        if self.navigator is not None:
+            return self.navigator
+        if self.force_model.third_body:
+            return NavigatorSettings.matching(self.gps)
+        return NavigatorSettings.matching(self.gps, third_body=False, accel_psd=1e-8)
 
     def to_dict(self) -> dict[str, Any]:
         nav = self.navigator_settings().to_dict() if self.navigation else None

@@ -79,12 +79,12 @@ class NavigatorSettings:
             raise InputError(f"navigator.third_body: {self.third_body!r} is not a bool")
 
     @classmethod
-    def matching(cls, gps: GpsSettings, **overrides: float) -> NavigatorSettings:
+    def matching(cls, gps: GpsSettings, **overrides: float | bool) -> NavigatorSettings:
         """Filter tuning matched to a GPS error model (white noise, step size and duration)."""
         if gps.sigma_pos_m <= 0.0:
             raise InputError(f"gps.sigma_pos_m: {gps.sigma_pos_m:g} m: the navigator needs GPS noise > 0 "
                              "(allowed range (0, 1e4] m); run with navigation off for a noise-free loop")
-        kw: dict[str, float] = {
+        kw: dict[str, float | bool] = {
             "sigma_pos_m": gps.sigma_pos_m,
             "bias_sigma_m": gps.bias_step_m / math.sqrt(3.0) if gps.has_bias else 0.0,
             "bias_tau_s": gps.mean_step_duration_s if gps.has_bias else 480.0,

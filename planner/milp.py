@@ -411,6 +411,13 @@ class _Greedy:
                 t_b = self.latest_allowed(t_lo, t_x)
                 cands = [] if t_b is None else [t_b]
             else:
+                mg = self.p.margins
+                if mg.lower_offset_m(True) > arc.m0 + arc.lo_extra + _TOL_M:  # the same below (lower reserve):
+                    probe = copy.copy(arc)  # burn before D falls to D_min + the new arc's lower offset
+                    probe.m0, probe.lo_extra, probe.m1, probe.xi = mg.offset_m(True), mg.lower_reserve_m, 0.0, 0.0
+                    ex_p = self.first_exit(probe, t_scan)
+                    if ex_p is not None and ex_p[1] == "lower":
+                        t_x = min(t_x, ex_p[0])
                 cands = self.allowed_times(max(t_lo, arc.t_s), t_x, _BOTTOM_CANDIDATES)
             if not cands:
                 infeas = self._blocked(arc, t_x, t_lo, kind, t_prev is None)
@@ -670,7 +677,8 @@ def milp_plan(problem: ControlProblem, grid_step_s: float = 6 * 3600.0, time_lim
     largest dip of a convex arc between two grid points), so every grid plan is feasible in continuous
     time and the grid optimum is an *upper* bound on the continuous optimum. Constant margin n σ_D;
     spacing as ``Σ b ≤ 1`` over every window shorter than ``min_spacing_s``; Δa and budget limits.
-    Growing robust margins and e-vector targets are the NLP's job.
+    Growing robust margins, ``Margins.lower_reserve_m`` and e-vector targets are the NLP's job (with a
+    lower reserve the grid plan may be infeasible; ``solve_problem`` then refines the greedy instead).
 
     Structure exploited (valid inequalities; the plain big-M relaxation only gives ``ΣΔa/M``):
 

@@ -11,8 +11,8 @@ each burn's Ḋ jump then a parameter with a prior) is fitted by weighted least 
 where ``E`` is the forecast's double integral of D̈ (``planner.prediction.excess``), ĉ the forecast's
 D̈ offset over the window (see below) and the harmonics of the argument of latitude absorb the J2
 short-period ripple of the osculating D (hundreds of metres at 2u). The mean eccentricity vector is the
-same fit applied to e_x, e_y. The 1-σ of D̂ and Ḋ̂ from the fit's covariance feed the robust margins
-(``Margins.sigma_d_m``, ``sigma_d_dot_mps``) when ``robust`` is on.
+line-plus-harmonics fit of e_x, e_y since the last burn. The 1-σ of D̂ and Ḋ̂ from the fit's covariance
+feed the robust margins (``Margins.sigma_d_m``, ``sigma_d_dot_mps``) when ``robust`` is on.
 
 Decisions: every ``replan_interval_s`` (6 h) once ``min_fit_s`` of post-burn data exist and the
 lock-out after the last burn (24 h, Galski & Orlando) has passed — every ``coast_replan_s`` (1 day) while
@@ -135,8 +135,12 @@ class MpcSettings:
             if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
                 raise InputError(f"settings.{name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
         g = self.gain_per_s
+        for name in ("robust", "learn_gain", "fit_across_burns", "plan_with_ddot_offset"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"settings.{name} = {getattr(self, name)!r} is not a bool")
         lead = self.command_lead_s
-        if lead is not None and not (isinstance(lead, int | float) and math.isfinite(lead) and 0.0 <= lead <= DAY):
+        if lead is not None and (isinstance(lead, bool) or not (isinstance(lead, int | float) and math.isfinite(lead)
+                                                                and 0.0 <= lead <= DAY)):
             raise InputError(f"settings.command_lead_s = {lead!r} s is outside the allowed range [0, 86400] s")
         if g is not None and not (isinstance(g, int | float) and math.isfinite(g) and -1e-3 <= g < 0.0):
             raise InputError(f"settings.gain_per_s = {g!r} 1/s is outside the allowed range [-1e-3, 0) 1/s")
@@ -271,10 +275,11 @@ class NlpMpcController:
         γ Δa_k)²) unless ``jump_prior`` is off). Observations inside a burn's execution are left out."""
         st = self.settings
         t0 = t_now - st.fit_window_s
-        if not st.fit_across_burns and not jump_prior and self._burns:  # gain learning: the last burn's jump
-            t0 = max(t0, self._burns[-1].t_first_s - st.fit_window_s)
-        elif not st.fit_across_burns and self._burns:
-            t0 = max(t0, self._burns[-1].t_last_s)
+        if not st.fit_across_burns and self._burns:
+            if jump_prior:  # the data since the last burn
+                t0 = max(t0, self._burns[-1].t_last_s)
+            elif len(self._burns) > 1:  # gain learning: both sides of the last burn, back to the one before
+                t0 = max(t0, self._burns[-2].t_last_s)
         quiet = [(b.t_first_s - 300.0, b.t_last_s + 300.0) for b in self._burns]
         obs = [o for o in self._obs if o.t_s >= t0 and not any(lo <= o.t_s <= hi for lo, hi in quiet)]
         t = np.array([o.t_s for o in obs])
@@ -285,21 +290,26 @@ class NlpMpcController:
         e_curv = np.asarray(excess(NumpyOps(fit_prof), t_now, t))
         x = (t - t_now) / DAY
         burns = [b for b in self._burns if b.t_jump_s > float(t[0])]
-        cols = [np.ones_like(t), x, 0.5 * x * x, np.cos(u), np.sin(u), np.cos(2 * u), np.sin(2 * u)]
+        # σ_c = 0 (or no curvature in the forecast): no offset column at all
+        sig_c = st.ddot_offset_sigma * float(np.max(np.abs(fit_prof.ddot_mps2))) * DAY * DAY
+        n_c = 1 if sig_c > 0.0 else 0
+        cols = [np.ones_like(t), x, *([0.5 * x * x] if n_c else []), np.cos(u), np.sin(u), np.cos(2 * u),
+                np.sin(2 * u)]
         cols += [np.maximum((b.t_jump_s - t_now) / DAY - x, 0.0) for b in burns]
         a = np.column_stack(cols)
         w = 1.0 / sig
         rows, ys = [a * w[:, None]], [(d - e_curv) * w]
         n_col = a.shape[1]
-        # priors as pseudo-observations (units: m/day², m/day); σ_c = 0 drops the offset column
-        sig_c = st.ddot_offset_sigma * float(np.max(np.abs(fit_prof.ddot_mps2))) * DAY * DAY
-        rows.append(np.eye(1, n_col, 2) / max(sig_c, 1e-12))
-        ys.append(np.zeros(1))
+        j_col = 6 + n_c  # the first jump column
+        # priors as pseudo-observations (units: m/day², m/day)
+        if n_c:
+            rows.append(np.eye(1, n_col, 2) / sig_c)
+            ys.append(np.zeros(1))
         if jump_prior:
             for k, b in enumerate(burns):
                 j0 = self.gain_per_s * b.delta_a_m * DAY
                 sj = max(st.jump_prior_sigma * abs(j0), 1e-3)
-                rows.append(np.eye(1, n_col, 7 + k) / sj)
+                rows.append(np.eye(1, n_col, j_col + k) / sj)
                 ys.append(np.array([j0 / sj]))
         aw, y = np.vstack(rows), np.concatenate(ys)
         coef, *_ = np.linalg.lstsq(aw, y, rcond=None)
@@ -310,14 +320,14 @@ class NlpMpcController:
         post = t > (self._burns[-1].t_last_s + 300.0 if self._burns else -math.inf)
         if np.count_nonzero(post) < 10:
             post = np.ones_like(t, dtype=bool)
-        ae = a[post][:, [0, 1, 3, 4, 5, 6]]
+        ae = a[post][:, [0, 1, *range(2 + n_c, 6 + n_c)]]
         ex_c, *_ = np.linalg.lstsq(ae, np.array([o.ex for o in obs])[post], rcond=None)
         ey_c, *_ = np.linalg.lstsq(ae, np.array([o.ey for o in obs])[post], rcond=None)
-        all_jumps = {id(b): float(coef[7 + k]) / DAY for k, b in enumerate(burns)}
+        all_jumps = {id(b): float(coef[j_col + k]) / DAY for k, b in enumerate(burns)}
         # e rotates slowly (period ~ 120 d): the intercept of a linear fit is the mean e at t_now
         return _Fit(float(coef[0]), float(coef[1]) / DAY, math.sqrt(max(cov[0, 0], 0.0)),
                     math.sqrt(max(cov[1, 1], 0.0)) / DAY, float(ex_c[0]), float(ey_c[0]),
-                    float(coef[2]) / DAY**2 if sig_c > 0.0 else 0.0,
+                    float(coef[2]) / DAY**2 if n_c else 0.0,
                     tuple(all_jumps.get(id(b), math.nan) for b in self._burns))
 
     def _corrected(self, profile: DdotProfile, t_now: float, offset: float) -> DdotProfile:
@@ -416,7 +426,7 @@ class NlpMpcController:
                                  earliest_burn_s=earliest, max_dv_per_burn_mps=st.max_dv_per_burn_mps,
                                  e_tolerance=st.e_tolerance)
         plan = solve_problem(problem, self._options, self._cache, strategy_label="nlp-mpc")
-        if plan.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and reserve > 0.0:
+        if plan.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and problem.margins.lower_reserve_m > 0.0:
             # the reserve is a preference: without room for it (e.g. already above D_max − reserve) plan without
             problem = replace(problem, margins=replace(margins, lower_reserve_m=0.0))
             plan = solve_problem(problem, self._options, self._cache, strategy_label="nlp-mpc")

@@ -686,8 +686,10 @@ def _sampled(ws: WarmStart) -> tuple[int, ...]:
 
 def _get_built(problem: ControlProblem, K: int, options: PlanOptions, cache: SolverCache,
                sampled: tuple[int, ...] = ()) -> _Built:
+    n_samp = _samples_per_arc(problem.model.ddot, options)
+    c_abs = float(np.max(np.abs(problem.model.ddot.ddot_mps2))) if n_samp else 0.0  # the samples' bulge bound
     key = (K, _model_key(problem.model, options), options.fixed_tables, options.tol, options.max_iter,
-           options.time_limit_s, options.hessian, _samples_per_arc(problem.model.ddot, options), sampled)
+           options.time_limit_s, options.hessian, n_samp, c_abs, sampled)
     built = cache.get(key)
     if built is None:
         built = _build(problem.model, K, options, sampled)

@@ -419,3 +419,25 @@ def test_lower_reserve_raises_only_the_bottom_of_arcs_after_burns() -> None:
     v = verify_schedule(bad, [m.epoch_s for m in unreserved.maneuvers], [m.delta_a_m for m in unreserved.maneuvers],
                         [m.delta_ex for m in unreserved.maneuvers], [m.delta_ey for m in unreserved.maneuvers])
     assert not v.ok and v.band_violation_m == pytest.approx(30.0, abs=1.0)
+
+
+def test_lower_reserve_with_a_descending_first_arc_burns_before_the_reserve_is_used() -> None:
+    """The current arc is heading for D_min: with a 30 m reserve the bottom burn must come while D is still
+    above D_min + 30 m (the new arc's lower offset), not at D_min (a tangent 'from below' needs an absurd
+    Ḋ⁺). Reference: the stricter band [D_min + 30, D_max] without reserve, solved independently, and the
+    model's prediction of the planned schedule."""
+    t = np.arange(0.0, 80 * DAY + 1.0, 6 * 3600.0)
+    model = PredictionModel.from_reference(REF, DdotProfile(t, np.full(t.size, C)))
+    v0 = -math.sqrt(2 * C * 150.0)
+    x0 = DriftState(0.0, 0.0, v0, REF.ex, REF.ey)
+    t70 = (-v0 - math.sqrt(v0 * v0 - 2 * C * 70.0)) / C  # when the free arc reaches D = -70 m
+    p = ControlProblem(model, x0, -100.0, 100.0, 40 * DAY, margins=Margins(lower_reserve_m=30.0),
+                       earliest_burn_s=0.97 * t70)
+    plan = solve_problem(p, PlanOptions(n_starts=1))
+    strict = solve_problem(ControlProblem(model, x0, -70.0, 100.0, 40 * DAY, earliest_burn_s=0.97 * t70),
+                           PlanOptions(n_starts=1))
+    assert plan.status == PlanStatus.OPTIMAL
+    assert plan.maneuver_count == strict.maneuver_count
+    assert max(abs(m.delta_a_m) for m in plan.maneuvers) < 100.0  # no runaway bottom burn
+    d = model.predict(x0, plan.maneuvers, np.linspace(0.0, 40 * DAY, 20001)).d_m
+    assert float(np.min(d)) >= -70.0 - 0.5 and float(np.max(d)) <= 100.0 + 0.5
