@@ -34,11 +34,12 @@ The fit also estimates an offset of the D̈ forecast over its window (Bayesian, 
 up to 10 % and the Ḋ of a 2-day fit without the offset is biased by 3-4 m/day; with it the error is
 0.4 ± 1.5 m/day (9 s GPS fixes). The offset corrects the planning forecast and decays into it with
 ``ddot_offset_tau_s``. One 2-day fit pins the offset only to ~±5 m/day² (about its prior), and a decayed
-offset still shifts the predicted Ḋ for good by ĉτ: measured over closed-loop years (seed 1, 9 s fixes),
-τ = 3 days (the default) against τ = 1 day gave 11/75/18/84 against 12/80/13/88 burns (moderate ±3900,
-moderate ±100, critical ±3900, critical ±100 m; 82 at moderate ±100 without the correction), with
-0.7 days outside at critical ±3900 for τ = 3 days and 0.4 days at critical ±100 for τ = 1 day: the two
-differ by about what one seed's path varies, and neither holds every case.
+offset still shifts the predicted Ḋ for good by ĉτ. Measured over closed-loop years (seed 1, 9 s fixes,
+before the greedy's bottom burns respected the lower reserve), τ = 3 days (the default) against 1 day
+gave 11/75/18/84 against 12/80/13/88 burns (moderate ±3900, moderate ±100, critical ±3900, critical
+±100 m; 82 at moderate ±100 without the correction), with 0.7 days outside at critical ±3900 for
+τ = 3 days and 0.4 days at critical ±100 for τ = 1 day: the two differ by about what one seed's path
+varies. With that fix (benchmarks/results/planner_closed_loop.md) τ = 3 days holds all four.
 
 dḊ/dΔa is learnt from the controller's own burns: once a full lock-out of post-burn data exists, the
 burn's Ḋ jump is fitted without its prior from the data before and after it (``_fit(jump_prior=False)``);
