@@ -463,3 +463,30 @@ def test_spline_orbit_average_at_dt_c_matches_fine_sampling() -> None:
     assert np.max(np.abs(d_c - d_f[::18])[inner]) < 0.1
     assert np.max(np.abs(a_c - a_f[::18])[inner]) < 0.1
     assert np.max(np.abs(a_trap - a_f[::18])[inner]) > 0.3  # why the spline: the cheap rule is not enough
+
+
+def test_navigator_dynamics_match_the_truth_with_sun_and_moon_from_a_later_time() -> None:
+    """The Sun and Moon's effect on the filter's prediction, started 20 days after the epoch, equals the
+    truth propagator's (its DOP853 with J2..J6 + Sun + Moon minus J2..J6 alone, from the same state): a
+    wrong time argument of the ephemerides would change the lunar tide (tens of metres over 2 h). The
+    difference of differences cancels the RK4's own truncation error, common to both filters."""
+    from analytics.navigator import Navigator
+    from models import forces as F
+    from models.truth import initial_state_on_reference
+
+    t0, dt = 20 * 86400.0, 7200.0
+    full = ForceModel(zonal_degree=6, drag="none", third_body=True)
+    y0 = initial_state_on_reference(REF, EPOCH).y0
+    y_t0 = TruthPropagator(full, SAT, EPOCH).stepper(y0, 0.0).states_at(np.array([t0]))[0]
+    end = {}
+    for tb in (True, False):
+        truth = TruthPropagator(replace(full, third_body=tb), SAT, EPOCH)
+        st = truth.stepper(y_t0, t0)
+        nav = Navigator(NavigatorSettings(third_body=tb), float(truth.params[F.P_JD0]))
+        nav.initialise(t0, y_t0[:3], y_t0[3:])
+        nav.predict_to(t0 + dt)
+        end[tb] = (st.states_at(np.array([t0 + dt]))[0][:3], nav.state[:3])
+    effect_truth = end[True][0] - end[False][0]
+    effect_nav = end[True][1] - end[False][1]
+    assert np.linalg.norm(effect_truth) > 5.0  # m: the Sun and Moon matter over 2 h
+    assert np.linalg.norm(effect_nav - effect_truth) < 0.02 * np.linalg.norm(effect_truth)
