@@ -185,7 +185,7 @@ class _Fit:
     ex: float
     ey: float
     ddot_offset_mps2: float
-    jumps_mps: tuple[float, ...]  # fitted Ḋ jump of each burn in ``_burns``
+    last_jump_mps: float  # fitted Ḋ jump of the last executed burn (nan when it is not in the fit)
 
 
 @dataclass
@@ -324,12 +324,12 @@ class NlpMpcController:
         ae = a[post][:, [0, 1, *range(2 + n_c, 6 + n_c)]]
         ex_c, *_ = np.linalg.lstsq(ae, np.array([o.ex for o in obs])[post], rcond=None)
         ey_c, *_ = np.linalg.lstsq(ae, np.array([o.ey for o in obs])[post], rcond=None)
-        all_jumps = {id(b): float(coef[j_col + k]) / DAY for k, b in enumerate(burns)}
+        last_in_fit = bool(burns) and burns[-1] is self._burns[-1]  # ``burns`` is a suffix of ``_burns``
         # e rotates slowly (period ~ 120 d): the intercept of a linear fit is the mean e at t_now
         return _Fit(float(coef[0]), float(coef[1]) / DAY, math.sqrt(max(cov[0, 0], 0.0)),
                     math.sqrt(max(cov[1, 1], 0.0)) / DAY, float(ex_c[0]), float(ey_c[0]),
                     float(coef[2]) / DAY**2 if n_c else 0.0,
-                    tuple(all_jumps.get(id(b), math.nan) for b in self._burns))
+                    float(coef[j_col + len(burns) - 1]) / DAY if last_in_fit else math.nan)
 
     def _corrected(self, profile: DdotProfile, t_now: float, offset: float) -> DdotProfile:
         """The forecast plus the fitted offset, decaying with ``ddot_offset_tau_s`` after t_now."""
@@ -478,7 +478,7 @@ class NlpMpcController:
         b.learnt = True
         if b.delta_a_m == 0.0 or self._obs[0].t_s > b.t_first_s - st.min_fit_s:
             return  # no pre-burn data to compare with
-        jump = self._fit(t_now, jump_prior=False).jumps_mps[-1]
+        jump = self._fit(t_now, jump_prior=False).last_jump_mps
         g = jump / b.delta_a_m
         if not math.isfinite(g):
             return
