@@ -141,7 +141,7 @@ def ddot_model(kind: str, forecast: SolarProfile, sat: satellite_mod.Satellite, 
         model: DdotModel = PolynomialDdot(load_cbers_table(), forecast, epoch)
     else:
         mp, ini = mean_element_model(default_truth(sat, epoch, forecast, ref), ref)
-        model = PhysicsDdot(mp, ref, np.array(ini.mean.as_array()))
+        model = PhysicsDdot(mp, ref, np.array(ini.mean.as_array()), luni_solar=True)
     return TabulatedDdot(model, 0.0, days * 86400.0 + 86400.0)
 
 

@@ -7,9 +7,11 @@ State (mean): a, e_x, e_y, i, RAAN, u (mean argument of latitude). Rates:
   * orbit-averaged drag: da/dt = -B rho_bar sqrt(mu a) (1 - omega_E cos i / n)^2, with rho_bar the
     mean over 24 arguments of latitude of the same NRLMSIS table the truth model reads (radius from
     a RadiusProfile taken off the truth model, altitude above the ellipsoid);
-  * luni-solar secular drift of i and RAAN: the Gauss equations di/dt = r cos u a_N / h and
-    dRAAN/dt = r sin u a_N / (h sin i) averaged numerically over 24 points of a circular orbit,
-    with the analytic Sun and Moon positions of the day.
+  * luni-solar drift of i, RAAN and u: the Gauss equations di/dt = r cos u a_N / h,
+    dRAAN/dt = r sin u a_N / (h sin i) and (near-circular) du/dt = -2 r a_R / (n a²) - cos i dRAAN/dt
+    averaged numerically over 24 points of a circular orbit, with the analytic Sun and Moon positions
+    of the moment. The u term (the mean radial tidal pull slows the mean motion) moves D by a few m/day
+    with the half-month lunar period: ~1.5 m/day² of D-ddot, as much as the i and RAAN terms leave.
 """
 
 from __future__ import annotations
@@ -46,7 +48,8 @@ class RadiusProfile:
 @numba.njit(cache=True)
 def _averaged_perturbations(t: float, x: np.ndarray, p: np.ndarray, logrho: np.ndarray,
                             expo: np.ndarray, dr: np.ndarray, e0x: float, e0y: float) -> np.ndarray:
-    """Returns (rho_bar, di/dt, dRAAN/dt) from drag density and luni-solar attraction."""
+    """Returns (rho_bar, di/dt, dRAAN/dt, du/dt) from drag density and luni-solar attraction (du/dt: the
+    near-circular Gauss equation du/dt = -2 r a_R / (n a²) - cos i dRAAN/dt, the luni-solar part only)."""
     a, ex, ey, inc, raan = x[0], x[1], x[2], x[3], x[4]
     mu = p[F.P_MU]
     n = math.sqrt(mu / a**3)
@@ -58,6 +61,7 @@ def _averaged_perturbations(t: float, x: np.ndarray, p: np.ndarray, logrho: np.n
     rho_sum = 0.0
     di = 0.0
     dO = 0.0
+    dl = 0.0
     third = p[F.P_THIRD] > 0.0
     if third:
         jd = p[F.P_JD0] + t / 86400.0
@@ -80,18 +84,22 @@ def _averaged_perturbations(t: float, x: np.ndarray, p: np.ndarray, logrho: np.n
             rho_sum += F.density(t, r, v, p, logrho, expo)
         if third:
             aN = 0.0
+            aR = 0.0
             for body, mub in ((rs, p[F.P_MUS]), (rm, p[F.P_MUM])):
                 d0, d1, d2 = body[0] - r[0], body[1] - r[1], body[2] - r[2]
                 dn3 = (d0 * d0 + d1 * d1 + d2 * d2) ** 1.5
                 bn3 = (body[0] ** 2 + body[1] ** 2 + body[2] ** 2) ** 1.5
-                aN += mub * ((d0 / dn3 - body[0] / bn3) * hx + (d1 / dn3 - body[1] / bn3) * hy
-                             + (d2 / dn3 - body[2] / bn3) * hz)
+                g0, g1, g2 = d0 / dn3 - body[0] / bn3, d1 / dn3 - body[1] / bn3, d2 / dn3 - body[2] / bn3
+                aN += mub * (g0 * hx + g1 * hy + g2 * hz)
+                aR += mub * (g0 * r[0] + g1 * r[1] + g2 * r[2]) / rr
             di += rr * cu * aN / h
             dO += rr * su * aN / (h * si)
-    out = np.empty(3)
+            dl += 2.0 * rr * aR / (n * a * a)
+    out = np.empty(4)
     out[0] = rho_sum / N_AVG
     out[1] = di / N_AVG
     out[2] = dO / N_AVG
+    out[3] = -dl / N_AVG - ci * out[2]
     return out
 
 
@@ -121,7 +129,7 @@ class MeanElementPropagator:
             sec.argp_dot * ex,
             pert[1],
             sec.raan_dot + pert[2],
-            sec.u_dot,
+            sec.u_dot + pert[3],
         ])
 
     def set_mass(self, mass_kg: float) -> None:

@@ -51,6 +51,7 @@ from models.reference import ReferenceOrbit, design_reference
 from models.satellite import Satellite
 from models.satellite import preset as satellite_preset
 from models.spaceweather import SolarProfile, kp_from_ap
+from planner.prediction import ddot_along_flow
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -123,29 +124,44 @@ def reference_mean_state(ref: ReferenceOrbit, raan0_rad: float = 0.0, u0_rad: fl
 
 
 class PhysicsDdot:
-    """D-ddot from density: ``drift_acceleration_from_decay(a_dot)`` with a_dot the drag decay rate of
-    ``MeanElementPropagator.rates`` at the reference mean state moved along the reference to t
-    (RAAN and u advance at the reference rates; a, e, i stay the reference's).
+    """D-ddot of the mean-element model at the reference mean state moved along the reference to t (RAAN
+    and u advance at the reference rates; a, e, i stay the reference's).
 
-    Only drag enters (the luni-solar inclination drift, a few per cent of D-ddot, does not)."""
+    ``luni_solar=False``: drag only, ``drift_acceleration_from_decay(a_dot)`` with a_dot the drag decay rate
+    of ``MeanElementPropagator.rates``. ``luni_solar=True``: the whole D-ddot of the model, the derivative of
+    Ḋ along the mean flow (``planner.prediction.ddot_along_flow``), which adds the luni-solar inclination
+    drift (through dΩ̇/di) and the time change of the luni-solar RAAN rate to the drag term. Measured
+    against the truth's D-ddot (twice the quadratic coefficient of the orbit-averaged D of each arc
+    ≥ 1.5 days between the burns of a closed-loop year, seed 1, ±100 m): drag only is 3.0 % low with a
+    9.9 % scatter (moderate profile, 77 arcs) and 3.9 % low with 12.3 % (critical, 78 arcs), mostly the
+    half-month lunar term; the whole D-ddot is 0.4 % high with 3.3 % and 0.0 % with 4.7 %."""
 
-    def __init__(self, mean_propagator: _RatesSource, ref: ReferenceOrbit, x_ref: npt.ArrayLike) -> None:
+    def __init__(self, mean_propagator: _RatesSource, ref: ReferenceOrbit, x_ref: npt.ArrayLike,
+                 luni_solar: bool = False) -> None:
         x = np.asarray(x_ref, dtype=np.float64)
         if x.shape != (6,) or not np.all(np.isfinite(x)):
             raise InputError(f"x_ref: shape {x.shape} must be (6,) finite [a, ex, ey, i, raan, u]")
         if not (6.3e6 < x[0] < 8.5e6):
             raise InputError(f"x_ref[0] (a): {x[0]!r} m is outside the allowed range 6.3e6..8.5e6 m (LEO)")
+        if not isinstance(luni_solar, bool):
+            raise InputError(f"luni_solar = {luni_solar!r} is not a bool")
         self.mean_propagator = mean_propagator
         self.ref = ref
         self.x_ref = x
+        self.luni_solar = luni_solar
 
-    def decay_rate_mps(self, t_s: float) -> float:
+    def _state(self, t_s: float) -> FloatArray:
         x = self.x_ref.copy()
         x[4] += self.ref.raan_dot * t_s
         x[5] += self.ref.u_dot * t_s
-        return float(self.mean_propagator.rates(float(t_s), x)[0])
+        return x
+
+    def decay_rate_mps(self, t_s: float) -> float:
+        return float(self.mean_propagator.rates(float(t_s), self._state(t_s))[0])
 
     def ddot_mps2(self, t_s: float) -> float:
+        if self.luni_solar:
+            return float(ddot_along_flow(self.mean_propagator, self.ref, float(t_s), self._state(t_s)))
         return float(drift_acceleration_from_decay(self.decay_rate_mps(t_s), self.ref))
 
 

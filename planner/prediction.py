@@ -65,6 +65,7 @@ __all__ = [
     "arc_end",
     "coast",
     "ddot_profile_from_callable",
+    "ddot_along_flow",
     "ddot_profile_from_mean_model",
     "drift_gain_from_mean_model",
     "drift_rate_from_mean_model",
@@ -658,6 +659,17 @@ def _drift_rate(mean_prop: Any, ref: ReferenceOrbit, t: float, x: FloatArray) ->
     return float(R_EARTH * ((r[4] - ref.raan_dot) + (r[5] - ref.u_dot) / ref.revs_per_day))
 
 
+def ddot_along_flow(mean_prop: Any, ref: ReferenceOrbit, t: float, x: npt.ArrayLike, h_s: float = 600.0) -> float:
+    """D̈ (m/s²) of the mean-element model at the mean state x at t: the derivative of Ḋ(t, x) along the flow,
+    ``[Ḋ(t + h, x + h ẋ) − Ḋ(t − h, x − h ẋ)] / 2h``. The drag decay term (through u̇(a), Ω̇(a)), the luni-solar
+    inclination drift (through Ω̇(i)) and the time change of the luni-solar RAAN term all appear without
+    being modelled separately."""
+    x = np.asarray(x, dtype=np.float64)
+    xdot = np.asarray(mean_prop.rates(float(t), x), dtype=np.float64)
+    return (_drift_rate(mean_prop, ref, float(t) + h_s, x + h_s * xdot)
+            - _drift_rate(mean_prop, ref, float(t) - h_s, x - h_s * xdot)) / (2.0 * h_s)
+
+
 def drift_rate_from_mean_model(mean_prop: Any, ini: Any, t_s: float = 0.0) -> float:
     """Ḋ (m/s) of the mean-element model at the initial mean state (the luni-solar RAAN term makes it
     non-zero even on the reference)."""
@@ -685,9 +697,8 @@ def ddot_profile_from_mean_model(mean_prop: Any, ini: Any, t_grid_s: npt.ArrayLi
     ``mean_prop`` is a ``models.mean_elements.MeanElementPropagator``, ``ini`` the matching
     ``models.truth.InitialState`` (``mean_element_model(prop, ref)``). At each grid time the mean
     state x(t) of the run is taken and D̈ is the derivative of ``Ḋ(t, x)`` along the flow,
-    ``[Ḋ(t + h, x + h ẋ) − Ḋ(t − h, x − h ẋ)] / 2h`` — so the drag decay term (through u̇(a), Ω̇(a)),
-    the luni-solar inclination drift (through Ω̇(i)) and the luni-solar RAAN terms all appear without
-    being modelled separately.
+    ``[Ḋ(t + h, x + h ẋ) − Ḋ(t − h, x − h ẋ)] / 2h`` (:func:`ddot_along_flow`) — so the drag decay term,
+    the luni-solar inclination drift and the luni-solar RAAN terms all appear.
 
     ``hold_reference_a``: evaluate at the reference semi-major axis instead of the decayed one (a
     controlled orbit stays at the reference a on average, so its density is the reference altitude's;
@@ -706,14 +717,11 @@ def ddot_profile_from_mean_model(mean_prop: Any, ini: Any, t_grid_s: npt.ArrayLi
     if t[0] != 0.0:
         states = states[1:]
     out = np.empty(t.size)
-    h = float(step_s)
     for j, (tj, xj) in enumerate(zip(t, states, strict=True)):
         x = np.array(xj, dtype=np.float64)
         if hold_reference_a:
             x[0] = x0[0]
-        xdot = np.asarray(mean_prop.rates(float(tj), x), dtype=np.float64)
-        out[j] = (_drift_rate(mean_prop, ref, float(tj) + h, x + h * xdot)
-                  - _drift_rate(mean_prop, ref, float(tj) - h, x - h * xdot)) / (2.0 * h)
+        out[j] = ddot_along_flow(mean_prop, ref, float(tj), x, float(step_s))
     tag = "held at reference a" if hold_reference_a else "natural decay"
     return DdotProfile(t, out, source=f"mean-element model ({tag})")
 

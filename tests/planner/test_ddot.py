@@ -221,3 +221,31 @@ def test_shipped_table_matches_the_current_satellite_calibration(table):
     assert stored == pytest.approx(sat.ballistic_m2_per_kg, rel=1e-9), (
         "planner/data/ddot_cbers.json is stale: regenerate with "
         "`python -m planner.ddot --satellite cbers --out planner/data/ddot_cbers.json`")
+
+
+def test_physics_ddot_with_luni_solar_terms_matches_the_drag_free_truth(ref):
+    """Without drag, the truth's D-ddot over a 3-day arc is the Sun and Moon's (the lunar half-month term
+    changes its size and sign with the epoch). PhysicsDdot(luni_solar=True) of a drag-free mean-element model
+    must reproduce it arc by arc; the drag-only PhysicsDdot is identically zero there.
+    Reference: the Cowell truth propagator (J2..J6, Sun and Moon), D-ddot from a quadratic fit of its
+    orbit-averaged D (``DdotSimulator.gravity_ddot_m_per_day2``)."""
+    sat = prop_sat()
+    truth_vals, model_vals = [], []
+    for day in (0, 4, 8, 11):
+        epoch = datetime(2001, 1, 1 + day, tzinfo=UTC)
+        truth = DdotSimulator(sat, ref, epoch=epoch, days=3.0).gravity_ddot_m_per_day2
+        mp, ini = mean_element_model(default_truth(sat, epoch, None, ref, ForceModel(drag="none")), ref)
+        phys = PhysicsDdot(mp, ref, ini.mean.as_array(), luni_solar=True)
+        drag_only = PhysicsDdot(mp, ref, ini.mean.as_array())
+        ts = np.linspace(0.0, 3.0 * DAY, 25)
+        model = float(np.mean([phys.ddot_mps2(t) for t in ts])) / M_PER_DAY2
+        assert drag_only.ddot_mps2(1.5 * DAY) == 0.0
+        truth_vals.append(truth)
+        model_vals.append(model)
+    truth_a, model_a = np.array(truth_vals), np.array(model_vals)
+    assert np.ptp(truth_a) > 2.0, truth_a  # the lunar term is several m/day^2 and changes with the epoch
+    # measured: truth 4.2 / -4.4 / -5.3 / 4.3 m/day^2, model within 0.45; without the luni-solar u-dot term of
+    # models.mean_elements (mean radial tidal pull) the model was off by up to 2.1 m/day^2
+    assert np.max(np.abs(model_a - truth_a)) < 0.12 * np.max(np.abs(truth_a)), (truth_a, model_a)
+    with pytest.raises(InputError, match="luni_solar"):
+        PhysicsDdot(mp, ref, ini.mean.as_array(), luni_solar=1)  # type: ignore[arg-type]
