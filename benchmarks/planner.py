@@ -429,42 +429,54 @@ def _closed_loop_case(args: tuple[str, str, float, int]) -> dict[str, Any]:
     return out
 
 
-def closed_loop_section(quick: bool, workers: int) -> str:
-    """nlp-mpc vs the Galski law in the closed loop (same truth, GPS noise, navigation and seed)."""
+def closed_loop_section(quick: bool, workers: int, seeds: tuple[int, ...] = (1,)) -> str:
+    """nlp-mpc vs the Galski law in the closed loop (same truth, GPS noise, navigation and seeds)."""
     from concurrent.futures import ProcessPoolExecutor
 
     scen = SCENARIOS[:1] if quick else SCENARIOS
-    cases = [(law, name, half, 1) for name, half in scen for law in ("galski", "nlp-mpc")]
+    cases = [(law, name, half, seed) for seed in seeds for name, half in scen for law in ("galski", "nlp-mpc")]
     with ProcessPoolExecutor(max_workers=workers) as ex:
         results = dict(zip(cases, ex.map(_closed_loop_case, cases), strict=True))
     rows = []
+    met = {"count": 0, "fewer": 0, "inside": 0, "delta_a": 0}
     for name, half in scen:
         sc = build(name, 365)
         model = forecast_model(sc)
         lb = count_lower_bound(ControlProblem(model, DriftState(0.0, 0.0, sc.v0, sc.ref.ex, sc.ref.ey), -half, half,
                                               365 * DAY)).count
-        g, m = results[("galski", name, half, 1)], results[("nlp-mpc", name, half, 1)]
         target = max(lb + 1, math.floor(1.1 * lb))
-        rows.append([name, f"±{half:.0f}", lb, target, g["maneuver_count"], m["maneuver_count"],
-                     round(g["total_delta_a_m"], 1), round(m["total_delta_a_m"], 1),
-                     f"{g['min_drift_m']:.0f} .. {g['max_drift_m']:.0f}",
-                     f"{m['min_drift_m']:.0f} .. {m['max_drift_m']:.0f}",
-                     round(g["time_outside_band_s"] / DAY, 2), round(m["time_outside_band_s"] / DAY, 2),
-                     g["lowering_burns"], m["lowering_burns"], round(g["wall_s"], 0), round(m["wall_s"], 0)])
+        for seed in seeds:
+            g, m = results[("galski", name, half, seed)], results[("nlp-mpc", name, half, seed)]
+            met["count"] += m["maneuver_count"] <= target
+            met["fewer"] += m["maneuver_count"] < g["maneuver_count"]
+            met["inside"] += m["time_outside_band_s"] == 0.0
+            met["delta_a"] += m["total_delta_a_m"] <= g["total_delta_a_m"]
+            rows.append([name, f"±{half:.0f}", seed, lb, target, g["maneuver_count"], m["maneuver_count"],
+                         round(g["total_delta_a_m"], 1), round(m["total_delta_a_m"], 1),
+                         f"{g['min_drift_m']:.0f} .. {g['max_drift_m']:.0f}",
+                         f"{m['min_drift_m']:.0f} .. {m['max_drift_m']:.0f}",
+                         round(g["time_outside_band_s"] / DAY, 2), round(m["time_outside_band_s"] / DAY, 2),
+                         g["lowering_burns"], m["lowering_burns"], round(g["wall_s"], 0), round(m["wall_s"], 0)])
+    n = len(rows)
+    seed_text = ", ".join(str(s) for s in seeds)
     return "\n".join([
-        "## Closed loop: nlp-mpc vs the Galski law (1 year, truth + GPS noise + on-board navigation, seed 1)", "",
+        "## Closed loop: nlp-mpc vs the Galski law (1 year, truth + GPS noise + on-board navigation, "
+        f"seeds {seed_text})", "",
         "Both laws run in `analytics.closed_loop.simulate` on the same truth, GPS noise (100 m + 100 m steps) and "
-        "seed, with the navigator processing every 9 s fix (J2..J6 + Sun and Moon, analytics/navigator.py); Galski "
+        "seed, with the navigator processing every 9 s fix (J2..J6 + Sun and Moon, analytics/navigator.py), and the "
+        "same D̈ forecast (the mean-element model's, drag and luni-solar terms: `planner.ddot.PhysicsDdot`); Galski "
         "with Eq 12 over the coming arc and ripple-matched windows (the better of our two variants, "
         "benchmarks/results/galski_year.md). "
-        "nlp-mpc re-plans every 6 h over 90 days from its own fit of the navigation D (with the D̈ forecast's "
-        "offset), learns dḊ/dΔa from the Ḋ jump of each executed burn (prior: the mean-element model's) and keeps "
-        "the arcs after a planned burn 5 % of the band above D_min (hysteresis). Lowering burns (Δa < 0) are "
-        "corrections: with D̈ > 0 an optimal plan never lowers a. Target: count ≤ max(LB + 1, 1.1 LB).", "",
-        md_table(["profile", "band m", "lower bound", "target ≤", "Galski count", "nlp-mpc count", "Galski ΣΔa m",
-                  "nlp-mpc ΣΔa m", "Galski D range m", "nlp-mpc D range m", "Galski days outside",
+        "nlp-mpc re-plans every 6 h over 90 days from its own fit of the navigation D, learns dḊ/dΔa from the Ḋ "
+        "jump of each executed burn (prior: the mean-element model's) and keeps the arcs after a planned burn "
+        "2.5 % of the band above D_min (hysteresis). Lowering burns (Δa < 0) are corrections: with D̈ > 0 an "
+        "optimal plan never lowers a. Target: count ≤ max(LB + 1, 1.1 LB).", "",
+        md_table(["profile", "band m", "seed", "lower bound", "target ≤", "Galski count", "nlp-mpc count",
+                  "Galski ΣΔa m", "nlp-mpc ΣΔa m", "Galski D range m", "nlp-mpc D range m", "Galski days outside",
                   "nlp-mpc days outside", "Galski lowering burns", "nlp-mpc lowering burns", "Galski wall s",
-                  "nlp-mpc wall s"], rows), ""])
+                  "nlp-mpc wall s"], rows), "",
+        f"nlp-mpc against the targets, in {n} runs: count ≤ target in {met['count']}, strictly fewer burns than "
+        f"Galski in {met['fewer']}, zero time outside in {met['inside']}, ΣΔa ≤ Galski's in {met['delta_a']}.", ""])
 
 
 SECTIONS = ("speed", "truth", "closed-loop")
@@ -475,9 +487,16 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--quick", action="store_true", help="fewer repetitions, scenarios and iterations")
     ap.add_argument("--sections", default=",".join(SECTIONS), help=f"comma-separated subset of {', '.join(SECTIONS)}")
     ap.add_argument("--workers", type=int, default=2, help="processes for the closed-loop runs")
+    ap.add_argument("--seeds", default="1", help="comma-separated noise seeds of the closed-loop runs")
     ap.add_argument("--out-dir", default=str(Path(__file__).resolve().parent / "results"))
     args = ap.parse_args(argv)
     sections = [x.strip() for x in args.sections.split(",") if x.strip()]
+    try:
+        seeds = tuple(int(x) for x in args.seeds.split(",") if x.strip())
+    except ValueError:
+        ap.error(f"--seeds: {args.seeds!r} is not a comma-separated list of integers")
+    if not seeds or any(not 0 <= x < 2**32 for x in seeds):
+        ap.error(f"--seeds: {args.seeds!r} must hold one or more integers in [0, 2^32)")
     unknown = sorted(set(sections) - set(SECTIONS))
     if unknown:
         ap.error(f"--sections: {', '.join(unknown)} not among {', '.join(SECTIONS)}")
@@ -488,8 +507,10 @@ def main(argv: list[str] | None = None) -> None:
         elif name == "truth":
             body = truth_section(args.quick)
         else:
-            body = closed_loop_section(args.quick, args.workers)
+            body = closed_loop_section(args.quick, args.workers, seeds)
         cmd = f"PYTHONPATH=. python -m benchmarks.planner --sections {name}" + (" --quick" if args.quick else "")
+        if name == "closed-loop" and args.seeds != "1":
+            cmd += f" --seeds {args.seeds}"
         head = [f"# Planner benchmarks (issue 5): {name}", "", f"Command: `{cmd}`", "",
                 f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; run "
                 f"{datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}, wall {time.perf_counter() - t0:.0f} s. Times are "

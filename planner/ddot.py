@@ -134,7 +134,8 @@ class PhysicsDdot:
     against the truth's D-ddot (twice the quadratic coefficient of the orbit-averaged D of each arc
     ≥ 1.5 days between the burns of a closed-loop year, seed 1, ±100 m): drag only is 3.0 % low with a
     9.9 % scatter (moderate profile, 77 arcs) and 3.9 % low with 12.3 % (critical, 78 arcs), mostly the
-    half-month lunar term; the whole D-ddot is 0.4 % high with 3.3 % and 0.0 % with 4.7 %."""
+    half-month lunar term; the whole D-ddot (with the mean model's luni-solar u-dot) is 0.5 % low with
+    2.9 % (moderate, 69 arcs of the run it controlled) and 1.0 % low with 3.7 % (critical, 79 arcs)."""
 
     def __init__(self, mean_propagator: _RatesSource, ref: ReferenceOrbit, x_ref: npt.ArrayLike,
                  luni_solar: bool = False) -> None:

@@ -27,19 +27,19 @@ planned burn keep their lowest point a reserve of ``hysteresis_fraction`` of the
 (``Margins.lower_reserve_m``) that the current arc does not need (hysteresis: a small error of an executed
 burn is absorbed, not corrected by another burn; the tops are not lowered by it). The top of the
 band is lowered by the drift during ``execution_latency_s`` (0.75-1.25 orbit without the lead, ±1/2 orbit
-with it), since the track keeps rising until the burn is complete.
+with it), since the track keeps rising until the burn is complete, at the rise rate of a full arc at the
+largest D̈ of the next ``top_ddot_window_s`` (3 days; with the whole 90-day horizon's maximum the mean truth
+D at the end of an arc was 86.0 m at critical ±100 m, with 3 days 89.8 m, the maximum 98.9 m).
 
-The fit also estimates an offset of the D̈ forecast over its window (Bayesian, prior 1-σ
-``ddot_offset_sigma`` of max |D̈|): measured against the truth (moderate, 12 days) the forecast D̈ is off by
-up to 10 % and the Ḋ of a 2-day fit without the offset is biased by 3-4 m/day; with it the error is
-0.4 ± 1.5 m/day (9 s GPS fixes). The offset corrects the planning forecast and decays into it with
-``ddot_offset_tau_s``. One 2-day fit pins the offset only to ~±5 m/day² (about its prior), and a decayed
-offset still shifts the predicted Ḋ for good by ĉτ. Measured over closed-loop years (seed 1, 9 s fixes,
-before the greedy's bottom burns respected the lower reserve), τ = 3 days (the default) against 1 day
-gave 11/75/18/84 against 12/80/13/88 burns (moderate ±3900, moderate ±100, critical ±3900, critical
-±100 m; 82 at moderate ±100 without the correction), with 0.7 days outside at critical ±3900 for
-τ = 3 days and 0.4 days at critical ±100 for τ = 1 day: the two differ by about what one seed's path
-varies. With that fix (benchmarks/results/planner_closed_loop.md) τ = 3 days holds all four.
+The fit can also estimate an offset of the D̈ forecast over its window (Bayesian, prior 1-σ
+``ddot_offset_sigma`` of max |D̈|; 0, the default, leaves the column out), which then corrects the planning
+forecast, decaying into it with ``ddot_offset_tau_s``. It was the default while the closed loop's forecast
+was the drag-only D̈: that is off by up to 10 % against the truth (the half-month lunar term), which biases
+the Ḋ of a 2-day fit by 3-4 m/day. The complete physics D̈ (``planner.ddot.PhysicsDdot`` with
+``luni_solar``) is within ~3 % per arc, better than one 2-day fit pins the offset (~±5 m/day², about 10 %),
+so fitting it now adds noise: measured over closed-loop years (seed 1, 9 s fixes, moderate ±100 m) the
+planned-vs-truth error of the arc bottoms is 6.3 m rms without the offset against 9.5 m with σ = 0.1 and
+8.8 m with σ = 0.03, and 66 burns against 69 and 68.
 
 dḊ/dΔa is learnt from the controller's own burns: once a full lock-out of post-burn data exists, the
 burn's Ḋ jump is fitted without its prior from the data before and after it (``_fit(jump_prior=False)``);
@@ -108,12 +108,13 @@ class MpcSettings:
     execution_latency_s: float = 6000.0  # how late the Ḋ jump can come after the planned epoch (see below)
     command_lead_s: float | None = 0.0  # two-burn commands go out this early; None: 3/4 of an orbit
     coast_replan_s: float = DAY  # re-plan interval while the next planned burn is > 2 days away
-    hysteresis_fraction: float = 0.05  # reserve above D_min (fraction of the band width) of arcs after burns
-    ddot_offset_sigma: float = 0.1  # prior 1-σ of the D̈ forecast error, fraction of max |D̈| (0: not fitted)
+    hysteresis_fraction: float = 0.025  # reserve above D_min (fraction of the band width) of arcs after burns
+    ddot_offset_sigma: float = 0.0  # prior 1-σ of the D̈ forecast error, fraction of max |D̈| (0: not fitted)
     ddot_offset_tau_s: float = 3 * DAY  # the fitted D̈ offset decays into the forecast with this time constant
     jump_prior_sigma: float = 0.03  # prior 1-σ of a burn's Ḋ jump about gain × Δa, fraction of it
     fit_across_burns: bool = False  # fit the data before the last burn too (its Ḋ jump a parameter)
     plan_with_ddot_offset: bool = True  # correct the planning forecast by the fitted D̈ offset
+    top_ddot_window_s: float = 3 * DAY  # the top of the band is lowered by the rise at the max D̈ of this window
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.d_min_m) and math.isfinite(self.d_max_m) and self.d_min_m < self.d_max_m):
@@ -131,7 +132,8 @@ class MpcSettings:
                   ("hysteresis_fraction", self.hysteresis_fraction, 0.0, 0.2),
                   ("ddot_offset_sigma", self.ddot_offset_sigma, 0.0, 1.0),
                   ("ddot_offset_tau_s", self.ddot_offset_tau_s, 3600.0, 365 * DAY),
-                  ("jump_prior_sigma", self.jump_prior_sigma, 1e-4, 1.0))
+                  ("jump_prior_sigma", self.jump_prior_sigma, 1e-4, 1.0),
+                  ("top_ddot_window_s", self.top_ddot_window_s, 0.0, 3660 * DAY))
         for name, value, lo, hi in checks:
             if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
                 raise InputError(f"settings.{name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
@@ -417,9 +419,12 @@ class NlpMpcController:
         m0 = margins.offset_m(False)
         d_clip = min(max(d_hat, st.d_min_m + m0), st.d_max_m - m0)
         earliest = max(t_now, self._last_burn_t + st.lockout_s)
-        # the track keeps drifting while a commanded burn is executed: the top of the band, where burns
-        # happen, is lowered by the fastest drift the band allows, sqrt(2 max D'' W), times that latency
-        rise = math.sqrt(2.0 * max(float(np.max(profile.ddot_mps2)), 0.0) * (st.d_max_m - st.d_min_m))
+        # the track keeps drifting while a commanded burn is executed: the top of the band, where burns happen,
+        # is lowered by the drift during that latency, at a full arc's rise rate sqrt(2 D'' W) for the largest D''
+        # of the next few days
+        near = profile.t_s <= t_now + st.top_ddot_window_s + st.ddot_step_s
+        rise = max(math.sqrt(2.0 * max(float(np.max(profile.ddot_mps2[near])), 0.0) * (st.d_max_m - st.d_min_m)),
+                   v_hat)  # near the top of a long arc whose D̈ fell, the current Ḋ is the faster
         d_top = st.d_max_m - min(rise * st.execution_latency_s, 0.1 * (st.d_max_m - st.d_min_m))
         d_clip = min(d_clip, d_top - m0)
         problem = ControlProblem(model, DriftState(t_now, d_clip, v_hat, ex, ey), st.d_min_m, d_top,

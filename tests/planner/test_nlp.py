@@ -352,7 +352,7 @@ def _mpc_on_plant(settings: MpcSettings, forecast: DdotProfile, plant: Predictio
 
 
 def test_mpc_fit_estimates_the_forecast_ddot_offset() -> None:
-    """The plant's D'' is 8 % above the forecast (the size of the mean-element forecast's error against the
+    """The plant's D'' is 8 % above the forecast (the size of the drag-only forecast's error against the
     truth, planner/mpc.py). Fitting the offset brings the 2-day fit's Ḋ error from the bias a constant
     wrong D'' leaves (~ΔD'' W/2 ≈ 3 m/day here) to well under it, and the fitted offset is near the plant's."""
     t = np.arange(0.0, 40 * DAY + 1.0, 3 * 3600.0)
