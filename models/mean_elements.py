@@ -10,8 +10,9 @@ State (mean): a, e_x, e_y, i, RAAN, u (mean argument of latitude). Rates:
   * luni-solar drift of i, RAAN and u: the Gauss equations di/dt = r cos u a_N / h,
     dRAAN/dt = r sin u a_N / (h sin i) and (near-circular) du/dt = -2 r a_R / (n a²) - cos i dRAAN/dt
     averaged numerically over 24 points of a circular orbit, with the analytic Sun and Moon positions
-    of the moment. The u term (the mean radial tidal pull slows the mean motion) moves D by a few m/day
-    with the half-month lunar period: ~1.5 m/day² of D-ddot, as much as the i and RAAN terms leave.
+    of the moment. The u term (the mean radial tidal pull changes the mean motion) moves D by a few m/day
+    with the half-month lunar period: without it the drag-free D-ddot of 3-day arcs was up to 2.1 m/day²
+    off the truth's (4-5 m/day²), with it 0.45 m/day² (tests/planner/test_ddot.py).
 """
 
 from __future__ import annotations
