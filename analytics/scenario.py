@@ -16,11 +16,12 @@ from analytics.closed_loop import SimulationConfig, SimulationResult, simulate
 from models import satellite as satellite_mod
 from models import spaceweather
 from models.errors import InputError
+from models.propagator import ForceModel
 from models.reference import ReferenceOrbit, design_reference
 from models.spaceweather import SolarProfile
 from models.truth import default_truth, mean_element_model
 from planner.controller import Controller
-from planner.ddot import DdotModel, PhysicsDdot, PolynomialDdot, TabulatedDdot, load_cbers_table
+from planner.ddot import DdotModel, PhysicsDdot, PolynomialDdot, SumDdot, TabulatedDdot, load_cbers_table
 from planner.galski import ConstantAmplitudeController, GalskiController, GalskiSettings, ripple_matched_window_s
 from planner.kuga_control import KugaController
 
@@ -136,9 +137,13 @@ def _int_field(field_name: str, text: str, lo: int, hi: int) -> int:
 
 def ddot_model(kind: str, forecast: SolarProfile, sat: satellite_mod.Satellite, ref: ReferenceOrbit,
                epoch: datetime, days: float) -> DdotModel:
-    """The controller's D-ddot from its *forecast* profile, tabulated hourly over the span."""
+    """The controller's D-ddot from its *forecast* profile, tabulated hourly over the span: the mean-element
+    model's drag and luni-solar terms (``physics``), or the polynomial table's drag D-ddot plus the luni-solar
+    terms of the drag-free mean-element model (``polynomial``)."""
     if kind == "polynomial":
-        model: DdotModel = PolynomialDdot(load_cbers_table(), forecast, epoch)
+        mp, ini = mean_element_model(default_truth(sat, epoch, None, ref, ForceModel(drag="none")), ref)
+        model: DdotModel = SumDdot(PolynomialDdot(load_cbers_table(), forecast, epoch),
+                                   PhysicsDdot(mp, ref, np.array(ini.mean.as_array()), luni_solar=True))
     else:
         mp, ini = mean_element_model(default_truth(sat, epoch, forecast, ref), ref)
         model = PhysicsDdot(mp, ref, np.array(ini.mean.as_array()), luni_solar=True)

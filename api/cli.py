@@ -177,7 +177,8 @@ def simulate(
     step_m: float = typer.Option(3.0, help="Delta a of the constant-amplitude law (m)"),
     smoothing_d_h: float | None = typer.Option(None, help="smoothing window of D (h); default: the paper's"),
     smoothing_ddot_h: float | None = typer.Option(None, help="smoothing window of D-dot (h); default: the paper's"),
-    ddot: str = typer.Option("physics", help="controller's D-ddot: physics (mean-element model) | polynomial"),
+    ddot: str = typer.Option("physics", help="controller's D-ddot: physics (mean-element model: drag and "
+                             "luni-solar) | polynomial (the F10.7/Kp drag table plus the luni-solar terms)"),
     ddot_mode: str = typer.Option("instant", help="Galski Eq 12 with D-ddot now (paper) | arc (forecast over the arc)"),
     match_ripple: bool = typer.Option(True, help="move the smoothing windows to whole orbits (J2 ripple)"),
     lag_compensation: bool = typer.Option(False, help="move smoothed D, D-dot to the current time (not in paper)"),

@@ -426,6 +426,8 @@ def _closed_loop_case(args: tuple[str, str, float, int]) -> dict[str, Any]:
     out = dict(res.summary)
     out["wall_s"] = time.perf_counter() - wall
     out["lowering_burns"] = sum(1 for m in res.maneuvers if m.delta_a_cmd_m < 0.0)
+    a = res.series.mean_a_m
+    out["net_delta_a_m"] = out["total_delta_a_m"] - float(a[-1] - a[0])  # ΣΔa less the year's change of mean a
     return out
 
 
@@ -438,7 +440,7 @@ def closed_loop_section(quick: bool, workers: int, seeds: tuple[int, ...] = (1,)
     with ProcessPoolExecutor(max_workers=workers) as ex:
         results = dict(zip(cases, ex.map(_closed_loop_case, cases), strict=True))
     rows = []
-    met = {"count": 0, "fewer": 0, "inside": 0, "delta_a": 0}
+    met = {"count": 0, "fewer": 0, "inside": 0, "delta_a": 0, "net": 0}
     for name, half in scen:
         sc = build(name, 365)
         model = forecast_model(sc)
@@ -451,8 +453,10 @@ def closed_loop_section(quick: bool, workers: int, seeds: tuple[int, ...] = (1,)
             met["fewer"] += m["maneuver_count"] < g["maneuver_count"]
             met["inside"] += m["time_outside_band_s"] == 0.0
             met["delta_a"] += m["total_delta_a_m"] <= g["total_delta_a_m"]
+            met["net"] += m["net_delta_a_m"] <= g["net_delta_a_m"]
             rows.append([name, f"±{half:.0f}", seed, lb, target, g["maneuver_count"], m["maneuver_count"],
                          round(g["total_delta_a_m"], 1), round(m["total_delta_a_m"], 1),
+                         round(g["net_delta_a_m"], 1), round(m["net_delta_a_m"], 1),
                          f"{g['min_drift_m']:.0f} .. {g['max_drift_m']:.0f}",
                          f"{m['min_drift_m']:.0f} .. {m['max_drift_m']:.0f}",
                          round(g["time_outside_band_s"] / DAY, 2), round(m["time_outside_band_s"] / DAY, 2),
@@ -472,11 +476,15 @@ def closed_loop_section(quick: bool, workers: int, seeds: tuple[int, ...] = (1,)
         "2.5 % of the band above D_min (hysteresis). Lowering burns (Δa < 0) are corrections: with D̈ > 0 an "
         "optimal plan never lowers a. Target: count ≤ max(LB + 1, 1.1 LB).", "",
         md_table(["profile", "band m", "seed", "lower bound", "target ≤", "Galski count", "nlp-mpc count",
-                  "Galski ΣΔa m", "nlp-mpc ΣΔa m", "Galski D range m", "nlp-mpc D range m", "Galski days outside",
-                  "nlp-mpc days outside", "Galski lowering burns", "nlp-mpc lowering burns", "Galski wall s",
-                  "nlp-mpc wall s"], rows), "",
+                  "Galski ΣΔa m", "nlp-mpc ΣΔa m", "Galski ΣΔa − Δā m", "nlp-mpc ΣΔa − Δā m", "Galski D range m",
+                  "nlp-mpc D range m", "Galski days outside", "nlp-mpc days outside", "Galski lowering burns",
+                  "nlp-mpc lowering burns", "Galski wall s", "nlp-mpc wall s"], rows), "",
         f"nlp-mpc against the targets, in {n} runs: count ≤ target in {met['count']}, strictly fewer burns than "
-        f"Galski in {met['fewer']}, zero time outside in {met['inside']}, ΣΔa ≤ Galski's in {met['delta_a']}.", ""])
+        f"Galski in {met['fewer']}, zero time outside in {met['inside']}, ΣΔa ≤ Galski's in {met['delta_a']} "
+        f"(ΣΔa − Δā ≤ Galski's in {met['net']}).", "",
+        "ΣΔa − Δā: the burns' total less the year's change of the truth's orbit-averaged a (the part of ΣΔa that "
+        "made up for drag). Where the year ends inside an arc decides Δā: just after a burn a is about Δa/2 above "
+        "the reference, just before one about Δa/2 below, which at ±3900 m is ±100-200 m.", ""])
 
 
 SECTIONS = ("speed", "truth", "closed-loop")

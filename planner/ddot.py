@@ -96,6 +96,19 @@ class ConstantDdot:
         return self.value_mps2
 
 
+class SumDdot:
+    """The sum of D-ddot models: e.g. the polynomial's drag D-ddot plus the luni-solar D-ddot of a drag-free
+    ``PhysicsDdot(luni_solar=True)`` (the polynomial table holds the drag-induced part only)."""
+
+    def __init__(self, *models: DdotModel) -> None:
+        if not models:
+            raise InputError("models: at least one D-ddot model is required")
+        self.models = models
+
+    def ddot_mps2(self, t_s: float) -> float:
+        return float(sum(m.ddot_mps2(t_s) for m in self.models))
+
+
 class TabulatedDdot:
     """Any DdotModel sampled once on a uniform grid and interpolated linearly (the closed loop asks
     every 180 s; the underlying models cost 20-60 us a call, D-ddot changes on time scales of hours)."""
@@ -638,6 +651,6 @@ if __name__ == "__main__":
 
 __all__ = [
     "CBERS_TABLE_PATH", "ConstantDdot", "DdotModel", "DdotSimulator", "DdotTable", "F107_VALIDITY_SFU",
-    "PhysicsDdot", "PolynomialDdot", "fit_ddot_table", "fit_rows", "load_cbers_table", "quadratic_ddot",
+    "PhysicsDdot", "PolynomialDdot", "SumDdot", "fit_ddot_table", "fit_rows", "load_cbers_table", "quadratic_ddot",
     "reference_mean_state",
 ]

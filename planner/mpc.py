@@ -446,12 +446,14 @@ class NlpMpcController:
         if first_t - t_now > 2 * DAY:  # coasting: re-plan less often, and again a day before the burn
             horizon_next = t_now + max(st.replan_interval_s, min(st.coast_replan_s, first_t - t_now - DAY))
         source = "nlp"
+        second_t = plan.maneuvers[1].epoch_s if len(plan.maneuvers) > 1 else math.inf
         if not usable:  # fall back to the window greedy's first burn (always feasible when it exists)
             g = greedy_plan(problem)
             first_g = g.burns[0] if g.burns and g.feasible else None
             if first_g is not None:
                 first = Maneuver(first_g.t_s, first_g.delta_a_m, first_g.delta_ex, first_g.delta_ey)
                 usable, source = True, "greedy fallback"
+                second_t = g.burns[1].t_s if len(g.burns) > 1 else math.inf
         if usable:
             self._pending = None
             lead = self.command_lead_s if first is not None and (first.delta_ex or first.delta_ey) else 0.0
@@ -463,7 +465,7 @@ class NlpMpcController:
         self._next_decision_t = horizon_next
         arc_min = math.nan
         if first is not None and usable:
-            t_next = plan.maneuvers[1].epoch_s if len(plan.maneuvers) > 1 else first.epoch_s + 10 * DAY
+            t_next = second_t if math.isfinite(second_t) else first.epoch_s + 10 * DAY
             t_arc = np.linspace(first.epoch_s, min(t_next, t_now + st.horizon_s), 200)[1:]
             arc_min = float(np.min(model.predict(problem.x0, [first], t_arc).d_m))
         self.decisions.append(MpcDecision(t_now, d_hat, v_hat, s_d, s_v, str(plan.status), plan.maneuver_count,

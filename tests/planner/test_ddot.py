@@ -249,3 +249,27 @@ def test_physics_ddot_with_luni_solar_terms_matches_the_drag_free_truth(ref):
     assert np.max(np.abs(model_a - truth_a)) < 0.12 * np.max(np.abs(truth_a)), (truth_a, model_a)
     with pytest.raises(InputError, match="luni_solar"):
         PhysicsDdot(mp, ref, ini.mean.as_array(), luni_solar=1)  # type: ignore[arg-type]
+
+
+def test_polynomial_and_physics_forecasts_carry_the_same_luni_solar_term(ref):
+    """The closed loop's two D-ddot routes (analytics.scenario.ddot_model): the polynomial table (drag only,
+    fitted to truth runs at constant activity) plus the drag-free luni-solar D-ddot, and the mean-element
+    model's whole D-ddot. At constant activity (where the table is valid: it reads the daily F10.7, NRLMSIS
+    the 81-day mean too) they must agree day by day over a month to a few per cent (measured: ≤ 5.8 %, the
+    table has no seasonal change of density); the lunar half-month term (+4 to -9 m/day² on ~50 m/day² at
+    150 sfu) left out of one route puts them up to 25 % apart. The table's own accuracy against the truth is
+    the 3 % of test_physics_and_polynomial_agree."""
+    from analytics.scenario import ddot_model
+
+    epoch = datetime(2001, 1, 1, tzinfo=UTC)
+    prof = constant(150.0, 3.0, start=epoch, days=32)
+    sat = prop_sat()
+    poly = ddot_model("polynomial", prof, sat, ref, epoch, 30.0)
+    phys = ddot_model("physics", prof, sat, ref, epoch, 30.0)
+    ts = np.arange(0.5, 30.0, 0.5) * DAY
+    p = np.array([poly.ddot_mps2(t) for t in ts])
+    f = np.array([phys.ddot_mps2(t) for t in ts])
+    drag_only = np.array([poly.source.models[0].ddot_mps2(t) for t in ts])
+    rel = np.abs(p / f - 1.0)
+    assert np.max(rel) < 0.07, np.max(rel)
+    assert np.max(np.abs(drag_only / f - 1.0)) > 0.15  # without the luni-solar term the routes part
