@@ -35,8 +35,9 @@ The control is applied analytically, mirroring the closed loop's controllers:
   as ``planner.kuga_control.KugaController``); ``constant`` = a fixed Delta a (no lockout, while the
   smoothed D-dot is above minus one step's change, as ``planner.galski.ConstantAmplitudeController``).
   Windows, lockout, warm-up and spacing are ``analytics.scenario``'s. The controller's D-ddot is a
-  nowcast of the drag term (as the closed loop's ``PhysicsDdot``: drag only; the current solar flux
-  is observed when the burn is computed);
+  nowcast of the drag term (the current solar flux is observed when the burn is computed); the closed
+  loop's ``PhysicsDdot`` also has the luni-solar terms (±4-9 m/day² with the half-month lunar period),
+  which average out over the months a budget spans;
 * execution: one tangential burn, Delta V = V Delta a / (2 a) (Galski Eq 14), with a magnitude error;
   propellant by the rocket equation with the mass decreasing burn after burn
   (``models.satellite.propellant_for_dv``). Kuga Eq 12 (the cycle) is *not* assumed: cycles follow
@@ -867,7 +868,7 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
         adot_now = float(adot[k_now] + (adot[k_now + 1] - adot[k_now]) * (t_trig - k_now * h) / h)
         if ctl.drag_scales_with_mass:
             adot_now *= c
-        ddot_ctrl = ctl.gain_ctrl_per_s * adot_now  # nowcast of the drag D'' (PhysicsDdot: drag only)
+        ddot_ctrl = ctl.gain_ctrl_per_s * adot_now  # nowcast of the drag D'' (no luni-solar term)
         if ctl.strategy == "galski":
             da = galski_delta_a_m(d_est, v_est, ddot_ctrl, -band, ref)
         elif ctl.strategy == "kuga":
