@@ -21,8 +21,10 @@ forecast sampled on a ``ddot_step_s`` grid aligned to the simulation epoch (samp
 plan's first burn falls before the next decision time it is scheduled, and the command is issued at the
 first observation at or after its epoch less ``command_lead_s`` (None: 3/4 orbit for two-burn commands, so
 that the Ḋ jump, centred between the pair, comes at the planned epoch on average; the default 0 lets it
-come 3/4 orbit late on average, which leaves the arc ~10 m above its planned bottom at ±100 m: measured,
-fewer corrective burns than with the lead, see benchmarks/results/planner_closed_loop.md). Arcs after a
+come 3/4 orbit late on average, which leaves the arc ~10 m above its planned bottom at ±100 m. Measured over
+a closed-loop year (moderate ±100 m, seed 1, 9 s fixes, with the D̈ offset fit and 5 % hysteresis of then): with the
+lead (and a 3000 s latency) the bottoms came at the plan's (+0.6 ± 8.9 m) but 12 corrective burns made it
+79 burns, against 69 with 1 correction without it). Arcs after a
 planned burn keep their lowest point a reserve of ``hysteresis_fraction`` of the band width above D_min
 (``Margins.lower_reserve_m``) that the current arc does not need (hysteresis: a small error of an executed
 burn is absorbed, not corrected by another burn; the tops are not lowered by it). The top of the
