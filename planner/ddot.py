@@ -143,7 +143,7 @@ class PhysicsDdot:
     ``luni_solar=False``: drag only, ``drift_acceleration_from_decay(a_dot)`` with a_dot the drag decay rate
     of ``MeanElementPropagator.rates``. ``luni_solar=True``: the whole D-ddot of the model, the derivative of
     Ḋ along the mean flow (``planner.prediction.ddot_along_flow``), which adds the luni-solar inclination
-    drift (through dΩ̇/di) and the time change of the luni-solar RAAN rate to the drag term. Measured
+    drift (through dΩ̇/di) and the time change of the luni-solar RAAN and u rates to the drag term. Measured
     against the truth's D-ddot (twice the quadratic coefficient of the orbit-averaged D of each arc
     ≥ 1.5 days between the burns of a closed-loop year, seed 1, ±100 m): drag only is 3.0 % low with a
     9.9 % scatter (moderate profile, 77 arcs) and 3.9 % low with 12.3 % (critical, 78 arcs), mostly the

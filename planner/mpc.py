@@ -9,10 +9,10 @@ each burn's Ḋ jump then a parameter with a prior) is fitted by weighted least 
     D_obs(t) − E(t, t_now) = D̂ + Ḋ̂ x + ĉ x²/2 + Σ_{n=1,2} (α_n cos n u + β_n sin n u),   x = t − t_now
 
 where ``E`` is the forecast's double integral of D̈ (``planner.prediction.excess``), ĉ the forecast's
-D̈ offset over the window (see below) and the harmonics of the argument of latitude absorb the J2
-short-period ripple of the osculating D (hundreds of metres at 2u). The mean eccentricity vector is the
-line-plus-harmonics fit of e_x, e_y since the last burn. The 1-σ of D̂ and Ḋ̂ from the fit's covariance
-feed the robust margins (``Margins.sigma_d_m``, ``sigma_d_dot_mps``) when ``robust`` is on.
+D̈ offset over the window (optional, off by default: see below) and the harmonics of the argument of
+latitude absorb the J2 short-period ripple of the osculating D (hundreds of metres at 2u). The mean
+eccentricity vector is the line-plus-harmonics fit of e_x, e_y since the last burn. The 1-σ of D̂ and Ḋ̂
+from the fit's covariance feed the robust margins (``Margins.sigma_d_m``, ``sigma_d_dot_mps``) when ``robust`` is on.
 
 Decisions: every ``replan_interval_s`` (6 h) once ``min_fit_s`` of post-burn data exist and the
 lock-out after the last burn (24 h, Galski & Orlando) has passed — every ``coast_replan_s`` (1 day) while
@@ -21,11 +21,11 @@ forecast sampled on a ``ddot_step_s`` grid aligned to the simulation epoch (samp
 plan's first burn falls before the next decision time it is scheduled, and the command is issued at the
 first observation at or after its epoch less ``command_lead_s`` (None: 3/4 orbit for two-burn commands, so
 that the Ḋ jump, centred between the pair, comes at the planned epoch on average; the default 0 lets it
-come 3/4 orbit late on average, which leaves the arc ~10 m above its planned bottom at ±100 m. Measured over
-a closed-loop year (moderate ±100 m, seed 1, 9 s fixes, with the D̈ offset fit and 5 % hysteresis of then): with the
-lead (and a 3000 s latency) the bottoms came at the plan's (+0.6 ± 8.9 m) but 12 corrective burns made it
-79 burns, against 69 with 1 correction without it). Arcs after a
-planned burn keep their lowest point a reserve of ``hysteresis_fraction`` of the band width above D_min
+come 3/4 orbit late on average, which leaves the arc ~10 m above its planned bottom at ±100 m. Measured
+over a closed-loop year (moderate ±100 m, seed 1, 9 s fixes, with the D̈ offset fit and the 5 % hysteresis
+of then): with the lead (and a 3000 s latency) the bottoms came at the plan's (+0.6 ± 8.9 m) but 12
+corrective burns made it 79 burns, against 69 with 1 correction without it). Arcs after a planned burn keep
+their lowest point a reserve of ``hysteresis_fraction`` of the band width above D_min
 (``Margins.lower_reserve_m``) that the current arc does not need (hysteresis: a small error of an executed
 burn is absorbed, not corrected by another burn; the tops are not lowered by it). The top of the
 band is lowered by the drift during ``execution_latency_s`` (0.75-1.25 orbit without the lead, ±1/2 orbit

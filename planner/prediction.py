@@ -662,7 +662,7 @@ def _drift_rate(mean_prop: Any, ref: ReferenceOrbit, t: float, x: FloatArray) ->
 def ddot_along_flow(mean_prop: Any, ref: ReferenceOrbit, t: float, x: npt.ArrayLike, h_s: float = 600.0) -> float:
     """D̈ (m/s²) of the mean-element model at the mean state x at t: the derivative of Ḋ(t, x) along the flow,
     ``[Ḋ(t + h, x + h ẋ) − Ḋ(t − h, x − h ẋ)] / 2h``. The drag decay term (through u̇(a), Ω̇(a)), the luni-solar
-    inclination drift (through Ω̇(i)) and the time change of the luni-solar RAAN term all appear without
+    inclination drift (through Ω̇(i)) and the time change of the luni-solar RAAN and u rates all appear without
     being modelled separately."""
     x = np.asarray(x, dtype=np.float64)
     xdot = np.asarray(mean_prop.rates(float(t), x), dtype=np.float64)
