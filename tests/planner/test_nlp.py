@@ -441,3 +441,38 @@ def test_lower_reserve_with_a_descending_first_arc_burns_before_the_reserve_is_u
     assert max(abs(m.delta_a_m) for m in plan.maneuvers) < 100.0  # no runaway bottom burn
     d = model.predict(x0, plan.maneuvers, np.linspace(0.0, 40 * DAY, 20001)).d_m
     assert float(np.min(d)) >= -70.0 - 0.5 and float(np.max(d)) <= 100.0 + 0.5
+
+
+def test_mpc_top_holds_a_late_burn_when_ddot_fell_during_the_arc() -> None:
+    """The top of the band is lowered by the drift during ``execution_latency_s``. Near the top of an arc
+    whose D'' fell from 4C to C after its apex, the track rises faster than a full arc at the D'' of the next
+    days, sqrt(2 C W), so the rise rate used is the current Ḋ when that is larger. Here every burn is executed
+    5400 s after its command (within the 6000 s latency, less one 300 s observation step): the plant's D must
+    stay inside the band. Reference: the plant's own prediction, sampled every 300 s. Measured: max D
+    998.1 m; with the rise rate from D'' alone (the Ḋ term removed from planner/mpc.py) 1006.6 m, which
+    fails."""
+    t = np.arange(0.0, 200 * DAY + 1.0, 3 * 3600.0)
+    prof = DdotProfile(t, np.where(t < 9 * DAY, 4.0 * C, C))
+    plant = PredictionModel.from_reference(REF, prof)
+    ctl = NlpMpcController(MpcSettings(-1000.0, 1000.0, execution_latency_s=6000.0), REF, prof)
+    rng = np.random.default_rng(3)
+    x0 = DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey)
+    burns: list[tuple[float, float, float, float]] = []
+    pending = None
+    d_max = -math.inf
+    for tk in np.arange(0.0, 30 * DAY, 300.0):
+        if pending is not None and tk >= pending[0]:
+            t_exec, cmd = pending
+            burns.append((t_exec, cmd.delta_a_m, cmd.delta_ex, cmd.delta_ey))
+            ctl.notify_executed(cmd, t_exec)
+            pending = None
+        tr = plant.predict(x0, burns, [tk])
+        d = float(tr.d_m[0])
+        d_max = max(d_max, d)
+        u = (REF.u_dot * tk) % (2 * math.pi)
+        cmd = ctl.observe(Observation(float(tk), d + rng.normal(0.0, 2.0), 2.0, REF.a_m, float(tr.ex[0]),
+                                      float(tr.ey[0]), u))
+        if cmd is not None and pending is None:
+            pending = (float(tk) + 5400.0, cmd)
+    assert len(burns) >= 2  # the second arc is the one whose D'' fell
+    assert d_max <= 1000.0, d_max
