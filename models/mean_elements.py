@@ -70,6 +70,7 @@ def _averaged_perturbations(t: float, x: np.ndarray, p: np.ndarray, logrho: np.n
         rm = moon_position_m(jd)
     r = np.empty(3)
     v = np.empty(3)
+    g = np.empty(3)
     for k in range(N_AVG):
         u = 2.0 * math.pi * k / N_AVG
         cu, su = math.cos(u), math.sin(u)
@@ -84,15 +85,10 @@ def _averaged_perturbations(t: float, x: np.ndarray, p: np.ndarray, logrho: np.n
         if int(p[F.P_DRAG]) != F.DRAG_NONE:
             rho_sum += F.density(t, r, v, p, logrho, expo)
         if third:
-            aN = 0.0
-            aR = 0.0
-            for body, mub in ((rs, p[F.P_MUS]), (rm, p[F.P_MUM])):
-                d0, d1, d2 = body[0] - r[0], body[1] - r[1], body[2] - r[2]
-                dn3 = (d0 * d0 + d1 * d1 + d2 * d2) ** 1.5
-                bn3 = (body[0] ** 2 + body[1] ** 2 + body[2] ** 2) ** 1.5
-                g0, g1, g2 = d0 / dn3 - body[0] / bn3, d1 / dn3 - body[1] / bn3, d2 / dn3 - body[2] / bn3
-                aN += mub * (g0 * hx + g1 * hy + g2 * hz)
-                aR += mub * (g0 * r[0] + g1 * r[1] + g2 * r[2]) / rr
+            g[0] = g[1] = g[2] = 0.0
+            F.add_third_body(r, rs, rm, p, g)  # the truth's own luni-solar term
+            aN = g[0] * hx + g[1] * hy + g[2] * hz
+            aR = (g[0] * r[0] + g[1] * r[1] + g[2] * r[2]) / rr
             di += rr * cu * aN / h
             dO += rr * su * aN / (h * si)
             dl += 2.0 * rr * aR / (n * a * a)

@@ -40,8 +40,8 @@ was the drag-only D̈: that is off by up to 10 % against the truth (the half-mon
 the Ḋ of a 2-day fit by 3-4 m/day. The complete physics D̈ (``planner.ddot.PhysicsDdot`` with
 ``luni_solar``) is within ~3 % per arc, better than one 2-day fit pins the offset (~±5 m/day², about 10 %),
 so fitting it now adds noise: measured over closed-loop years (seed 1, 9 s fixes, moderate ±100 m) the
-planned-vs-truth error of the arc bottoms is 6.3 m rms without the offset against 9.5 m with σ = 0.1 and
-8.8 m with σ = 0.03, and 66 burns against 69 and 68.
+planned-vs-truth error of the arc bottoms scatters by 6.3 m (std) without the offset against 9.5 m with
+σ = 0.1 and 8.8 m with σ = 0.03, and 66 burns against 69 and 68.
 
 dḊ/dΔa is learnt from the controller's own burns: once a full lock-out of post-burn data exists, the
 burn's Ḋ jump is fitted without its prior from the data before and after it (``_fit(jump_prior=False)``);

@@ -18,7 +18,7 @@ from models.errors import InputError
 from models.reference import design_reference
 from models.satellite import preset, propellant_for_dv
 from planner import kuga
-from planner.controller import Observation
+from planner.controller import ManeuverCommand, Observation
 from planner.milp import greedy_plan
 from planner.mpc import MpcSettings, NlpMpcController
 from planner.nlp import (
@@ -329,26 +329,39 @@ def test_mpc_learns_the_drift_gain_from_its_own_burns() -> None:
 
 
 def _mpc_on_plant(settings: MpcSettings, forecast: DdotProfile, plant: PredictionModel, days: float,
-                  sigma_m: float, seed: int) -> tuple[NlpMpcController, list[float]]:
-    """Run the controller against ``plant`` with noisy observations; Ḋ̂ − plant Ḋ at every decision (m/day)."""
+                  sigma_m: float, seed: int, delay_s: float = 0.0) -> tuple[NlpMpcController, list[float], float, int]:
+    """Run the controller against ``plant`` with noisy observations every 300 s, each command executed
+    ``delay_s`` after it is issued. Returns the controller, Ḋ̂ − plant Ḋ at every decision (m/day), the
+    plant's largest D (m) and the number of burns."""
     ctl = NlpMpcController(settings, REF, forecast)
     rng = np.random.default_rng(seed)
     x0 = DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey)
     burns: list[tuple[float, float, float, float]] = []
     errors: list[float] = []
+    pending: tuple[float, ManeuverCommand] | None = None
+    d_max = -math.inf
     for tk in np.arange(0.0, days * DAY, 300.0):
+        if pending is not None and tk >= pending[0]:
+            t_exec, cmd = pending
+            burns.append((t_exec, cmd.delta_a_m, cmd.delta_ex, cmd.delta_ey))
+            ctl.notify_executed(cmd, t_exec)
+            pending = None
         n_dec = len(ctl.decisions)
         tr = plant.predict(x0, burns, [tk])
+        d_max = max(d_max, float(tr.d_m[0]))
         u = (REF.u_dot * tk) % (2 * math.pi)
         obs = Observation(float(tk), float(tr.d_m[0]) + rng.normal(0.0, sigma_m), sigma_m, REF.a_m,
                           float(tr.ex[0]), float(tr.ey[0]), u)
         cmd = ctl.observe(obs)
         if len(ctl.decisions) > n_dec:
             errors.append((ctl.decisions[-1].d_dot_hat_mps - float(tr.d_dot_mps[0])) * DAY)
-        if cmd is not None:
-            burns.append((float(tk), cmd.delta_a_m, cmd.delta_ex, cmd.delta_ey))
-            ctl.notify_executed(cmd, float(tk))
-    return ctl, errors
+        if cmd is not None and pending is None:
+            if delay_s == 0.0:
+                burns.append((float(tk), cmd.delta_a_m, cmd.delta_ex, cmd.delta_ey))
+                ctl.notify_executed(cmd, float(tk))
+            else:
+                pending = (float(tk) + delay_s, cmd)
+    return ctl, errors, d_max, len(burns)
 
 
 def test_mpc_fit_estimates_the_forecast_ddot_offset() -> None:
@@ -361,7 +374,7 @@ def test_mpc_fit_estimates_the_forecast_ddot_offset() -> None:
     rms = {}
     for sig in (0.0, 0.1):
         st = MpcSettings(-3000.0, 3000.0, replan_interval_s=12 * 3600.0, ddot_offset_sigma=sig)
-        ctl, err = _mpc_on_plant(st, forecast, plant, 16.0, 2.0, 11)
+        ctl, err, _, _ = _mpc_on_plant(st, forecast, plant, 16.0, 2.0, 11)
         late = err[len(err) // 3:]
         rms[sig] = float(np.sqrt(np.mean(np.square(late))))
         if sig > 0.0:
@@ -454,25 +467,7 @@ def test_mpc_top_holds_a_late_burn_when_ddot_fell_during_the_arc() -> None:
     t = np.arange(0.0, 200 * DAY + 1.0, 3 * 3600.0)
     prof = DdotProfile(t, np.where(t < 9 * DAY, 4.0 * C, C))
     plant = PredictionModel.from_reference(REF, prof)
-    ctl = NlpMpcController(MpcSettings(-1000.0, 1000.0, execution_latency_s=6000.0), REF, prof)
-    rng = np.random.default_rng(3)
-    x0 = DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey)
-    burns: list[tuple[float, float, float, float]] = []
-    pending = None
-    d_max = -math.inf
-    for tk in np.arange(0.0, 30 * DAY, 300.0):
-        if pending is not None and tk >= pending[0]:
-            t_exec, cmd = pending
-            burns.append((t_exec, cmd.delta_a_m, cmd.delta_ex, cmd.delta_ey))
-            ctl.notify_executed(cmd, t_exec)
-            pending = None
-        tr = plant.predict(x0, burns, [tk])
-        d = float(tr.d_m[0])
-        d_max = max(d_max, d)
-        u = (REF.u_dot * tk) % (2 * math.pi)
-        cmd = ctl.observe(Observation(float(tk), d + rng.normal(0.0, 2.0), 2.0, REF.a_m, float(tr.ex[0]),
-                                      float(tr.ey[0]), u))
-        if cmd is not None and pending is None:
-            pending = (float(tk) + 5400.0, cmd)
-    assert len(burns) >= 2  # the second arc is the one whose D'' fell
+    st = MpcSettings(-1000.0, 1000.0, execution_latency_s=6000.0)
+    _, _, d_max, n_burns = _mpc_on_plant(st, prof, plant, 30.0, 2.0, 3, delay_s=5400.0)
+    assert n_burns >= 2  # the second arc is the one whose D'' fell
     assert d_max <= 1000.0, d_max
