@@ -52,7 +52,9 @@ class Scenario:
     profile: str = "moderate"
     forecast: str | None = None  # None: the controller's forecast is the truth profile
     deadband_m: float = 3900.0  # control limits +-deadband_m (Galski's D_max = -D_min)
-    requirement_m: float | None = None  # evaluation band for time outside (default: the control limits)
+    requirement_m: float | None = None  # evaluation band for time outside (default: +-deadband_m)
+    control_margin_m: float = 0.0  # the law's control limits are +-(deadband_m - control_margin_m)
+    mission_end_known: bool = False  # nlp-mpc plans no further than the end of the run (``MpcSettings.mission_end_s``)
     days: float = 365.0
     seed: int = 1
     step_m: float = 3.0  # constant-amplitude law
@@ -80,6 +82,9 @@ class Scenario:
             raise InputError(f"deadband_m: {self.deadband_m} is outside 1..100000 m")
         if not (math.isfinite(self.days) and 0 < self.days <= 3660):
             raise InputError(f"days: {self.days} is outside (0, 3660]")
+        if not (math.isfinite(self.control_margin_m) and 0.0 <= self.control_margin_m < 0.5 * self.deadband_m):
+            raise InputError(f"control_margin_m: {self.control_margin_m} is outside [0, {0.5 * self.deadband_m:g}) m "
+                             "(half the dead-band)")
         if not (math.isfinite(self.step_m) and 0 < self.step_m <= 1000):
             raise InputError(f"step_m: {self.step_m} is outside (0, 1000] m")
 
@@ -152,11 +157,12 @@ def ddot_model(kind: str, forecast: SolarProfile, sat: satellite_mod.Satellite, 
 
 def build_controller(sc: Scenario, ref: ReferenceOrbit, ddot: DdotModel,
                      limits_m: tuple[float, float] | None = None) -> Controller:
-    """The controller of ``sc.law``. Its control limits are ``(-sc.deadband_m, +sc.deadband_m)`` unless
+    """The controller of ``sc.law``. Its control limits are ``±(sc.deadband_m − sc.control_margin_m)`` unless
     ``limits_m = (D_min, D_max)`` is given (an asymmetric band, or a band shifted into the frame of a
     track that starts at D = 0; the constant-amplitude law uses D_max only)."""
     d_s, dd_s = sc.windows_s(2 * math.pi / ref.u_dot)
-    d_min, d_max = (-sc.deadband_m, sc.deadband_m) if limits_m is None else (float(limits_m[0]), float(limits_m[1]))
+    half = sc.deadband_m - sc.control_margin_m
+    d_min, d_max = (-half, half) if limits_m is None else (float(limits_m[0]), float(limits_m[1]))
     if sc.law == "galski":
         return GalskiController(GalskiSettings(d_max_m=d_max, d_min_m=d_min, smoothing_d_s=d_s,
                                                smoothing_ddot_s=dd_s, ddot_mode=sc.ddot_mode,
@@ -175,7 +181,8 @@ def build_controller(sc: Scenario, ref: ReferenceOrbit, ddot: DdotModel,
     src = getattr(ddot, "source", ddot)  # the physics D-ddot's mean-element model also gives the prior dDdot/da
     gain = (drift_gain_from_mean_model(src.mean_propagator, ref, src.x_ref) if isinstance(src, PhysicsDdot)
             else None)
-    settings = MpcSettings(d_min_m=d_min, d_max_m=d_max, horizon_s=horizon_s, gain_per_s=gain)
+    settings = MpcSettings(d_min_m=d_min, d_max_m=d_max, horizon_s=horizon_s, gain_per_s=gain,
+                           mission_end_s=sc.days * 86400.0 if sc.mission_end_known else None)
     return NlpMpcController(settings, ref, ddot)
 
 

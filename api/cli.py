@@ -170,7 +170,10 @@ def simulate(
     profile: str = typer.Option("moderate", help="truth solar profile: preset name or CelesTrak year YYYY"),
     forecast: str | None = typer.Option(None, help="the controller's forecast profile (default: the truth's)"),
     deadband_m: float = typer.Option(3900.0, help="control limits: D kept in [-x, +x] m"),
-    requirement_m: float | None = typer.Option(None, help="band for time_outside_band_s (default: the limits)"),
+    requirement_m: float | None = typer.Option(None, help="band for time_outside_band_s (default: +-deadband-m)"),
+    control_margin_m: float = typer.Option(0.0, help="the law's control limits are +-(deadband-m - this) m"),
+    mission_end_known: bool = typer.Option(False, help="nlp-mpc plans no further than the end of the run "
+                                           "(the last burn sized for the remaining days)"),
     law: str = typer.Option("galski", help="galski | constant | kuga | nlp-mpc"),
     days: float = typer.Option(365.0),
     seed: int = typer.Option(1),
@@ -193,8 +196,8 @@ def simulate(
 
     try:
         sc = Scenario(law=law, profile=profile, forecast=forecast, deadband_m=deadband_m,
-                      requirement_m=requirement_m, days=days, seed=seed,
-                      step_m=step_m, smoothing_d_h=smoothing_d_h, smoothing_ddot_h=smoothing_ddot_h, ddot=ddot,
+                      requirement_m=requirement_m, control_margin_m=control_margin_m,
+                      mission_end_known=mission_end_known, days=days, seed=seed, step_m=step_m, smoothing_d_h=smoothing_d_h, smoothing_ddot_h=smoothing_ddot_h, ddot=ddot,
                       ddot_mode=ddot_mode, match_ripple=match_ripple,
                       lag_compensation=lag_compensation, navigation=not noise_free, epoch=_epoch(epoch))
         ctx, cb = _progress_bar(f"{law} {profile} +-{deadband_m:g} m")

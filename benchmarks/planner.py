@@ -415,20 +415,43 @@ def truth_section(quick: bool) -> str:
         *[f"- {line}" for line in log], ""])
 
 
-def _closed_loop_case(args: tuple[str, str, float, int]) -> dict[str, Any]:
+def _closed_loop_case(args: tuple[str, str, float, int, float, bool]) -> dict[str, Any]:
     from analytics.scenario import Scenario as Sim
     from analytics.scenario import run_scenario
 
-    law, profile, half, seed = args
+    law, profile, half, seed, margin, end_known = args
     wall = time.perf_counter()
     res = run_scenario(Sim(law=law, profile=profile, deadband_m=half, days=365.0, seed=seed,
-                           ddot_mode="arc", match_ripple=True, nav_every_fix=True))
+                           ddot_mode="arc", match_ripple=True, nav_every_fix=True, control_margin_m=margin,
+                           mission_end_known=end_known))
     out = dict(res.summary)
     out["wall_s"] = time.perf_counter() - wall
     out["lowering_burns"] = sum(1 for m in res.maneuvers if m.delta_a_cmd_m < 0.0)
     a = res.series.mean_a_m
     out["net_delta_a_m"] = out["total_delta_a_m"] - float(a[-1] - a[0])  # ΣΔa less the year's change of mean a
+    out["margin_m"] = margin
     return out
+
+
+def _overshoot_m(r: dict[str, Any], half: float) -> float:
+    return max(r["max_drift_m"] - half, -half - r["min_drift_m"], 0.0)
+
+
+def _band_holding_galski(args: tuple[str, float, int, float]) -> dict[str, Any]:
+    """The Galski law with its control limits moved inside the band by its own overshoot (rounded up to 50 m at
+    ±3900 m, 5 m at ±100 m), moved further by the new overshoot while it still leaves the band (at most 6 runs)."""
+    profile, half, seed, overshoot = args
+    step = 50.0 if half >= 1000.0 else 5.0
+    margin = step * math.ceil(overshoot / step)
+    r: dict[str, Any] = {}
+    for _ in range(6):
+        if margin >= 0.5 * half:
+            break
+        r = _closed_loop_case(("galski", profile, half, seed, margin, False))
+        if r["time_outside_band_s"] == 0.0:
+            break
+        margin += step * max(1, math.ceil(_overshoot_m(r, half) / step))
+    return r
 
 
 def closed_loop_section(quick: bool, workers: int, seeds: tuple[int, ...] = (1,)) -> str:
@@ -436,11 +459,18 @@ def closed_loop_section(quick: bool, workers: int, seeds: tuple[int, ...] = (1,)
     from concurrent.futures import ProcessPoolExecutor
 
     scen = SCENARIOS[:1] if quick else SCENARIOS
-    cases = [(law, name, half, seed) for seed in seeds for name, half in scen for law in ("galski", "nlp-mpc")]
+    variants = (("galski", False), ("nlp-mpc", False), ("nlp-mpc", True))
+    cases = [(law, name, half, seed, 0.0, end) for seed in seeds for name, half in scen for law, end in variants]
     with ProcessPoolExecutor(max_workers=workers) as ex:
         results = dict(zip(cases, ex.map(_closed_loop_case, cases), strict=True))
-    rows = []
-    met = {"count": 0, "fewer": 0, "inside": 0, "delta_a": 0, "net": 0}
+        outside = [(name, half, seed) for name, half in scen for seed in seeds
+                   if results[("galski", name, half, seed, 0.0, False)]["time_outside_band_s"] > 0.0]
+        holding = dict(zip(outside, ex.map(_band_holding_galski, [
+            (n, h, sd, _overshoot_m(results[("galski", n, h, sd, 0.0, False)], h)) for n, h, sd in outside]),
+            strict=True))
+    rows, rows_h = [], []
+    met = {k: 0 for k in ("count", "fewer", "inside", "delta_a", "net", "end_count", "end_fewer", "end_inside",
+                          "end_delta_a", "h_fewer", "h_delta_a", "h_end_delta_a", "h_n")}
     for name, half in scen:
         sc = build(name, 365)
         model = forecast_model(sc)
@@ -448,19 +478,37 @@ def closed_loop_section(quick: bool, workers: int, seeds: tuple[int, ...] = (1,)
                                               365 * DAY)).count
         target = max(lb + 1, math.floor(1.1 * lb))
         for seed in seeds:
-            g, m = results[("galski", name, half, seed)], results[("nlp-mpc", name, half, seed)]
+            g, m, e = (results[(law, name, half, seed, 0.0, end)] for law, end in variants)
             met["count"] += m["maneuver_count"] <= target
             met["fewer"] += m["maneuver_count"] < g["maneuver_count"]
             met["inside"] += m["time_outside_band_s"] == 0.0
             met["delta_a"] += m["total_delta_a_m"] <= g["total_delta_a_m"]
             met["net"] += m["net_delta_a_m"] <= g["net_delta_a_m"]
+            met["end_count"] += e["maneuver_count"] <= target
+            met["end_fewer"] += e["maneuver_count"] < g["maneuver_count"]
+            met["end_inside"] += e["time_outside_band_s"] == 0.0
+            met["end_delta_a"] += e["total_delta_a_m"] <= g["total_delta_a_m"]
             rows.append([name, f"±{half:.0f}", seed, lb, target, g["maneuver_count"], m["maneuver_count"],
-                         round(g["total_delta_a_m"], 1), round(m["total_delta_a_m"], 1),
-                         round(g["net_delta_a_m"], 1), round(m["net_delta_a_m"], 1),
+                         e["maneuver_count"], round(g["total_delta_a_m"], 1), round(m["total_delta_a_m"], 1),
+                         round(e["total_delta_a_m"], 1), round(g["net_delta_a_m"], 1), round(m["net_delta_a_m"], 1),
                          f"{g['min_drift_m']:.0f} .. {g['max_drift_m']:.0f}",
                          f"{m['min_drift_m']:.0f} .. {m['max_drift_m']:.0f}",
+                         f"{e['min_drift_m']:.0f} .. {e['max_drift_m']:.0f}",
                          round(g["time_outside_band_s"] / DAY, 2), round(m["time_outside_band_s"] / DAY, 2),
-                         g["lowering_burns"], m["lowering_burns"], round(g["wall_s"], 0), round(m["wall_s"], 0)])
+                         round(e["time_outside_band_s"] / DAY, 2), g["lowering_burns"],
+                         m["lowering_burns"] + e["lowering_burns"], round(g["wall_s"], 0), round(m["wall_s"], 0)])
+            h = holding.get((name, half, seed), g)
+            if h.get("time_outside_band_s", 1.0) == 0.0:
+                met["h_n"] += 1
+                met["h_fewer"] += m["maneuver_count"] < h["maneuver_count"]
+                met["h_delta_a"] += m["total_delta_a_m"] <= h["total_delta_a_m"]
+                met["h_end_delta_a"] += e["total_delta_a_m"] <= h["total_delta_a_m"]
+            rows_h.append([name, f"±{half:.0f}", seed, lb, h.get("margin_m", "–"), h.get("maneuver_count", "–"),
+                           m["maneuver_count"], round(h["total_delta_a_m"], 1) if h else "–",
+                           round(m["total_delta_a_m"], 1), round(e["total_delta_a_m"], 1),
+                           round(h["net_delta_a_m"], 1) if h else "–", round(m["net_delta_a_m"], 1),
+                           f"{h['min_drift_m']:.0f} .. {h['max_drift_m']:.0f}" if h else "–",
+                           round(h["time_outside_band_s"] / DAY, 2) if h else "–"])
     n = len(rows)
     seed_text = ", ".join(str(s) for s in seeds)
     return "\n".join([
@@ -473,18 +521,37 @@ def closed_loop_section(quick: bool, workers: int, seeds: tuple[int, ...] = (1,)
         "benchmarks/results/galski_year.md). "
         "nlp-mpc re-plans every 6 h over 90 days from its own fit of the navigation D, learns dḊ/dΔa from the Ḋ "
         "jump of each executed burn (prior: the mean-element model's) and keeps the arcs after a planned burn "
-        "2.5 % of the band above D_min (hysteresis). Lowering burns (Δa < 0) are corrections: with D̈ > 0 an "
-        "optimal plan never lowers a. Target: count ≤ max(LB + 1, 1.1 LB).", "",
+        "2.5 % of the band above D_min (hysteresis). \"end known\": nlp-mpc told that the run ends at day 365 "
+        "(`MpcSettings.mission_end_s`, CLI `--mission-end-known`): once the end is inside its horizon it plans to "
+        "the end plus one day with a free terminal state, so the last burn is sized for the days left instead of "
+        "a full arc. Lowering burns (Δa < 0) are corrections: with D̈ > 0 an optimal plan never lowers a. "
+        "Target: count ≤ max(LB + 1, 1.1 LB).", "",
         md_table(["profile", "band m", "seed", "lower bound", "target ≤", "Galski count", "nlp-mpc count",
-                  "Galski ΣΔa m", "nlp-mpc ΣΔa m", "Galski ΣΔa − Δā m", "nlp-mpc ΣΔa − Δā m", "Galski D range m",
-                  "nlp-mpc D range m", "Galski days outside", "nlp-mpc days outside", "Galski lowering burns",
-                  "nlp-mpc lowering burns", "Galski wall s", "nlp-mpc wall s"], rows), "",
+                  "nlp-mpc (end known) count", "Galski ΣΔa m", "nlp-mpc ΣΔa m", "nlp-mpc (end known) ΣΔa m",
+                  "Galski ΣΔa − Δā m", "nlp-mpc ΣΔa − Δā m", "Galski D range m", "nlp-mpc D range m",
+                  "nlp-mpc (end known) D range m", "Galski days outside", "nlp-mpc days outside",
+                  "nlp-mpc (end known) days outside", "Galski lowering burns", "nlp-mpc lowering burns (both)",
+                  "Galski wall s", "nlp-mpc wall s"], rows), "",
         f"nlp-mpc against the targets, in {n} runs: count ≤ target in {met['count']}, strictly fewer burns than "
         f"Galski in {met['fewer']}, zero time outside in {met['inside']}, ΣΔa ≤ Galski's in {met['delta_a']} "
-        f"(ΣΔa − Δā ≤ Galski's in {met['net']}).", "",
+        f"(ΣΔa − Δā ≤ Galski's in {met['net']}). With the end known: count ≤ target in {met['end_count']}, "
+        f"strictly fewer in {met['end_fewer']}, zero time outside in {met['end_inside']}, ΣΔa ≤ Galski's in "
+        f"{met['end_delta_a']}.", "",
         "ΣΔa − Δā: the burns' total less the year's change of the truth's orbit-averaged a (the part of ΣΔa that "
         "made up for drag). Where the year ends inside an arc decides Δā: just after a burn a is about Δa/2 above "
-        "the reference, just before one about Δa/2 below, which at ±3900 m is ±100-200 m.", ""])
+        "the reference, just before one about Δa/2 below, which at ±3900 m is ±100-200 m.", "",
+        "### The Galski law held inside the band", "",
+        "The Galski law above leaves the band (it has no margin for its smoothing lag and the execution). Here its "
+        "control limits are moved inside the band by its own overshoot (rounded up to 50 m at ±3900 m, 5 m at "
+        "±100 m; further by the new overshoot while it still leaves the band, at most 6 runs): the law as an "
+        "operator would set it to hold the band. Same truth, noise and seed; time outside against the full band.",
+        "",
+        md_table(["profile", "band m", "seed", "lower bound", "Galski margin m", "Galski count", "nlp-mpc count",
+                  "Galski ΣΔa m", "nlp-mpc ΣΔa m", "nlp-mpc (end known) ΣΔa m", "Galski ΣΔa − Δā m",
+                  "nlp-mpc ΣΔa − Δā m", "Galski D range m", "Galski days outside"], rows_h), "",
+        f"Against the band-holding Galski law ({met['h_n']} of {n} runs held the band): nlp-mpc strictly fewer "
+        f"burns in {met['h_fewer']}, ΣΔa ≤ Galski's in {met['h_delta_a']} ({met['h_end_delta_a']} with the end "
+        "known).", ""])
 
 
 SECTIONS = ("speed", "truth", "closed-loop")

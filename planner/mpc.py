@@ -43,6 +43,13 @@ so fitting it now adds noise: measured over closed-loop years (seed 1, 9 s fixes
 planned-vs-truth error of the arc bottoms scatters by 6.3 m (std) without the offset against 9.5 m with
 σ = 0.1 and 8.8 m with σ = 0.03, and 66 burns against 69 and 68.
 
+Mission end (``mission_end_s``, off by default). A receding horizon owes, at its end, the Δa of the drift
+rate it leaves (``PlanOptions.terminal='drift_rate'``), so the last burn of a finite run still buys a full
+arc. Once the end (plus ``mission_end_slack_s``, 1 day, so that the noise of the final days does not call
+for one more small burn) is inside the horizon, the plan stops there with a free terminal state: the last
+burn only keeps D inside the band until the end, the cheapest such burn often coming near the bottom of the
+band (the track then ends the run rising fast, the most drift bought per metre of Δa).
+
 dḊ/dΔa is learnt from the controller's own burns: once a full lock-out of post-burn data exists, the
 burn's Ḋ jump is fitted without its prior from the data before and after it (``_fit(jump_prior=False)``);
 the gain is the least squares through the origin of the jumps against Δa, with the prior (``gain_per_s``,
@@ -117,6 +124,8 @@ class MpcSettings:
     fit_across_burns: bool = False  # fit the data before the last burn too (its Ḋ jump a parameter)
     plan_with_ddot_offset: bool = True  # correct the planning forecast by the fitted D̈ offset
     top_ddot_window_s: float = 3 * DAY  # the top of the band is lowered by the rise at the max D̈ of this window
+    mission_end_s: float | None = None  # plans end here (free terminal state) instead of horizon_s ahead (see below)
+    mission_end_slack_s: float = DAY  # ... and keep D inside the band this long after it
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.d_min_m) and math.isfinite(self.d_max_m) and self.d_min_m < self.d_max_m):
@@ -135,10 +144,15 @@ class MpcSettings:
                   ("ddot_offset_sigma", self.ddot_offset_sigma, 0.0, 1.0),
                   ("ddot_offset_tau_s", self.ddot_offset_tau_s, 3600.0, 365 * DAY),
                   ("jump_prior_sigma", self.jump_prior_sigma, 1e-4, 1.0),
-                  ("top_ddot_window_s", self.top_ddot_window_s, 0.0, 3660 * DAY))
+                  ("top_ddot_window_s", self.top_ddot_window_s, 0.0, 3660 * DAY),
+                  ("mission_end_slack_s", self.mission_end_slack_s, 0.0, 30 * DAY))
         for name, value, lo, hi in checks:
             if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
                 raise InputError(f"settings.{name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
+        end = self.mission_end_s
+        if end is not None and (isinstance(end, bool) or not (isinstance(end, int | float) and math.isfinite(end)
+                                                              and 0.0 < end <= 3660 * DAY)):
+            raise InputError(f"settings.mission_end_s = {end!r} s is outside the allowed range (0, {3660 * DAY:.0f}] s")
         g = self.gain_per_s
         for name in ("robust", "learn_gain", "fit_across_burns", "plan_with_ddot_offset"):
             if not isinstance(getattr(self, name), bool):
@@ -378,6 +392,9 @@ class NlpMpcController:
             return None
         if t < self._last_burn_t + self.settings.lockout_s:
             return None
+        end = self.settings.mission_end_s
+        if end is not None and t > end - 3600.0:
+            return None  # too late in the mission for a burn to matter
         self._decide(t)
         if self._pending is not None and t >= self._pending.t_s:
             p = self._pending
@@ -429,15 +446,19 @@ class NlpMpcController:
                    v_hat)  # near the top of a long arc whose D̈ fell, the current Ḋ is the faster
         d_top = st.d_max_m - min(rise * st.execution_latency_s, 0.1 * (st.d_max_m - st.d_min_m))
         d_clip = min(d_clip, d_top - m0)
+        horizon, options = st.horizon_s, self._options
+        if st.mission_end_s is not None and t_now + horizon > st.mission_end_s + st.mission_end_slack_s:
+            # the mission ends inside the horizon: nothing is owed for the drift after it (free terminal state)
+            horizon, options = st.mission_end_s + st.mission_end_slack_s - t_now, replace(options, terminal="free")
         problem = ControlProblem(model, DriftState(t_now, d_clip, v_hat, ex, ey), st.d_min_m, d_top,
-                                 st.horizon_s, margins=margins, min_spacing_s=st.min_spacing_s,
+                                 horizon, margins=margins, min_spacing_s=st.min_spacing_s,
                                  earliest_burn_s=earliest, max_dv_per_burn_mps=st.max_dv_per_burn_mps,
                                  e_tolerance=st.e_tolerance)
-        plan = solve_problem(problem, self._options, self._cache, strategy_label="nlp-mpc")
+        plan = solve_problem(problem, options, self._cache, strategy_label="nlp-mpc")
         if plan.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and problem.margins.lower_reserve_m > 0.0:
             # the reserve is a preference: without room for it (e.g. already above D_max − reserve) plan without
             problem = replace(problem, margins=replace(margins, lower_reserve_m=0.0))
-            plan = solve_problem(problem, self._options, self._cache, strategy_label="nlp-mpc")
+            plan = solve_problem(problem, options, self._cache, strategy_label="nlp-mpc")
         self.last_problem = problem
         self.last_plan = plan
         first = plan.maneuvers[0] if plan.maneuvers else None
@@ -468,7 +489,7 @@ class NlpMpcController:
         arc_min = math.nan
         if first is not None and usable:
             t_next = second_t if math.isfinite(second_t) else first.epoch_s + 10 * DAY
-            t_arc = np.linspace(first.epoch_s, min(t_next, t_now + st.horizon_s), 200)[1:]
+            t_arc = np.linspace(first.epoch_s, min(t_next, t_now + horizon), 200)[1:]
             arc_min = float(np.min(model.predict(problem.x0, [first], t_arc).d_m))
         self.decisions.append(MpcDecision(t_now, d_hat, v_hat, s_d, s_v, str(plan.status), plan.maneuver_count,
                                           plan.count_lower_bound, None if first is None else first.epoch_s,

@@ -329,17 +329,18 @@ def test_mpc_learns_the_drift_gain_from_its_own_burns() -> None:
 
 
 def _mpc_on_plant(settings: MpcSettings, forecast: DdotProfile, plant: PredictionModel, days: float,
-                  sigma_m: float, seed: int, delay_s: float = 0.0) -> tuple[NlpMpcController, list[float], float, int]:
+                  sigma_m: float, seed: int, delay_s: float = 0.0
+                  ) -> tuple[NlpMpcController, list[float], tuple[float, float], list[tuple[float, float, float, float]]]:
     """Run the controller against ``plant`` with noisy observations every 300 s, each command executed
     ``delay_s`` after it is issued. Returns the controller, Ḋ̂ − plant Ḋ at every decision (m/day), the
-    plant's largest D (m) and the number of burns."""
+    plant's (smallest, largest) D (m) and the executed burns (epoch, Δa, Δe_x, Δe_y)."""
     ctl = NlpMpcController(settings, REF, forecast)
     rng = np.random.default_rng(seed)
     x0 = DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey)
     burns: list[tuple[float, float, float, float]] = []
     errors: list[float] = []
     pending: tuple[float, ManeuverCommand] | None = None
-    d_max = -math.inf
+    d_min, d_max = math.inf, -math.inf
     for tk in np.arange(0.0, days * DAY, 300.0):
         if pending is not None and tk >= pending[0]:
             t_exec, cmd = pending
@@ -348,7 +349,7 @@ def _mpc_on_plant(settings: MpcSettings, forecast: DdotProfile, plant: Predictio
             pending = None
         n_dec = len(ctl.decisions)
         tr = plant.predict(x0, burns, [tk])
-        d_max = max(d_max, float(tr.d_m[0]))
+        d_min, d_max = min(d_min, float(tr.d_m[0])), max(d_max, float(tr.d_m[0]))
         u = (REF.u_dot * tk) % (2 * math.pi)
         obs = Observation(float(tk), float(tr.d_m[0]) + rng.normal(0.0, sigma_m), sigma_m, REF.a_m,
                           float(tr.ex[0]), float(tr.ey[0]), u)
@@ -361,7 +362,7 @@ def _mpc_on_plant(settings: MpcSettings, forecast: DdotProfile, plant: Predictio
                 ctl.notify_executed(cmd, float(tk))
             else:
                 pending = (float(tk) + delay_s, cmd)
-    return ctl, errors, d_max, len(burns)
+    return ctl, errors, (d_min, d_max), burns
 
 
 def test_mpc_fit_estimates_the_forecast_ddot_offset() -> None:
@@ -468,6 +469,45 @@ def test_mpc_top_holds_a_late_burn_when_ddot_fell_during_the_arc() -> None:
     prof = DdotProfile(t, np.where(t < 9 * DAY, 4.0 * C, C))
     plant = PredictionModel.from_reference(REF, prof)
     st = MpcSettings(-1000.0, 1000.0, execution_latency_s=6000.0)
-    _, _, d_max, n_burns = _mpc_on_plant(st, prof, plant, 30.0, 2.0, 3, delay_s=5400.0)
-    assert n_burns >= 2  # the second arc is the one whose D'' fell
+    _, _, (_, d_max), burns = _mpc_on_plant(st, prof, plant, 30.0, 2.0, 3, delay_s=5400.0)
+    assert len(burns) >= 2  # the second arc is the one whose D'' fell
     assert d_max <= 1000.0, d_max
+
+
+def test_mpc_sizes_the_last_burn_for_the_mission_end() -> None:
+    """With ``mission_end_s`` the plan ends there (plus ``mission_end_slack_s``) with a free terminal state: the
+    last burn only keeps D inside the band until the end instead of buying a full arc. Plant: constant D'' = C,
+    band ±1000 m, the track at the top ~6 days in, the mission ending at 28 days. Reference: brute force over
+    the second burn's epoch (600 s grid) with the first as executed; for a constant-D'' arc
+    D = D_b + Ḋ⁺τ + Cτ²/2 the largest Ḋ⁺ keeping D ≤ top until the end + slack (length L) is
+    (top − D_b − CL²/2)/L, admissible when the apex stays above the bottom; Δa = (Ḋ⁻ − Ḋ⁺)/|γ| (γ: Galski
+    Eq 13). The band is the controller's: top lowered by the latency's drift at sqrt(2 C W), bottom raised by
+    the 2.5 % reserve. Measured: 42.28 m at 17.45 d against 42.28 m at 17.44 d (41.10 m on the bare ±1000 m);
+    the receding horizon's second burn is 98.3 m, the full arc's."""
+    t = np.arange(0.0, 60 * DAY + 1.0, 3 * 3600.0)
+    prof = DdotProfile(t, np.full(t.size, C))
+    plant = PredictionModel.from_reference(REF, prof)
+    x0 = DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey)
+    end = 28 * DAY
+    st = MpcSettings(-1000.0, 1000.0, mission_end_s=end)
+    _, _, (lo, hi), burns = _mpc_on_plant(st, prof, plant, 28.0, 2.0, 5)
+    _, _, _, receding = _mpc_on_plant(replace(st, mission_end_s=None), prof, plant, 28.0, 2.0, 5)
+    assert len(burns) == len(receding) == 2  # no extra burn at the end
+    assert lo >= -1000.0 and hi <= 1000.0, (lo, hi)
+    top = 1000.0 - math.sqrt(2.0 * C * 2000.0) * st.execution_latency_s
+    bottom = -1000.0 + st.hysteresis_fraction * 2000.0
+    best = (math.inf, math.nan)
+    for t2 in np.arange(burns[0][0] + st.min_spacing_s, end, 600.0):
+        s = plant.predict(x0, burns[:1], [t2])
+        d_b, v_b = float(s.d_m[0]), float(s.d_dot_mps[0])
+        span = end + st.mission_end_slack_s - t2
+        v_plus = (top - d_b - C * span * span / 2.0) / span
+        if v_plus < 0.0 and -v_plus / C <= span and d_b - v_plus * v_plus / (2.0 * C) < bottom:
+            continue  # the arc would dip below the bottom
+        best = min(best, ((v_b - v_plus) / abs(plant.gain_per_s), t2))
+    assert abs(burns[1][1] / best[0] - 1.0) < 0.02, (burns[1], best)
+    assert abs(burns[1][0] - best[1]) < 0.5 * DAY
+    assert receding[1][1] > 2.0 * burns[1][1]  # the receding horizon buys the full arc
+    for bad in (0.0, math.nan, True):
+        with pytest.raises(InputError, match=r"settings\.mission_end_s = .* outside the allowed range"):
+            MpcSettings(-1000.0, 1000.0, mission_end_s=bad)
