@@ -680,6 +680,9 @@ def _solve_once(problem: ControlProblem, built: _Built, ws: WarmStart, elastic: 
     return _Solution(status, rs, x, f, int(st.get("iter_count", -1)), solve_s, ws, lay)
 
 
+_RECLASSIFIED = "NLP solution, arcs re-classified"
+
+
 def _sampled(ws: WarmStart) -> tuple[int, ...]:
     return tuple(j for j, k in enumerate(ws.arc_kinds) if k == "sampled")
 
@@ -902,14 +905,23 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
     best: _Solution | None = None
     last_sol: _Solution | None = None
     tried: list[dict[str, Any]] = []
-    for w in starts[: opts.n_starts]:
+    # the arc kinds (convex with an interior minimum, monotone, or sampled where D'' < 0) are the warm start's. When
+    # the solution's burns move a D'' < 0 stretch into an arc bounded as convex, the independent check catches it;
+    # the solution is then re-classified and solved again from itself (another NLP structure), at most twice
+    reclassify_left = 2 if _samples_per_arc(problem.model.ddot, opts) else 0
+    queue = list(starts[: opts.n_starts])
+    while queue:
+        w = queue.pop(0)
+        b_w = built
         if _sampled(w) != built.layout.sampled:
-            continue  # another start with other non-convex arcs would need another NLP structure
+            if w.source != _RECLASSIFIED:
+                continue  # another start with other non-convex arcs would need another NLP structure
+            b_w = _get_built(problem, K, s_opts, cache, _sampled(w))
         weights = (opts.regularization, opts.first_burn_late_weight, 1.0 if opts.terminal == "drift_rate" else 0.0)
-        sol = _solve_once(problem, built, w, "none", (1.0, 0.0, 0.0, 0.0, 0.0), *weights)
+        sol = _solve_once(problem, b_w, w, "none", (1.0, 0.0, 0.0, 0.0, 0.0), *weights)
         if sol.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and s_opts.hessian == "limited-memory":
             # L-BFGS misses the curvature of strongly nonlinear e-constraints: retry with the exact Hessian
-            built_x = _get_built(problem, K, replace(s_opts, hessian="exact"), cache, _sampled(ws))
+            built_x = _get_built(problem, K, replace(s_opts, hessian="exact"), cache, _sampled(w))
             sol_x = _solve_once(problem, built_x, w, "none", (1.0, 0.0, 0.0, 0.0, 0.0), *weights)
             obj0 = float(np.sum(sol.x[sol.lay.s]) * SS)
             tried.append({"source": w.source, "return_status": sol.return_status, "status": str(sol.status),
@@ -933,6 +945,11 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
                       "objective_mps": objective if math.isfinite(objective) else None, "iterations": sol.iterations,
                       "solve_s": sol.solve_s, "verified": ok})
         good = status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and ok
+        if finite and not ok and reclassify_left and ver_k is not None and ver_k.band_violation_m > 0.0:
+            kinds, mins = _classify(problem, ep, da, dex, dey)
+            if kinds != w.arc_kinds:
+                reclassify_left -= 1
+                queue.insert(0, WarmStart(tuple(ep), tuple(da), tuple(dex), tuple(dey), kinds, mins, _RECLASSIFIED))
         if good and (best is None or sol.f < best.f - 1e-9):
             best = sol
         if ok and sol.status == PlanStatus.LIMIT:

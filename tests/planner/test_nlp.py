@@ -511,3 +511,32 @@ def test_mpc_sizes_the_last_burn_for_the_mission_end() -> None:
     for bad in (0.0, math.nan, True):
         with pytest.raises(InputError, match=r"settings\.mission_end_s = .* outside the allowed range"):
             MpcSettings(-1000.0, 1000.0, mission_end_s=bad)
+
+
+def test_arcs_moved_onto_negative_ddot_are_reclassified_and_solved_again() -> None:
+    """The NLP bounds each arc by the kind its warm start gave it (a convex arc by its interior minimum, an arc
+    with D'' < 0 by samples). Burns that move a D'' < 0 stretch into an arc bounded as convex can leave the band
+    between its stationary points (seen on the 5-year ±100 m plan: 1.7 m below D_min). Here the warm start is the
+    greedy's schedule with its sampled arcs mislabelled convex; the first solve fails the independent check, the
+    re-classified solution is solved again and holds the band. Reference: the numpy prediction of the returned
+    schedule on a 60 s grid (brute force)."""
+    t = np.arange(0.0, 80 * DAY + 1.0, 6 * 3600.0)
+    prof = DdotProfile(t, C * (1.0 + 1.6 * np.sin(2 * np.pi * t / (9 * DAY))))  # D'' < 0 for ~1/3 of each 9 days
+    model = PredictionModel.from_reference(REF, prof)
+    p = ControlProblem(model, DriftState(0.0, 0.0, -math.sqrt(2 * C * 100.0), REF.ex, REF.ey), -100.0, 100.0,
+                       60 * DAY)
+    ws = WarmStart.from_greedy(greedy_plan(p))
+    assert "sampled" in ws.arc_kinds
+    ends = (*ws.epochs_s, p.t_end_s)
+    starts = (0.0, *ws.epochs_s)
+    wrong = replace(ws, arc_kinds=tuple("interior" if k == "sampled" else k for k in ws.arc_kinds),
+                    arc_min_s=tuple(0.5 * (a + b) if k == "sampled" else m
+                                    for k, m, a, b in zip(ws.arc_kinds, ws.arc_min_s, starts, ends, strict=True)),
+                    source="mislabelled")
+    plan = solve_problem(p, PlanOptions(n_starts=1), warm_start=wrong)
+    tried = plan.diagnostics["starts"]
+    assert [s["verified"] for s in tried] == [False, True], tried
+    assert plan.status == PlanStatus.OPTIMAL
+    assert plan.maneuver_count == len(ws.epochs_s)
+    d = model.predict(p.x0, plan.maneuvers, np.arange(0.0, p.t_end_s, 60.0)).d_m
+    assert float(np.min(d)) >= -100.0 - 0.01 and float(np.max(d)) <= 100.0 + 0.01, (np.min(d), np.max(d))
