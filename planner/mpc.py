@@ -45,10 +45,15 @@ planned-vs-truth error of the arc bottoms scatters by 6.3 m (std) without the of
 
 Mission end (``mission_end_s``, off by default). A receding horizon owes, at its end, the Δa of the drift
 rate it leaves (``PlanOptions.terminal='drift_rate'``), so the last burn of a finite run still buys a full
-arc. Once the end (plus ``mission_end_slack_s``, 1 day, so that the noise of the final days does not call
-for one more small burn) is inside the horizon, the plan stops there with a free terminal state: the last
-burn only keeps D inside the band until the end, the cheapest such burn often coming near the bottom of the
-band (the track then ends the run rising fast, the most drift bought per metre of Δa).
+arc. Once the rest of the mission needs at most one burn (the window greedy's count to the end), the plan
+stops at the end with a free terminal state: that burn only keeps D inside the band until the end, the
+cheapest such burn often coming before the top (the track then ends the run rising fast). The band is held
+``mission_end_slack_s`` past the end with no burn in that time; by default the time the track takes to rise by
+the hysteresis reserve at the top's rise rate, so the final arc ends that reserve below the top. Once the
+current arc holds the whole band until the end without a burn the slack is dropped (as the bottom's reserve,
+it is for arcs after a planned burn), so the noise of the last days does not call for one more small burn.
+Earlier burns are planned as without the end: with the free terminal over several burns they moved earlier
+(cheaper in Δa) and left the last arc at its longest, which cost one more burn at critical ±100 m.
 
 dḊ/dΔa is learnt from the controller's own burns: once a full lock-out of post-burn data exists, the
 burn's Ḋ jump is fitted without its prior from the data before and after it (``_fit(jump_prior=False)``);
@@ -125,7 +130,7 @@ class MpcSettings:
     plan_with_ddot_offset: bool = True  # correct the planning forecast by the fitted D̈ offset
     top_ddot_window_s: float = 3 * DAY  # the top of the band is lowered by the rise at the max D̈ of this window
     mission_end_s: float | None = None  # plans end here (free terminal state) instead of horizon_s ahead (see below)
-    mission_end_slack_s: float = DAY  # ... and keep D inside the band this long after it
+    mission_end_slack_s: float | None = None  # ... keep D in the band this long after it (None: see below)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.d_min_m) and math.isfinite(self.d_max_m) and self.d_min_m < self.d_max_m):
@@ -144,11 +149,15 @@ class MpcSettings:
                   ("ddot_offset_sigma", self.ddot_offset_sigma, 0.0, 1.0),
                   ("ddot_offset_tau_s", self.ddot_offset_tau_s, 3600.0, 365 * DAY),
                   ("jump_prior_sigma", self.jump_prior_sigma, 1e-4, 1.0),
-                  ("top_ddot_window_s", self.top_ddot_window_s, 0.0, 3660 * DAY),
-                  ("mission_end_slack_s", self.mission_end_slack_s, 0.0, 30 * DAY))
+                  ("top_ddot_window_s", self.top_ddot_window_s, 0.0, 3660 * DAY))
         for name, value, lo, hi in checks:
             if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
                 raise InputError(f"settings.{name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
+        slack = self.mission_end_slack_s
+        if slack is not None and (isinstance(slack, bool) or not (isinstance(slack, int | float)
+                                                                  and math.isfinite(slack) and 0.0 <= slack <= 30 * DAY)):
+            raise InputError(f"settings.mission_end_slack_s = {slack!r} s is outside the allowed range [0, "
+                             f"{30 * DAY:.0f}] s")
         end = self.mission_end_s
         if end is not None and (isinstance(end, bool) or not (isinstance(end, int | float) and math.isfinite(end)
                                                               and 0.0 < end <= 3660 * DAY)):
@@ -446,14 +455,28 @@ class NlpMpcController:
                    v_hat)  # near the top of a long arc whose D̈ fell, the current Ḋ is the faster
         d_top = st.d_max_m - min(rise * st.execution_latency_s, 0.1 * (st.d_max_m - st.d_min_m))
         d_clip = min(d_clip, d_top - m0)
-        horizon, options = st.horizon_s, self._options
-        if st.mission_end_s is not None and t_now + horizon > st.mission_end_s + st.mission_end_slack_s:
-            # the mission ends inside the horizon: nothing is owed for the drift after it (free terminal state)
-            horizon, options = st.mission_end_s + st.mission_end_slack_s - t_now, replace(options, terminal="free")
         problem = ControlProblem(model, DriftState(t_now, d_clip, v_hat, ex, ey), st.d_min_m, d_top,
-                                 horizon, margins=margins, min_spacing_s=st.min_spacing_s,
+                                 st.horizon_s, margins=margins, min_spacing_s=st.min_spacing_s,
                                  earliest_burn_s=earliest, max_dv_per_burn_mps=st.max_dv_per_burn_mps,
                                  e_tolerance=st.e_tolerance)
+        options = self._options
+        end = st.mission_end_s
+        # the band holds a slack past the end, with no burn in it: by default the time the track takes to rise by the
+        # hysteresis reserve at the top, i.e. the final arc ends that reserve below the top
+        slack = st.mission_end_slack_s if st.mission_end_slack_s is not None else min(reserve / max(rise, 1e-9), DAY)
+        if end is not None and t_now + st.horizon_s > end + slack:
+            last = problem.replace(horizon_s=end + slack - t_now, blackouts=((end, end + slack),) if slack else ())
+            g_last = greedy_plan(last)
+            if g_last.feasible and g_last.count <= 1:
+                # the last burn of the mission (or none): nothing is owed for the drift after the end (free terminal)
+                problem, options = last, replace(options, terminal="free")
+                final = problem.replace(horizon_s=end - t_now, blackouts=())
+                g_final = greedy_plan(final) if g_last.count == 1 else None
+                if g_final is not None and g_final.feasible and g_final.count == 0:
+                    # in the final arc (inside the whole band until the end without a burn) the slack is dropped, as
+                    # the reserve at the bottom is for the arcs after a planned burn: errors since the last burn are
+                    # absorbed instead of answered by a small burn just before the end
+                    problem = final
         plan = solve_problem(problem, options, self._cache, strategy_label="nlp-mpc")
         if plan.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and problem.margins.lower_reserve_m > 0.0:
             # the reserve is a preference: without room for it (e.g. already above D_max − reserve) plan without
@@ -489,7 +512,7 @@ class NlpMpcController:
         arc_min = math.nan
         if first is not None and usable:
             t_next = second_t if math.isfinite(second_t) else first.epoch_s + 10 * DAY
-            t_arc = np.linspace(first.epoch_s, min(t_next, t_now + horizon), 200)[1:]
+            t_arc = np.linspace(first.epoch_s, min(t_next, problem.t_end_s), 200)[1:]
             arc_min = float(np.min(model.predict(problem.x0, [first], t_arc).d_m))
         self.decisions.append(MpcDecision(t_now, d_hat, v_hat, s_d, s_v, str(plan.status), plan.maneuver_count,
                                           plan.count_lower_bound, None if first is None else first.epoch_s,

@@ -74,7 +74,7 @@ def test_simulate_json_contract(tmp_path: object) -> None:
 
 def test_simulate_bad_inputs_fail_before_running() -> None:
     cases = ((["--law", "bang-bang"], "law"), (["--days", "0"], "days"), (["--deadband-m", "-5"], "deadband"),
-             (["--profile", "moderate@scale=x"], "scale"))
+             (["--profile", "moderate@scale=x"], "scale"), (["--control-margin-m", "2000"], "control_margin_m"))
     for args, field in cases:
         res = runner.invoke(app, ["simulate", *args])
         assert res.exit_code == 2 and field in res.output, res.output

@@ -475,15 +475,17 @@ def test_mpc_top_holds_a_late_burn_when_ddot_fell_during_the_arc() -> None:
 
 
 def test_mpc_sizes_the_last_burn_for_the_mission_end() -> None:
-    """With ``mission_end_s`` the plan ends there (plus ``mission_end_slack_s``) with a free terminal state: the
-    last burn only keeps D inside the band until the end instead of buying a full arc. Plant: constant D'' = C,
+    """With ``mission_end_s`` the plan ends there with a free terminal state (the band held a slack past it, by
+    default the time to rise by the hysteresis reserve at the top): the last burn only keeps D inside the band
+    until the end instead of buying a full arc, and no small burn follows it just before the end. Plant: constant D'' = C,
     band ±1000 m, the track at the top ~6 days in, the mission ending at 28 days. Reference: brute force over
     the second burn's epoch (600 s grid) with the first as executed; for a constant-D'' arc
     D = D_b + Ḋ⁺τ + Cτ²/2 the largest Ḋ⁺ keeping D ≤ top until the end + slack (length L) is
     (top − D_b − CL²/2)/L, admissible when the apex stays above the bottom; Δa = (Ḋ⁻ − Ḋ⁺)/|γ| (γ: Galski
     Eq 13). The band is the controller's: top lowered by the latency's drift at sqrt(2 C W), bottom raised by
-    the 2.5 % reserve. Measured: 42.28 m at 17.45 d against 42.28 m at 17.44 d (41.10 m on the bare ±1000 m);
-    the receding horizon's second burn is 98.3 m, the full arc's."""
+    the 2.5 % reserve. Measured: 36.42 m at 17.00 d against 36.39 m at 16.99 d (35.23 m on the bare ±1000 m);
+    the receding horizon's second burn is 98.3 m, the full arc's. Without dropping the slack in the final arc
+    (planner/mpc.py) a third burn of 0.7 m came 5 h before the end."""
     t = np.arange(0.0, 60 * DAY + 1.0, 3 * 3600.0)
     prof = DdotProfile(t, np.full(t.size, C))
     plant = PredictionModel.from_reference(REF, prof)
@@ -494,13 +496,15 @@ def test_mpc_sizes_the_last_burn_for_the_mission_end() -> None:
     _, _, _, receding = _mpc_on_plant(replace(st, mission_end_s=None), prof, plant, 28.0, 2.0, 5)
     assert len(burns) == len(receding) == 2  # no extra burn at the end
     assert lo >= -1000.0 and hi <= 1000.0, (lo, hi)
-    top = 1000.0 - math.sqrt(2.0 * C * 2000.0) * st.execution_latency_s
+    rise = math.sqrt(2.0 * C * 2000.0)
+    slack = st.hysteresis_fraction * 2000.0 / rise  # default: the time to rise by the reserve at the top
+    top = 1000.0 - rise * st.execution_latency_s
     bottom = -1000.0 + st.hysteresis_fraction * 2000.0
     best = (math.inf, math.nan)
     for t2 in np.arange(burns[0][0] + st.min_spacing_s, end, 600.0):
         s = plant.predict(x0, burns[:1], [t2])
         d_b, v_b = float(s.d_m[0]), float(s.d_dot_mps[0])
-        span = end + st.mission_end_slack_s - t2
+        span = end + slack - t2
         v_plus = (top - d_b - C * span * span / 2.0) / span
         if v_plus < 0.0 and -v_plus / C <= span and d_b - v_plus * v_plus / (2.0 * C) < bottom:
             continue  # the arc would dip below the bottom
