@@ -197,7 +197,8 @@ def simulate(
     try:
         sc = Scenario(law=law, profile=profile, forecast=forecast, deadband_m=deadband_m,
                       requirement_m=requirement_m, control_margin_m=control_margin_m,
-                      mission_end_known=mission_end_known, days=days, seed=seed, step_m=step_m, smoothing_d_h=smoothing_d_h, smoothing_ddot_h=smoothing_ddot_h, ddot=ddot,
+                      mission_end_known=mission_end_known, days=days, seed=seed, step_m=step_m,
+                      smoothing_d_h=smoothing_d_h, smoothing_ddot_h=smoothing_ddot_h, ddot=ddot,
                       ddot_mode=ddot_mode, match_ripple=match_ripple,
                       lag_compensation=lag_compensation, navigation=not noise_free, epoch=_epoch(epoch))
         ctx, cb = _progress_bar(f"{law} {profile} +-{deadband_m:g} m")

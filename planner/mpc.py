@@ -129,7 +129,7 @@ class MpcSettings:
     fit_across_burns: bool = False  # fit the data before the last burn too (its Ḋ jump a parameter)
     plan_with_ddot_offset: bool = True  # correct the planning forecast by the fitted D̈ offset
     top_ddot_window_s: float = 3 * DAY  # the top of the band is lowered by the rise at the max D̈ of this window
-    mission_end_s: float | None = None  # plans end here (free terminal state) instead of horizon_s ahead (see below)
+    mission_end_s: float | None = None  # the mission ends here: its last burn is sized for it (see below)
     mission_end_slack_s: float | None = None  # ... keep D in the band this long after it (None: see below)
 
     def __post_init__(self) -> None:
@@ -153,15 +153,11 @@ class MpcSettings:
         for name, value, lo, hi in checks:
             if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
                 raise InputError(f"settings.{name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
-        slack = self.mission_end_slack_s
-        if slack is not None and (isinstance(slack, bool) or not (isinstance(slack, int | float)
-                                                                  and math.isfinite(slack) and 0.0 <= slack <= 30 * DAY)):
-            raise InputError(f"settings.mission_end_slack_s = {slack!r} s is outside the allowed range [0, "
-                             f"{30 * DAY:.0f}] s")
-        end = self.mission_end_s
-        if end is not None and (isinstance(end, bool) or not (isinstance(end, int | float) and math.isfinite(end)
-                                                              and 0.0 < end <= 3660 * DAY)):
-            raise InputError(f"settings.mission_end_s = {end!r} s is outside the allowed range (0, {3660 * DAY:.0f}] s")
+        for name, lo, hi in (("mission_end_slack_s", 0.0, 30 * DAY), ("mission_end_s", 1.0, 3660 * DAY)):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
+                                                              and lo <= v <= hi)):
+                raise InputError(f"settings.{name} = {v!r} s is outside the allowed range [{lo:g}, {hi:g}] s (or None)")
         g = self.gain_per_s
         for name in ("robust", "learn_gain", "fit_across_burns", "plan_with_ddot_offset"):
             if not isinstance(getattr(self, name), bool):

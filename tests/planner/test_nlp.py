@@ -330,7 +330,7 @@ def test_mpc_learns_the_drift_gain_from_its_own_burns() -> None:
 
 def _mpc_on_plant(settings: MpcSettings, forecast: DdotProfile, plant: PredictionModel, days: float,
                   sigma_m: float, seed: int, delay_s: float = 0.0
-                  ) -> tuple[NlpMpcController, list[float], tuple[float, float], list[tuple[float, float, float, float]]]:
+                  ) -> tuple[NlpMpcController, list[float], tuple[float, float], list[tuple[float, ...]]]:
     """Run the controller against ``plant`` with noisy observations every 300 s, each command executed
     ``delay_s`` after it is issued. Returns the controller, Ḋ̂ − plant Ḋ at every decision (m/day), the
     plant's (smallest, largest) D (m) and the executed burns (epoch, Δa, Δe_x, Δe_y)."""
@@ -477,8 +477,8 @@ def test_mpc_top_holds_a_late_burn_when_ddot_fell_during_the_arc() -> None:
 def test_mpc_sizes_the_last_burn_for_the_mission_end() -> None:
     """With ``mission_end_s`` the plan ends there with a free terminal state (the band held a slack past it, by
     default the time to rise by the hysteresis reserve at the top): the last burn only keeps D inside the band
-    until the end instead of buying a full arc, and no small burn follows it just before the end. Plant: constant D'' = C,
-    band ±1000 m, the track at the top ~6 days in, the mission ending at 28 days. Reference: brute force over
+    until the end instead of buying a full arc, and no small burn follows it just before the end. Plant: constant
+    D'' = C, band ±1000 m, the track at the top ~6 days in, the mission ending at 28 days. Reference: brute force over
     the second burn's epoch (600 s grid) with the first as executed; for a constant-D'' arc
     D = D_b + Ḋ⁺τ + Cτ²/2 the largest Ḋ⁺ keeping D ≤ top until the end + slack (length L) is
     (top − D_b − CL²/2)/L, admissible when the apex stays above the bottom; Δa = (Ḋ⁻ − Ḋ⁺)/|γ| (γ: Galski
