@@ -469,7 +469,7 @@ def closed_loop_section(quick: bool, workers: int, seeds: tuple[int, ...] = (1,)
             (n, h, sd, _overshoot_m(results[("galski", n, h, sd, 0.0, False)], h)) for n, h, sd in outside]),
             strict=True))
     rows, rows_h = [], []
-    met = {k: 0 for k in ("count", "fewer", "inside", "delta_a", "net", "end_count", "end_fewer", "end_inside",
+    met = {k: 0 for k in ("count", "fewer", "inside", "delta_a", "net", "fuel", "end_count", "end_fewer", "end_inside",
                           "end_delta_a", "h_fewer", "h_delta_a", "h_end_delta_a", "h_n")}
     for name, half in scen:
         sc = build(name, 365)
@@ -484,6 +484,7 @@ def closed_loop_section(quick: bool, workers: int, seeds: tuple[int, ...] = (1,)
             met["inside"] += m["time_outside_band_s"] == 0.0
             met["delta_a"] += m["total_delta_a_m"] <= g["total_delta_a_m"]
             met["net"] += m["net_delta_a_m"] <= g["net_delta_a_m"]
+            met["fuel"] += m["propellant_kg"] <= g["propellant_kg"]
             met["end_count"] += e["maneuver_count"] <= target
             met["end_fewer"] += e["maneuver_count"] < g["maneuver_count"]
             met["end_inside"] += e["time_outside_band_s"] == 0.0
@@ -491,6 +492,7 @@ def closed_loop_section(quick: bool, workers: int, seeds: tuple[int, ...] = (1,)
             rows.append([name, f"±{half:.0f}", seed, lb, target, g["maneuver_count"], m["maneuver_count"],
                          e["maneuver_count"], round(g["total_delta_a_m"], 1), round(m["total_delta_a_m"], 1),
                          round(e["total_delta_a_m"], 1), round(g["net_delta_a_m"], 1), round(m["net_delta_a_m"], 1),
+                         round(g["propellant_kg"], 4), round(m["propellant_kg"], 4), round(e["propellant_kg"], 4),
                          f"{g['min_drift_m']:.0f} .. {g['max_drift_m']:.0f}",
                          f"{m['min_drift_m']:.0f} .. {m['max_drift_m']:.0f}",
                          f"{e['min_drift_m']:.0f} .. {e['max_drift_m']:.0f}",
@@ -507,6 +509,7 @@ def closed_loop_section(quick: bool, workers: int, seeds: tuple[int, ...] = (1,)
                            m["maneuver_count"], round(h["total_delta_a_m"], 1) if h else "–",
                            round(m["total_delta_a_m"], 1), round(e["total_delta_a_m"], 1),
                            round(h["net_delta_a_m"], 1) if h else "–", round(m["net_delta_a_m"], 1),
+                           round(h["propellant_kg"], 4) if h else "–", round(m["propellant_kg"], 4),
                            f"{h['min_drift_m']:.0f} .. {h['max_drift_m']:.0f}" if h else "–",
                            round(h["time_outside_band_s"] / DAY, 2) if h else "–"])
     n = len(rows)
@@ -528,13 +531,15 @@ def closed_loop_section(quick: bool, workers: int, seeds: tuple[int, ...] = (1,)
         "optimal plan never lowers a. Target: count ≤ max(LB + 1, 1.1 LB).", "",
         md_table(["profile", "band m", "seed", "lower bound", "target ≤", "Galski count", "nlp-mpc count",
                   "nlp-mpc (end known) count", "Galski ΣΔa m", "nlp-mpc ΣΔa m", "nlp-mpc (end known) ΣΔa m",
-                  "Galski ΣΔa − Δā m", "nlp-mpc ΣΔa − Δā m", "Galski D range m", "nlp-mpc D range m",
+                  "Galski ΣΔa − Δā m", "nlp-mpc ΣΔa − Δā m", "Galski propellant kg", "nlp-mpc propellant kg",
+                  "nlp-mpc (end known) propellant kg", "Galski D range m", "nlp-mpc D range m",
                   "nlp-mpc (end known) D range m", "Galski days outside", "nlp-mpc days outside",
                   "nlp-mpc (end known) days outside", "Galski lowering burns", "nlp-mpc lowering burns (both)",
                   "Galski wall s", "nlp-mpc wall s"], rows), "",
         f"nlp-mpc against the targets, in {n} runs: count ≤ target in {met['count']}, strictly fewer burns than "
         f"Galski in {met['fewer']}, zero time outside in {met['inside']}, ΣΔa ≤ Galski's in {met['delta_a']} "
-        f"(ΣΔa − Δā ≤ Galski's in {met['net']}). With the end known: count ≤ target in {met['end_count']}, "
+        f"(ΣΔa − Δā ≤ Galski's in {met['net']}; propellant ≤ Galski's in {met['fuel']}). With the end known: "
+        f"count ≤ target in {met['end_count']}, "
         f"strictly fewer in {met['end_fewer']}, zero time outside in {met['end_inside']}, ΣΔa ≤ Galski's in "
         f"{met['end_delta_a']}.", "",
         "ΣΔa − Δā: the burns' total less the year's change of the truth's orbit-averaged a (the part of ΣΔa that "
@@ -548,7 +553,8 @@ def closed_loop_section(quick: bool, workers: int, seeds: tuple[int, ...] = (1,)
         "",
         md_table(["profile", "band m", "seed", "lower bound", "Galski margin m", "Galski count", "nlp-mpc count",
                   "Galski ΣΔa m", "nlp-mpc ΣΔa m", "nlp-mpc (end known) ΣΔa m", "Galski ΣΔa − Δā m",
-                  "nlp-mpc ΣΔa − Δā m", "Galski D range m", "Galski days outside"], rows_h), "",
+                  "nlp-mpc ΣΔa − Δā m", "Galski propellant kg", "nlp-mpc propellant kg", "Galski D range m",
+                  "Galski days outside"], rows_h), "",
         f"Against the band-holding Galski law ({met['h_n']} of {n} runs held the band): nlp-mpc strictly fewer "
         f"burns in {met['h_fewer']}, ΣΔa ≤ Galski's in {met['h_delta_a']} ({met['h_end_delta_a']} with the end "
         "known).", ""])
