@@ -528,7 +528,8 @@ def closed_loop_section(quick: bool, workers: int, seeds: tuple[int, ...] = (1,)
         "(`MpcSettings.mission_end_s`, CLI `--mission-end-known`): once the rest of the run needs at most one burn "
         "it plans to the end with a free terminal state (the band held a few hours more, the time the track takes to "
         "rise by the 2.5 % reserve), so the last burn is sized for the days left instead of a full arc. Lowering "
-        "burns (Δa < 0) are corrections: with D̈ > 0 an optimal plan never lowers a. Target: count ≤ max(LB + 1, 1.1 LB).", "",
+        "burns (Δa < 0) are corrections: with D̈ > 0 an optimal plan never lowers a. "
+        "Target: count ≤ max(LB + 1, 1.1 LB).", "",
         md_table(["profile", "band m", "seed", "lower bound", "target ≤", "Galski count", "nlp-mpc count",
                   "nlp-mpc (end known) count", "Galski ΣΔa m", "nlp-mpc ΣΔa m", "nlp-mpc (end known) ΣΔa m",
                   "Galski ΣΔa − Δā m", "nlp-mpc ΣΔa − Δā m", "Galski propellant kg", "nlp-mpc propellant kg",
