@@ -482,8 +482,8 @@ class WarmStart:
         return len(self.epochs_s)
 
 
-def _classify(problem: ControlProblem, epochs: Sequence[float], da: Sequence[float], dex: Sequence[float],
-              dey: Sequence[float]) -> tuple[tuple[str, ...], tuple[float, ...]]:
+def _classify(problem: ControlProblem, epochs: Vec, da: Vec, dex: Vec,
+              dey: Vec) -> tuple[tuple[str, ...], tuple[float, ...]]:
     """Arc kinds / minimum times of a schedule under the prediction model (for non-greedy warm starts)."""
     m = problem.model
     ops = NumpyOps(m.ddot)
