@@ -153,7 +153,8 @@ class MpcSettings:
         for name, value, lo, hi in checks:
             if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
                 raise InputError(f"settings.{name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
-        for name, lo, hi in (("mission_end_slack_s", 0.0, 30 * DAY), ("mission_end_s", 1.0, 3660 * DAY)):
+        for name, lo, hi in (("command_lead_s", 0.0, DAY), ("mission_end_slack_s", 0.0, 30 * DAY),
+                             ("mission_end_s", 1.0, 3660 * DAY)):
             v = getattr(self, name)
             if v is not None and (isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
                                                               and lo <= v <= hi)):
@@ -162,10 +163,6 @@ class MpcSettings:
         for name in ("robust", "learn_gain", "fit_across_burns", "plan_with_ddot_offset"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"settings.{name} = {getattr(self, name)!r} is not a bool")
-        lead = self.command_lead_s
-        if lead is not None and (isinstance(lead, bool) or not (isinstance(lead, int | float) and math.isfinite(lead)
-                                                                and 0.0 <= lead <= DAY)):
-            raise InputError(f"settings.command_lead_s = {lead!r} s is outside the allowed range [0, 86400] s")
         if g is not None and not (isinstance(g, int | float) and math.isfinite(g) and -1e-3 <= g < 0.0):
             raise InputError(f"settings.gain_per_s = {g!r} 1/s is outside the allowed range [-1e-3, 0) 1/s")
 
