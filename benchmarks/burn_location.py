@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.planner import md_table
+from benchmarks.planner import closed_loop_scenario, md_table
 from models.elements import nonsingular_arrays
 from models.propagator import Burn, ForceModel, orbit_average
 from models.reference import design_reference
@@ -78,10 +78,9 @@ def _sweep() -> list[list[Any]]:
 
 
 def _closed_loop(law: str) -> list[Any]:
-    from analytics.scenario import Scenario, run_scenario
+    from analytics.scenario import run_scenario
 
-    res = run_scenario(Scenario(law=law, profile="moderate", deadband_m=3900.0, days=365.0, seed=1, ddot_mode="arc",
-                                match_ripple=True, nav_every_fix=True))
+    res = run_scenario(closed_loop_scenario(law, "moderate", 3900.0, 1))
     ms = res.maneuvers
     cmd = sum(m.delta_a_cmd_m for m in ms)
     real = sum(m.realised_delta_a_m for m in ms)

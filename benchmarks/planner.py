@@ -415,15 +415,22 @@ def truth_section(quick: bool) -> str:
         *[f"- {line}" for line in log], ""])
 
 
-def _closed_loop_case(args: tuple[str, str, float, int, float, bool]) -> dict[str, Any]:
+def closed_loop_scenario(law: str, profile: str, half: float, seed: int, margin_m: float = 0.0,
+                         end_known: bool = False) -> Any:
+    """The closed-loop year of this benchmark: Galski with Eq 12 over the arc and ripple-matched windows, the
+    navigator on every 9 s fix (``analytics.scenario.Scenario``)."""
     from analytics.scenario import Scenario as Sim
+
+    return Sim(law=law, profile=profile, deadband_m=half, days=365.0, seed=seed, ddot_mode="arc", match_ripple=True,
+               nav_every_fix=True, control_margin_m=margin_m, mission_end_known=end_known)
+
+
+def _closed_loop_case(args: tuple[str, str, float, int, float, bool]) -> dict[str, Any]:
     from analytics.scenario import run_scenario
 
     law, profile, half, seed, margin, end_known = args
     wall = time.perf_counter()
-    res = run_scenario(Sim(law=law, profile=profile, deadband_m=half, days=365.0, seed=seed,
-                           ddot_mode="arc", match_ripple=True, nav_every_fix=True, control_margin_m=margin,
-                           mission_end_known=end_known))
+    res = run_scenario(closed_loop_scenario(law, profile, half, seed, margin, end_known))
     out = dict(res.summary)
     out["wall_s"] = time.perf_counter() - wall
     out["lowering_burns"] = sum(1 for m in res.maneuvers if m.delta_a_cmd_m < 0.0)
