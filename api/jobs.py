@@ -24,32 +24,20 @@ import traceback
 from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
+from analytics.outcome import JobContext, JobFn
 from api.storage import Storage, StorageError
 
 log = logging.getLogger("trackkeeper.jobs")
 
 T = TypeVar("T")
-ProgressFn = Callable[[float, str], None]
 
 # Modules imported by every worker at start so the first request does not pay for them.
 WARM_MODULES = ("numpy", "scipy.integrate", "models.truth", "models.mean_elements", "planner.kuga")
 PROGRESS_MIN_INTERVAL_S = 0.25  # s, at most ~4 progress writes per second per job
 
 
-@dataclass(frozen=True)
-class JobContext:
-    """What a job function gets besides its inputs: progress reporting and the registry's callables."""
-
-    job_id: str
-    progress: ProgressFn
-    strategies: Mapping[str, Callable[..., Any]] = field(default_factory=dict)
-    verifier: Callable[..., Any] | None = None
-
-
-JobFn = Callable[[dict[str, Any], JobContext], dict[str, Any]]
 
 
 # --------------------------------------------------------------------------------------------------

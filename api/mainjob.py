@@ -12,10 +12,11 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from analytics.registry import default_registry
 from analytics.scenario import Scenario, run_scenario
 from api.report import render_report
 from api.schemas import PlanRequest
-from api.service import default_registry, plan_local
+from api.service import plan_local
 
 SUMMARY_KEYS = ("maneuver_count", "total_delta_a_m", "total_dv_mps", "propellant_kg", "max_drift_m",
                 "min_drift_m", "time_outside_band_s", "wall_s")

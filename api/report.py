@@ -29,6 +29,7 @@ from datetime import datetime, timedelta
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from analytics.verify import SERIES_KEY
 from api.schemas import PlanResponse
 
 if TYPE_CHECKING:  # analytics is imported only by the callers that pass its results
@@ -44,7 +45,6 @@ font-weight:600;color:#fff}.optimal{background:#1a7f37}.degraded{background:#9a6
 .invalid-input,.limit{background:#cf222e}pre{background:#f6f8fa;padding:.8em;overflow:auto;font-size:.8em}
 img{max-width:100%;border:1px solid #d0d7de}.muted{color:#57606a}
 """
-SERIES_KEY = "drift_series"  # verification.summary[SERIES_KEY] = {"t_days": [...], "drift_m": [...]}
 
 
 # ==================================================================================================

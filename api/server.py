@@ -36,6 +36,7 @@ from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse
 from pydantic import BaseModel
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from analytics.plan_path import Registry
 from api.schemas import (
     BudgetRequest,
     ComparisonRequest,
@@ -50,7 +51,7 @@ from api.schemas import (
     explain,
     value_text,
 )
-from api.service import PlanService, Registry, ServiceError
+from api.service import PlanService, ServiceError
 from api.settings import Settings
 
 log = logging.getLogger("trackkeeper.server")

@@ -27,7 +27,7 @@ from pathlib import Path
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-ABSOLUTE_MAX_HORIZON_DAYS = 3660.0  # days: hard schema bound (10 years); settings may only lower it
+from analytics.schema import ABSOLUTE_MAX_HORIZON_DAYS  # noqa: F401 - the schema bound
 
 
 class Settings(BaseSettings):

@@ -25,8 +25,8 @@ import pytest
 from fastapi.testclient import TestClient
 from typer.testing import CliRunner
 
+from analytics.registry import default_registry
 from api.server import create_app
-from api.service import default_registry
 from api.settings import Settings
 
 TOKEN = "catalogue-token-0123456789"

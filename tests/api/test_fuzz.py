@@ -52,10 +52,13 @@ from schemathesis import GenerationMode
 from schemathesis.checks import CHECKS, load_all_checks
 from schemathesis.core.result import Ok
 
+from analytics.case import build_case as build_scenario
+from analytics.outcome import PlanOutcome
+from analytics.plan_path import Registry
+from analytics.strategies import kuga_strategy
 from api.jobs import JobContext
 from api.schemas import BudgetRequest, ComparisonRequest, PlanRequest
 from api.server import create_app
-from api.service import PlanOutcome, Registry, build_scenario, kuga_strategy
 from api.settings import Settings
 from planner.plan import Plan, PlanStatus
 

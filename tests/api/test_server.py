@@ -18,10 +18,15 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
+from analytics.case import Case as Scenario
+from analytics.case import build_case as build_scenario
+from analytics.outcome import PlanOutcome
+from analytics.plan_path import Registry, run_strategy
+from analytics.registry import default_registry
 from api.opm import validate_opm
 from api.schemas import PlanRequest
 from api.server import create_app
-from api.service import PlanOutcome, Registry, Scenario, build_scenario, default_registry, plan_local, run_strategy
+from api.service import plan_local
 from api.settings import Settings
 from api.storage import Storage, StorageError
 from planner.plan import Plan, PlanStatus

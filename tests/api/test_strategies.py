@@ -21,10 +21,10 @@ from fastapi.testclient import TestClient
 from typer.testing import CliRunner
 
 from analytics.scenario import Scenario, run_scenario
+from analytics.strategies import BURN_LEAD_S, GALSKI_DDOT_MODE
 from api.cli import app as cli_app
 from api.server import create_app
 from api.settings import Settings
-from api.strategies import BURN_LEAD_S, GALSKI_DDOT_MODE
 
 BAND_M = 1000.0
 GALSKI_DAYS = 60.0  # first maneuver after ~5 days at ±1 km on the moderate profile, then one every ~13 days

@@ -1,4 +1,9 @@
-"""Service adapters for the plan-level strategies other than ``kuga`` (which lives in api/service.py).
+"""The plan-level strategies, peers in one registry (``analytics.plan_path.default_registry``).
+
+``kuga`` -- Kuga's laws cycle by cycle on the mean-element prediction (orbit mechanics in planner/kuga_schedule.py)
+-----------------------------------------------------------------------------------------------------------------
+See :func:`kuga_strategy`.
+
 
 ``nlp``, ``milp`` -- the optimal planners (planner/nlp.py, planner/milp.py)
 ---------------------------------------------------------------------------
@@ -53,13 +58,26 @@ from typing import Any
 
 import numpy as np
 
-from api.schemas import OnReferenceState, PlanRequest, PresetProfile
-from api.service import DriftPrediction, PlanOutcome, Scenario, build_scenario
+from analytics.case import Case, build_case
+from analytics.outcome import DriftPrediction, PlanOutcome
+from analytics.plan_result import MAX_SERIES_POINTS, iso_epoch
+from analytics.schema import OnReferenceState, PlanRequest, PresetProfile
 from models.constants import MU_EARTH, SECONDS_PER_DAY
 from models.errors import InputError
+from models.reference import frozen_eccentricity
+from models.satellite import propellant_for_dv
 from models.truth import default_truth, mean_element_model
+from planner.kuga_schedule import (
+    CHUNK_S,
+    SAMPLE_MIN_S,
+    boundary_crossing,
+    cycle_decay,
+    drift_along,
+    drift_rate,
+    eccentricity_correction,
+)
 from planner.nlp import PlanOptions, plan_optimal
-from planner.plan import Maneuver, Plan, PlanStatus
+from planner.plan import Infeasibility, Maneuver, Plan, PlanStatus
 from planner.prediction import DdotProfile, DriftState, PredictionModel, ddot_profile_from_mean_model
 
 DDOT_STEP_S = 6 * 3600.0
@@ -68,6 +86,7 @@ PREDICTION_MAX_POINTS = 4000  # the grid is coarsened beyond this (the presentat
 CLOSED_LOOP_LAWS = ("galski", "constant")
 MIN_CLOSED_LOOP_DAYS = 0.1  # analytics.closed_loop.SimulationConfig's shortest run
 GALSKI_DDOT_MODE = "arc"
+MAX_MANEUVERS = 5000  # a plan with more is cut ("limit" status)
 BURN_LEAD_S = 60.0  # s, a closed-loop burn's maneuver epoch precedes its execution by this much
 
 
@@ -96,7 +115,7 @@ def optimal_prediction(ref: Any, ddot: DdotProfile, x0: DriftState, plan: Plan, 
 
 
 def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
-    sc = build_scenario(req, with_profile=True)
+    sc = build_case(req, with_profile=True)
     if sc.profile is None:
         raise InputError("solar_profile: the optimal planners need a solar profile for the D-ddot forecast")
     mp, ini = mean_element_model(default_truth(sc.satellite, sc.epoch, sc.profile, sc.ref), sc.ref)
@@ -138,7 +157,7 @@ def _law_parameters(controller: Any) -> dict[str, Any]:
     return out
 
 
-def _executed_to_maneuvers(sc: Scenario, executed: Any) -> tuple[Maneuver, ...]:
+def _executed_to_maneuvers(sc: Case, executed: Any) -> tuple[Maneuver, ...]:
     """The simulator's executed commands in the Plan vocabulary.
 
     A tangential command is one burn started when commanded; its maneuver epoch is ``BURN_LEAD_S``
@@ -186,8 +205,8 @@ def closed_loop_law_strategy(req: PlanRequest, law: str) -> PlanOutcome:
     if req.horizon_days < MIN_CLOSED_LOOP_DAYS:
         raise InputError(f"horizon_days: {req.horizon_days:g} days is outside the allowed range "
                          f"[{MIN_CLOSED_LOOP_DAYS:g}, ...] days for the closed-loop laws")
-    sc = build_scenario(req, with_profile=True)
-    if sc.profile is None:  # pragma: no cover - build_scenario(with_profile=True)
+    sc = build_case(req, with_profile=True)
+    if sc.profile is None:  # pragma: no cover - build_case(with_profile=True)
         raise InputError("solar_profile: the closed-loop laws need a solar profile")
     ref, d0 = sc.ref, sc.drift0_m
     lo, hi = sc.band_m
@@ -257,3 +276,188 @@ def galski_strategy(req: PlanRequest) -> PlanOutcome:
 def constant_strategy(req: PlanRequest) -> PlanOutcome:
     """The constant-amplitude law (planner.galski.ConstantAmplitudeController) in closed loop."""
     return closed_loop_law_strategy(req, "constant")
+
+
+# ==================================================================================================
+# kuga
+# ==================================================================================================
+KUGA_MODEL = ("mean-element model (J2/J2²/J4 secular rates, frozen-eccentricity rotation, orbit-averaged "
+              "NRLMSIS drag from the request's profile, luni-solar i/RAAN drift): the planner's own model, "
+              "not an independent closed-loop check")
+
+
+def kuga_strategy(req: PlanRequest) -> PlanOutcome:
+    """Open-loop schedule from Kuga's laws (planner.kuga) on the mean-element prediction.
+
+    From the initial state the mean elements are propagated (models.mean_elements, the request's
+    profile and satellite) until the ground track D reaches a dead-band boundary moving outwards
+    (crossing interpolated between samples). There the decay rate predicted for the coming cycle
+    (:func:`planner.kuga_schedule.cycle_decay`) and ξ, ε, the minimum cycle go to ``kuga.select_strategy``: at the east
+    (upper, D_max) boundary the optimal (Eq 11), conservative (Eq 18) or relaxed offset; at the west
+    boundary the left-boundary law (Eq 40). The semi-major axis is changed to that offset (Δa = offset −
+    current offset) by one tangential burn or two (``planner.two_burn``), with the eccentricity pulled
+    toward the frozen point (``planner.kuga_schedule.eccentricity_correction``); propellant from the rocket
+    equation, the mass and ballistic coefficient updated. Repeated to the horizon. No navigation or execution errors:
+    the prediction is the plan's own model (``prediction.model`` says so).
+    """
+    from models.mean_elements import MeanElementPropagator
+    from models.truth import InitialState, default_truth, radius_profile
+    from planner import kuga
+    from planner.two_burn import single_tangential, two_burn
+
+    sc = build_case(req)
+    if sc.profile is None:  # pragma: no cover - build_case(with_profile=True)
+        raise InputError("solar_profile: missing")
+    ref, track = sc.ref, sc.track
+    a_ref = ref.a_m
+    lo, hi = sc.band_m
+    width = hi - lo
+    opts = req.kuga
+    prop = default_truth(sc.satellite, sc.epoch, sc.profile, ref)
+    ini = InitialState(sc.y0, sc.mean0, track)
+    me = MeanElementPropagator(prop, radius_profile(ref, ini, sc.epoch))
+    mass = sc.satellite.mass_kg
+    me.set_mass(mass)
+    t_max_profile = (sc.profile.end - sc.epoch).total_seconds()
+    horizon = sc.horizon_s
+    step = max(SAMPLE_MIN_S, horizon / MAX_SERIES_POINTS)
+    k_gain = kuga.drift_gain_per_s(a_ref)
+    period_s = 2.0 * math.pi / ref.u_dot
+    lockout_s = max(opts.min_cycle_days * SECONDS_PER_DAY, period_s)  # no burn sooner after the last one
+    skip_until = -1.0
+
+    t = 0.0
+    x = sc.x0.copy()
+    d_now = float(drift_along(track, np.array([0.0]), x[None, :])[0])
+    ts: list[float] = [0.0]
+    ds: list[float] = [d_now]
+    das: list[float] = [float(x[0] - a_ref)]
+    maneuvers: list[Maneuver] = []
+    cycles: list[dict[str, Any]] = []
+    infeasibility: Infeasibility | None = None
+    status = PlanStatus.DEGRADED
+    limit_hit = False
+    while t < horizon - 1e-6 and infeasibility is None:
+        t_end = min(horizon, t + CHUNK_S)
+        grid = np.arange(t + step, t_end, step)
+        grid = np.append(grid[grid < t_end - 1e-6], t_end)
+        xs = me.propagate(x, grid, t0_s=t)
+        dd = drift_along(track, grid, xs)
+        prev = np.concatenate(([d_now], dd[:-1]))
+        out = (((dd > hi) & (dd > prev)) | ((dd < lo) & (dd < prev))) & (grid > skip_until)
+        if not np.any(out):
+            ts.extend(grid.tolist())
+            ds.extend(dd.tolist())
+            das.extend((xs[:, 0] - a_ref).tolist())
+            t, x, d_now = float(grid[-1]), xs[-1].copy(), float(dd[-1])
+            continue
+        k = int(np.argmax(out))
+        ts.extend(grid[:k].tolist())
+        ds.extend(dd[:k].tolist())
+        das.extend((xs[:k, 0] - a_ref).tolist())
+        t_prev = float(grid[k - 1]) if k > 0 else t
+        x_prev = xs[k - 1].copy() if k > 0 else x
+        d_prev = float(prev[k])
+        side = "right" if dd[k] > hi else "left"
+        bound = hi if side == "right" else lo
+        t_c, x_c, d_c = boundary_crossing(me, track, bound, t_prev, x_prev, d_prev, float(grid[k]), float(dd[k]))
+
+        adot, adot_drag = cycle_decay(me, track, x_c, t_c, t_max_profile, a_ref, width)
+        sel = kuga.select_strategy(adot, width, opts.decay_rate_uncertainty, opts.maneuver_accuracy_m, a_ref,
+                                   opts.min_cycle_days * SECONDS_PER_DAY, at_left_boundary=side == "left")
+        cycle_info: dict[str, Any] = {
+            "epoch_s": t_c, "boundary": "east (D_max)" if side == "right" else "west (D_min)",
+            "law": sel.strategy, "decay_rate_m_per_day": adot * SECONDS_PER_DAY,
+            "drag_decay_rate_m_per_day": adot_drag * SECONDS_PER_DAY, "offset_m": sel.offset_m,
+            "guaranteed_cycle_days": None if sel.guaranteed_interval_s is None
+            else sel.guaranteed_interval_s / SECONDS_PER_DAY,
+            "nominal_cycle_days": sel.optimal.interval_s / SECONDS_PER_DAY,
+        }
+        cycles.append(cycle_info)
+        if not sel.feasible or sel.offset_m is None:
+            inf = sel.infeasibility
+            infeasibility = Infeasibility(
+                constraint=inf.constraint if inf else "kuga_law", epoch_s=t_c,
+                shortfall=inf.shortfall if inf else 0.0, unit=inf.unit if inf else "s",
+                message=(inf.message if inf else sel.reason) + f" (at {iso_epoch(sc.epoch, t_c).isoformat()})",
+            )
+            ts.append(t_c)
+            ds.append(d_c)
+            das.append(float(x_c[0] - a_ref))
+            t, x = t_c, x_c
+            break
+        if len(maneuvers) >= MAX_MANEUVERS:
+            limit_hit = True
+            break
+        a_c = float(x_c[0])
+        d_rate = drift_rate(me, track, t_c, x_c)
+        delta_a = float(sel.offset_m + d_rate / k_gain)  # L' = -D' becomes K * offset (Kuga Eq 5)
+        skip_until = t_c + lockout_s
+        if abs(delta_a) < 1e-3:  # nothing to correct (1 mm of a)
+            ts.append(t_c)
+            ds.append(d_c)
+            das.append(float(x_c[0] - a_ref))
+            t, x, d_now = t_c, x_c, d_c
+            continue
+        e_f = frozen_eccentricity(a_c, float(x_c[3]))
+        dev = (float(x_c[1]), float(x_c[2] - e_f))
+        v = math.sqrt(MU_EARTH / a_c)
+        kind, dex, dey = eccentricity_correction(dev, delta_a, a_c, sc.eccentricity_tolerance)
+        if kind == "single":
+            dv1 = single_tangential(delta_a, a_c, v)
+            u1 = math.atan2(dey, dex) if delta_a >= 0.0 else math.atan2(-dey, -dex)
+            dv2, u2 = 0.0, (u1 + math.pi) % (2.0 * math.pi)
+            u1 %= 2.0 * math.pi
+        else:
+            tb = two_burn(delta_a, dex, dey, a_c, v)
+            dv1, dv2, u1, u2 = tb.dv1_mps, tb.dv2_mps, tb.u1_rad, tb.u2_rad
+        p1 = propellant_for_dv(mass, abs(dv1), sc.satellite.isp_s)
+        p2 = propellant_for_dv(mass - p1, abs(dv2), sc.satellite.isp_s)
+        mass -= p1 + p2
+        me.set_mass(mass)
+        reason = (f"{sel.strategy} law at the {cycle_info['boundary']} boundary: predicted decay "
+                  f"{adot * SECONDS_PER_DAY:.3f} m/day for the cycle, offset {sel.offset_m:.1f} m "
+                  f"({'Kuga Eq 40' if side == 'left' else 'Kuga Eqs 11-12/18'}), {kind} burn")
+        maneuvers.append(Maneuver(epoch_s=t_c, delta_a_m=delta_a, delta_ex=dex, delta_ey=dey, dv1_mps=dv1,
+                                  dv2_mps=dv2, u1_rad=u1, u2_rad=u2, propellant_kg=p1 + p2, reason=reason))
+        ts.append(t_c)
+        ds.append(d_c)
+        das.append(a_c - a_ref)
+        x = x_c.copy()
+        x[0] += delta_a
+        x[1] += dex
+        x[2] += dey
+        t, d_now = t_c, d_c
+        ts.append(t_c)
+        ds.append(d_c)
+        das.append(float(x[0] - a_ref))
+
+    t_arr, d_arr = np.array(ts), np.array(ds)
+    outside = bool(np.any((d_arr > hi + 1.0) | (d_arr < lo - 1.0)))
+    laws = sorted({c["law"] for c in cycles})
+    if infeasibility is not None:
+        status = PlanStatus.INFEASIBLE
+        message = f"Kuga's laws cannot keep the track in the band: {infeasibility.message}"
+    elif limit_hit:
+        status = PlanStatus.LIMIT
+        message = f"stopped after {MAX_MANEUVERS} maneuvers"
+    else:
+        message = (f"analytic schedule, {len(maneuvers)} maneuvers (laws: {', '.join(laws) or 'none needed'}); "
+                   "usable, not proven optimal over the horizon")
+        if outside:
+            message += "; the prediction leaves the band between maneuvers (see prediction)"
+    plan = Plan(
+        strategy="kuga", status=status, horizon_s=horizon, maneuvers=tuple(maneuvers), message=message,
+        infeasibility=infeasibility,
+        provenance={
+            "solver": {"name": "kuga-analytic (planner.kuga.select_strategy per cycle)", "status": status.value,
+                       "iterations": len(cycles)},
+            "force_model": prop.force_model.describe(),
+            "atmosphere": dict(prop.density.provenance),
+        },
+        diagnostics={"cycles": cycles, "sample_step_s": step,
+                     "kuga_inputs": {"xi": opts.decay_rate_uncertainty, "epsilon_m": opts.maneuver_accuracy_m,
+                                     "min_cycle_days": opts.min_cycle_days}},
+    )
+    prediction = DriftPrediction(KUGA_MODEL, t_arr, d_arr, np.array(das))
+    return PlanOutcome(plan=plan, scenario=sc, prediction=prediction)
