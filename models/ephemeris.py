@@ -22,7 +22,9 @@ def sun_position_m(jd_tt: float) -> np.ndarray:
     T = (jd_tt - 2451545.0) / 36525.0
     M = (357.5256 + 35999.049 * T) * _DEG
     lam = (282.9400 * _DEG) + M + (6892.0 * math.sin(M) + 72.0 * math.sin(2 * M)) * _ARCSEC
-    lam += 1.3972 * T * _DEG  # precession of the equinox from date to J2000 (M&G Eq 3.47)
+    # No precession term: M&G's Eq 3.43 mean longitude (282.9400° + M) is referred to the equinox of J2000;
+    # M&G add +1.3972° T only to go *to* the mean equinox of date. Added here it rotated the EME2000 output by
+    # 50″/yr (88″ rms against JPL DE421 over 2001-2002; 20″ without it: tests/models/test_ephemeris_jpl.py).
     r = (149.619 - 2.499 * math.cos(M) - 0.021 * math.cos(2 * M)) * 1e9
     x = r * math.cos(lam)
     y = r * math.sin(lam)
