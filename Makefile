@@ -6,6 +6,16 @@ STAMP := $(VENV)/.installed
 
 .PHONY: run test lint typecheck pytest bench clean browser
 
+# Defined before the first rule that names it: make expands a prerequisite list when it reads the
+# rule, so a variable defined further down is empty there (`make -p -n run` must show the stamp).
+# numba's on-disk cache does not notice edits to a jitted function's callees in other modules:
+# start from an empty cache whenever models/ changes.
+NUMBA_STAMP := .numba_cache/.stamp
+$(NUMBA_STAMP): $(wildcard models/*.py)
+	rm -rf .numba_cache && mkdir -p .numba_cache && touch $@
+
+export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
+
 $(STAMP): requirements.lock pyproject.toml
 	@command -v $(PY) >/dev/null 2>&1 || { echo "need Python 3.11 ($(PY)); set PY=/path/to/python3.11"; exit 1; }
 	$(PY) -m venv $(VENV)
@@ -22,14 +32,6 @@ lint: $(STAMP)
 
 typecheck: $(STAMP)
 	$(BIN)/mypy models planner analytics api
-
-# numba's on-disk cache does not notice edits to a jitted function's callees in other modules:
-# start from an empty cache whenever models/ changes.
-NUMBA_STAMP := .numba_cache/.stamp
-$(NUMBA_STAMP): $(wildcard models/*.py)
-	rm -rf .numba_cache && mkdir -p .numba_cache && touch $@
-
-export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 
 pytest: $(STAMP) $(NUMBA_STAMP)
 	$(BIN)/pytest -n 2 tests
