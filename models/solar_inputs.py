@@ -520,6 +520,54 @@ def celestrak_age(epoch: datetime | date, days: float = 1.0, path: str | Path | 
     return data_age(prof, epoch, days, file_date=fd, last_observed=last_obs)
 
 
+# --- splicing: a short-term forecast, then a longer one ---------------------------------------------
+
+
+def splice(profiles: list[SolarProfile], name: str | None = None) -> SolarProfile:
+    """One profile from several, in priority order: each day comes from the first profile that covers it.
+
+    Starts at the first profile's start and runs to the last day any profile covers; the days must be
+    contiguous (InputError naming the gap). Flags are kept per day; F10.7a is recomputed as the
+    centred 81-day mean of the spliced daily F10.7 (truncated at the ends, as for any user series), so
+    a 45-day forecast's F10.7a sees the monthly prediction after it. ``issued``: the first's.
+    """
+    if not profiles:
+        raise InputError("splice: no profiles given")
+    start = profiles[0].start
+    end = max(p.end for p in profiles)
+    n = (end - start).days
+    src = np.full(n, -1, dtype=np.int64)
+    for k, p in enumerate(profiles):
+        d0 = (p.start - start).days
+        lo, hi = max(d0, 0), min(d0 + p.n_days, n)
+        free = src[lo:hi] < 0
+        src[lo:hi][free] = k
+    if np.any(src < 0):
+        gap = int(np.flatnonzero(src < 0)[0])
+        raise InputError(f"splice: no profile covers {(start + timedelta(days=gap)).date().isoformat()} "
+                         f"(profiles: {', '.join(p.name for p in profiles)})")
+    f107 = np.empty(n)
+    ap = np.empty((n, SLOTS_PER_DAY))
+    kp = np.empty((n, SLOTS_PER_DAY))
+    ff = np.empty(n, np.int8)
+    af = np.empty(n, np.int8)
+    parts = []
+    for k, p in enumerate(profiles):
+        days = np.flatnonzero(src == k)
+        if days.size == 0:
+            continue
+        idx = days - (p.start - start).days
+        f107[days], ap[days], kp[days] = p.f107_sfu[idx], p.ap[idx], p.kp[idx]
+        ff[days], af[days] = p.f107_flag[idx], p.ap_flag[idx]
+        first_d = (start + timedelta(days=int(days[0]))).date().isoformat()
+        last_d = (start + timedelta(days=int(days[-1]))).date().isoformat()
+        parts.append(f"{first_d}..{last_d} from [{p.source}]")
+    return SolarProfile(name=name or " + ".join(p.name for p in profiles), start=start, f107_sfu=f107,
+                        f107a_sfu=centred_mean(f107), ap=ap, kp=kp, f107_flag=ff, ap_flag=af,
+                        source="spliced: " + "; ".join(parts) + "; F10.7a = centred 81-day mean of the spliced F10.7",
+                        issued=profiles[0].issued)
+
+
 # --- the one syntax ----------------------------------------------------------------------------------
 
 _YEAR_RE = re.compile(r"^\d{4}$")
@@ -584,6 +632,10 @@ def solar_profile_from_spec(spec: str, *, epoch: datetime | date | None = None,
       accepts). A file is dated: the profile is sliced from the epoch's day (default: the file's
       first day), for ``days`` (default: to the file's end), InputError naming the coverage if short;
 
+    or several of these joined by ``+`` (:func:`splice`: each day from the first that covers it, e.g.
+    ``45-day-ap-forecast.txt+predicted-solar-cycle.json`` or ``27-day-outlook.txt+celestrak``), each
+    built from the epoch (a file from its epoch day to its end);
+
     followed by optional modifiers (forecast-error experiments, as ``simulate --forecast`` has them):
     ``@shift=N`` the series N days ahead (values of day d + N on day d; a preset's 27-day oscillation
     phase-shifted) and ``@scale=k`` (F10.7 and F10.7a times k, flagged SYNTHETIC).
@@ -597,7 +649,10 @@ def solar_profile_from_spec(spec: str, *, epoch: datetime | date | None = None,
     if days is not None:
         _span_days(epoch or date(2000, 1, 1), days)  # validates days
     prof: SolarProfile
-    if base in PRESET_NAMES:
+    if "+" in base and not Path(base).is_file():
+        pieces = [solar_profile_from_spec(part, epoch=epoch) for part in base.split("+")]
+        prof = _from_dated(splice(pieces), epoch, days, shift)
+    elif base in PRESET_NAMES:
         start = _midnight(epoch) if epoch is not None else swx.DEFAULT_PRESET_START
         n = DEFAULT_PRESET_DAYS if days is None else _span_days(epoch or start, days)
         prof = swx.preset(base, start=start - timedelta(days=shift), days=n + shift)

@@ -324,3 +324,20 @@ def test_spec_files_and_modifiers(tmp_path):
 def test_spec_errors(spec, match):
     with pytest.raises(InputError, match=match):
         si.solar_profile_from_spec(spec)
+
+
+def test_splice_short_term_then_monthly():
+    """45-day forecast, then the monthly prediction: the operators' usual year-long input."""
+    spec = f"{FORECAST45}+{CYCLE}"
+    p = si.solar_profile_from_spec(spec, epoch=datetime(2026, 12, 21, tzinfo=UTC), days=365)
+    f45, cyc = si.parse_swpc_45day(FORECAST45), si.parse_swpc_solar_cycle(CYCLE)
+    assert p.start == datetime(2026, 12, 21, tzinfo=UTC) and p.n_days == 365
+    np.testing.assert_array_equal(p.f107_sfu[:45], f45.f107_sfu)  # the first covering profile wins
+    k = (date(2027, 2, 4) - date(2026, 12, 1)).days  # the day after the 45-day file
+    np.testing.assert_array_equal(p.f107_sfu[45:], cyc.f107_sfu[k:k + 320])
+    assert np.all(p.ap_flag[:45] == PRED) and np.all(p.ap_flag[45:] == int(ValueFlag.SYNTHETIC))
+    # F10.7a of the spliced series: day 30's centred 81-day window reaches into the monthly part
+    assert p.f107a_sfu[30] == pytest.approx(p.f107_sfu[0:71].mean())
+    assert "2026-12-21..2027-02-03 from [NOAA SWPC 45-day" in p.source
+    with pytest.raises(InputError, match="no profile covers 2027-01-17"):
+        si.splice([si.parse_swpc_27day(OUTLOOK), si.parse_swpc_45day(FORECAST45).slice_days(30, 15)])
