@@ -59,7 +59,7 @@ def budget_job(inputs: dict[str, Any], ctx: JobContext) -> dict[str, Any]:
         sat["mass_kg"] = mass
         body["satellite"] = sat
         sub = PlanRequest.model_validate(body)
-        result = run_strategy(fn, None, sub)
+        result = run_strategy(fn, None, sub, rehearse=False)
         periods.append({
             "index": k, "start": epoch.isoformat(), "days": days, "status": result.status,
             "maneuvers": result.summary.maneuver_count, "total_dv_mps": result.summary.total_dv_mps,
@@ -99,7 +99,7 @@ def comparison_job(inputs: dict[str, Any], ctx: JobContext) -> dict[str, Any]:
     rows: list[dict[str, Any]] = []
     for k, name in enumerate(req.strategies):
         sub = PlanRequest.model_validate({**req.scenario.model_dump(mode="json"), "strategy": name})
-        result = run_strategy(_strategy_from(ctx, name), ctx.verifier, sub)
+        result = run_strategy(_strategy_from(ctx, name), ctx.verifier, sub, rehearse=False)
         pred = result.prediction
         rows.append({
             "strategy": name, "status": result.status, "message": result.message,

@@ -10,15 +10,15 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from pydantic import ValidationError
 
-from analytics.case import build_case
+from analytics.case import Case, build_case
 from analytics.outcome import JobFn, PlanOutcome, StrategyFn, VerifierFn
 from analytics.plan_result import not_verified, present_plan
-from analytics.schema import STRATEGY_NAMES, PlanRequest, PlanResult, VerificationOut
+from analytics.schema import STRATEGY_NAMES, PlanRequest, PlanResult, RehearsalOut, VerificationOut
 from planner.plan import Plan, PlanStatus
 
 
@@ -70,8 +70,10 @@ class Registry:
             reg(self)
 
 
-def run_strategy(strategy: StrategyFn, verifier: VerifierFn | None, req: PlanRequest) -> PlanResult:
-    """Strategy, then verifier, then presentation; numerical failures become a ``numerical`` plan."""
+def run_strategy(strategy: StrategyFn, verifier: VerifierFn | None, req: PlanRequest, *,
+                 rehearse: bool = True) -> PlanResult:
+    """Strategy, then verifier, then the closed-loop rehearsal (when the request asks for it; ``rehearse=False``
+    for the period plans of a budget), then presentation; numerical failures become a ``numerical`` plan."""
     try:
         outcome = strategy(req)
     except (ArithmeticError, RuntimeError) as exc:  # integration failures, overflow: a status, not a crash
@@ -88,12 +90,43 @@ def run_strategy(strategy: StrategyFn, verifier: VerifierFn | None, req: PlanReq
             verification = verifier(req, outcome)
         except (ArithmeticError, RuntimeError) as exc:
             verification = VerificationOut(status="error", method="closed-loop", message=f"{type(exc).__name__}: {exc}")
+    outcome = honest_status(outcome, verification)
+    rehearsal = rehearse_outcome(req, outcome, sc) if rehearse else None
     try:
-        return present_plan(req, outcome, sc, verification)
+        return present_plan(req, outcome, sc, verification, rehearsal)
     except ValidationError as exc:  # a NaN/inf reached a typed field: never returned as a number
         plan = Plan(strategy=req.strategy, status=PlanStatus.NUMERICAL, horizon_s=sc.horizon_s,
                     message=f"the {req.strategy} strategy produced non-finite values: {exc.error_count()} fields")
-        return present_plan(req, PlanOutcome(plan=plan, scenario=sc), sc, verification)
+        return present_plan(req, PlanOutcome(plan=plan, scenario=sc), sc, verification, rehearsal)
+
+
+CLAIMING = (PlanStatus.OPTIMAL, PlanStatus.DEGRADED)  # statuses that say "this plan is usable"
+
+
+def rehearse_outcome(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> RehearsalOut:
+    """The closed-loop rehearsal (analytics.rehearsal) of a usable plan; failures are a status, not a crash."""
+    from analytics.rehearsal import rehearse
+
+    if not req.rehearsal.wanted(req.strategy):
+        return RehearsalOut(status="not-run", method="none",
+                            message="not requested (rehearsal.enabled; default: on for nlp and milp)")
+    if outcome.plan.status in (PlanStatus.INFEASIBLE, PlanStatus.NUMERICAL, PlanStatus.INVALID_INPUT):
+        return RehearsalOut(status="not-run", method="none", message=f"the plan is {outcome.plan.status.value}")
+    try:
+        return rehearse(req, sc)
+    except (ArithmeticError, RuntimeError) as exc:
+        return RehearsalOut(status="error", method="closed loop", message=f"{type(exc).__name__}: {exc}")
+
+
+def honest_status(outcome: PlanOutcome, verification: VerificationOut) -> PlanOutcome:
+    """A plan whose truth verification failed is never ``optimal`` (nor ``degraded``, "usable"): it becomes
+    ``unverified`` and its message says where and by how much (DESIGN.md, "What a plan must mean")."""
+    plan = outcome.plan
+    if verification.status != "failed" or plan.status not in CLAIMING:
+        return outcome
+    msg = (f"unverified: the {plan.status.value} solution of the planner's model fails its truth check "
+           f"({verification.message}); {plan.message}")
+    return replace(outcome, plan=replace(plan, status=PlanStatus.UNVERIFIED, message=msg))
 
 
 def execute_plan(strategy: StrategyFn, verifier: VerifierFn | None, request_json: str) -> dict[str, Any]:

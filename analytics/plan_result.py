@@ -30,9 +30,11 @@ from analytics.schema import (
     PlanResult,
     PlanSummaryOut,
     PredictionOut,
+    RehearsalOut,
     SatelliteOut,
     VerificationOut,
 )
+from analytics.targeting import burn_times
 from models.constants import SECONDS_PER_DAY
 from models.satellite import burn_duration_s, propellant_for_dv
 from planner.plan import Infeasibility, PlanStatus
@@ -97,7 +99,7 @@ _MANEUVER_FLOATS = ("epoch_s", "delta_a_m", "delta_ex", "delta_ey", "dv1_mps", "
 
 
 def present_plan(req: PlanRequest, outcome: PlanOutcome, sc: Case,
-                 verification: VerificationOut) -> PlanResult:
+                 verification: VerificationOut, rehearsal: RehearsalOut | None = None) -> PlanResult:
     """The response body of a plan: burns timed on the mean argument of latitude, propellant by the
     rocket equation (authoritative, whatever the strategy booked), the fuel-budget check, provenance."""
     plan = outcome.plan
@@ -115,9 +117,7 @@ def present_plan(req: PlanRequest, outcome: PlanOutcome, sc: Case,
     status = plan.status
     message = plan.message
     for idx, m in enumerate(sorted(plan.maneuvers, key=lambda mm: mm.epoch_s)):
-        u_at = u0 + u_rate * m.epoch_s
-        t1 = m.epoch_s + ((m.u1_rad - u_at) % (2.0 * math.pi)) / u_rate
-        t2 = t1 + ((m.u2_rad - m.u1_rad) % (2.0 * math.pi)) / u_rate
+        t1, t2 = burn_times(m, u0, u_rate)  # the executor's times (analytics.targeting)
         burns = []
         used = 0.0
         for tc, dv, u in ((t1, m.dv1_mps, m.u1_rad), (t2, m.dv2_mps, m.u2_rad)):
@@ -206,6 +206,7 @@ def present_plan(req: PlanRequest, outcome: PlanOutcome, sc: Case,
                                isp_s=sat.isp_s, thrust_n=sat.thrust_n),
         reference=_finite_json(sc.ref.to_dict()), initial_state=initial, deadband_m=sc.band_m, maneuvers=rows,
         infeasibility=inf_out, count_lower_bound=plan.count_lower_bound, prediction=pred, verification=verification,
+        rehearsal=rehearsal or RehearsalOut(status="not-run", method="none"),
         provenance=provenance, diagnostics=_finite_json(plan.diagnostics),
     )
 

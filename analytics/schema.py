@@ -47,7 +47,7 @@ MIN_HORIZON_DAYS = 0.01  # days (14.4 min): shortest planning horizon; shorter p
 StrategyName = Literal["nlp", "milp", "kuga", "galski", "constant"]
 STRATEGY_NAMES: tuple[str, ...] = get_args(StrategyName)
 PresetProfileName = Literal["moderate", "critical", "critical_360", "quiet"]
-PlanStatusName = Literal["optimal", "degraded", "infeasible", "limit", "numerical", "invalid-input"]
+PlanStatusName = Literal["optimal", "degraded", "infeasible", "limit", "numerical", "invalid-input", "unverified"]
 JobStatusName = Literal["queued", "running", "succeeded", "failed", "interrupted"]
 
 
@@ -336,6 +336,58 @@ class KugaOptions(_Request):
     min_cycle_days: float = phys(1.0, 0.0, 365.0, "days", "shortest acceptable maneuver cycle")
 
 
+class BurnInterval(_Request):
+    """An interval of time, UTC (ISO-8601 with offset), inside the horizon."""
+
+    start: AwareDatetime
+    end: AwareDatetime
+
+    @field_validator("end")
+    @classmethod
+    def _ordered(cls, end: datetime, info: ValidationInfo) -> datetime:
+        start = info.data.get("start")
+        if start is not None and not end > start:
+            raise PydanticCustomError(
+                "interval_order", "end = {value} must be after start = {start}",
+                {"value": end.isoformat(), "start": start.isoformat(), "allowed": f"({start.isoformat()}, ...)"},
+            )
+        return end
+
+
+class PlanConstraints(_Request):
+    """The optimal planners' operational constraints (planner.prediction.ControlProblem): burn windows,
+    blackouts, spacing, a per-burn ΔV cap and robust margins (Kuga's ξ, ε; Galski's n σ)."""
+
+    windows: list[BurnInterval] | None = Field(
+        default=None, max_length=10000,
+        description="burns only inside these intervals (UTC); null: any time")
+    blackouts: list[BurnInterval] = Field(default_factory=list, max_length=10000,
+                                          description="no burn inside these intervals (UTC)")
+    min_spacing_hours: float = phys(24.0, 0.0, 2400.0, "h", "minimum time between two maneuvers (Galski: 24 h)")
+    max_dv_per_burn_mps: float | None = phys(None, 0.0, 10.0, "m/s", "largest two-burn ΔV of one maneuver",
+                                             lo_open=True)
+    navigation_sigma_m: float = phys(0.0, 0.0, 1000.0, "m", "1-σ of the along-track position D a burn is computed from")
+    decay_uncertainty: float = phys(0.0, 0.0, 0.9, "-", "ξ: relative error of the D'' forecast (Kuga Eq 13)")
+    execution_error_m: float = phys(0.0, 0.0, 500.0, "m", "ε: execution error of a burn's Δa (Kuga Eq 14)")
+    n_sigma: float = phys(3.0, 0.0, 10.0, "-", "how many σ of navigation error the band keeps free")
+
+
+class RehearsalOptions(_Request):
+    """The closed-loop rehearsal of a plan: nlp-mpc re-planning on the truth with GPS noise, the navigator,
+    execution errors and a controller forecast that differs from the truth by a stated, seeded error."""
+
+    enabled: bool | None = Field(
+        default=None, strict=True,
+        description="run the rehearsal; null (default): on for the optimal planners nlp and milp, whose plan is a "
+                    "model solution, off for kuga and for galski/constant, whose plan is itself a closed-loop run")
+    seed: int = Field(default=1, ge=0, le=2**31 - 1, strict=True, description="random seed of noise and errors")
+    forecast_scale: float = phys(1.0, 0.5, 2.0, "-", "the controller's F10.7 forecast = truth x this")
+    forecast_shift_days: float = phys(0.0, -27.0, 27.0, "days", "the controller's forecast shifted by this")
+
+    def wanted(self, strategy: str) -> bool:
+        return self.enabled if self.enabled is not None else strategy in ("nlp", "milp")
+
+
 # --------------------------------------------------------------------------------------------------
 # solar profile
 # --------------------------------------------------------------------------------------------------
@@ -488,6 +540,10 @@ class PlanRequest(_Request):
     fuel_budget_kg: float | None = phys(None, 0.0, 1e5, "kg", "propellant available for the horizon")
     strategy: StrategyName = "kuga"
     kuga: KugaOptions = Field(default_factory=KugaOptions)
+    constraints: PlanConstraints = Field(default_factory=PlanConstraints)
+    rehearsal: RehearsalOptions = Field(default_factory=RehearsalOptions)
+    truth_targeting: bool = Field(default=True, strict=True,
+                                  description="nlp/milp: correct each burn against the truth propagator")
     solar_profile: ProfileSpec = Field(default_factory=PresetProfile, validate_default=True)
 
     @field_validator("deadband")
@@ -632,6 +688,22 @@ class VerificationOut(_Response):
     message: str = ""
 
 
+class RehearsalOut(_Response):
+    """The closed-loop rehearsal of the plan (analytics.closed_loop.simulate with nlp-mpc) or why there is none."""
+
+    status: Literal["passed", "failed", "not-run", "error"]
+    method: str
+    seed: int | None = None
+    maneuver_count: int | None = None
+    time_outside_band_s: Finite | None = None
+    propellant_kg: Finite | None = None
+    total_dv_mps: Finite | None = None
+    min_drift_m: Finite | None = None
+    max_drift_m: Finite | None = None
+    wall_s: Finite | None = None
+    message: str = ""
+
+
 class InitialStateOut(_Response):
     epoch: datetime
     frame: Literal["EME2000"] = "EME2000"
@@ -687,6 +759,7 @@ class PlanResult(_Response):
     count_lower_bound: int | None = None
     prediction: PredictionOut | None
     verification: VerificationOut
+    rehearsal: RehearsalOut = Field(default_factory=lambda: RehearsalOut(status="not-run", method="none"))
     provenance: dict[str, Any]
     diagnostics: dict[str, Any]
 

@@ -53,7 +53,7 @@ The constant-amplitude law only uses D_max (its burns always raise a).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from typing import Any
 
 import numpy as np
@@ -78,7 +78,15 @@ from planner.kuga_schedule import (
 )
 from planner.nlp import PlanOptions, plan_optimal
 from planner.plan import Infeasibility, Maneuver, Plan, PlanStatus
-from planner.prediction import DdotProfile, DriftState, PredictionModel, ddot_profile_from_mean_model
+from planner.prediction import (
+    DdotProfile,
+    DriftState,
+    Margins,
+    PredictionModel,
+    ddot_profile_from_mean_model,
+    drift_gain_from_mean_model,
+    drift_rate_from_mean_model,
+)
 
 DDOT_STEP_S = 6 * 3600.0
 PREDICTION_STEP_S = 3600.0  # s, finest grid of the optimal plans' drift prediction
@@ -86,6 +94,8 @@ PREDICTION_MAX_POINTS = 4000  # the grid is coarsened beyond this (the presentat
 CLOSED_LOOP_LAWS = ("galski", "constant")
 MIN_CLOSED_LOOP_DAYS = 0.1  # analytics.closed_loop.SimulationConfig's shortest run
 GALSKI_DDOT_MODE = "arc"
+TARGET_MARGIN_FRACTION = 0.01  # second targeting round: margin 1 % of the half band ...
+TARGET_MARGIN_MIN_M = 7.0  # ... and at least this (benchmarks/results/planner_truth.md)
 MAX_MANEUVERS = 5000  # a plan with more is cut ("limit" status)
 BURN_LEAD_S = 60.0  # s, a closed-loop burn's maneuver epoch precedes its execution by this much
 
@@ -98,7 +108,8 @@ def optimal_model_name(source: str) -> str:
             "rotation): the optimal planner's own model, not an independent check")
 
 
-def optimal_prediction(ref: Any, ddot: DdotProfile, x0: DriftState, plan: Plan, horizon_s: float) -> DriftPrediction:
+def optimal_prediction(ref: Any, ddot: DdotProfile, x0: DriftState, plan: Plan, horizon_s: float,
+                       gain_per_s: float | None = None) -> DriftPrediction:
     """D(t) of ``planner.prediction.PredictionModel`` with the plan's maneuvers on a grid over the horizon.
 
     The grid is ``PREDICTION_STEP_S`` (coarser for long horizons) plus the maneuver epochs themselves
@@ -106,6 +117,8 @@ def optimal_prediction(ref: Any, ddot: DdotProfile, x0: DriftState, plan: Plan, 
     mean-a column is the offset equivalent to the predicted drift rate, Ḋ / γ (γ = dḊ/dΔa).
     """
     model = PredictionModel.from_reference(ref, ddot)
+    if gain_per_s is not None:
+        model = replace(model, gain_per_s=gain_per_s)
     step = max(PREDICTION_STEP_S, horizon_s / PREDICTION_MAX_POINTS)
     epochs = [m.epoch_s for m in plan.maneuvers if 0.0 <= m.epoch_s <= horizon_s]
     grid = np.unique(np.concatenate([np.arange(0.0, horizon_s, step), np.asarray(epochs, dtype=float), [horizon_s]]))
@@ -114,22 +127,99 @@ def optimal_prediction(ref: Any, ddot: DdotProfile, x0: DriftState, plan: Plan, 
                            np.asarray(track.d_m, dtype=float), np.asarray(track.d_dot_mps) / model.gain_per_s)
 
 
+def plan_options(req: PlanRequest, strategy: str, margin_m: float = 0.0) -> PlanOptions:
+    """The request's constraints as planner options (times in s since the epoch); ``margin_m`` adds a
+    navigation-like margin (the targeting round's allowance for the in-arc model error)."""
+    c = req.constraints
+    ep = req.epoch
+
+    def secs(iv: Any) -> tuple[float, float]:
+        return ((iv.start - ep).total_seconds(), (iv.end - ep).total_seconds())
+
+    sigma = math.hypot(c.navigation_sigma_m, margin_m / 3.0)
+    margins = Margins(xi=c.decay_uncertainty, epsilon_m=c.execution_error_m, sigma_d_m=sigma, n_sigma=c.n_sigma)
+    return PlanOptions(strategy="milp" if strategy == "milp" else "nlp", propellant_budget_kg=req.fuel_budget_kg,
+                       e_tolerance=req.eccentricity_tolerance, min_spacing_s=c.min_spacing_hours * 3600.0,
+                       windows=None if c.windows is None else [secs(w) for w in c.windows],
+                       blackouts=[secs(b) for b in c.blackouts], max_dv_per_burn_mps=c.max_dv_per_burn_mps,
+                       margins=margins)
+
+
 def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
+    """nlp / milp from the caller's state, targeted in the truth (see the module docstring)."""
+    from analytics.targeting import execute, identify, scaled, target_in_truth
+    from models.truth import InitialState
+
     sc = build_case(req, with_profile=True)
     if sc.profile is None:
         raise InputError("solar_profile: the optimal planners need a solar profile for the D-ddot forecast")
-    mp, ini = mean_element_model(default_truth(sc.satellite, sc.epoch, sc.profile, sc.ref), sc.ref)
+    prop = default_truth(sc.satellite, sc.epoch, sc.profile, sc.ref)
+    mp, _ = mean_element_model(prop, sc.ref)
+    ini = InitialState(sc.y0, sc.mean0, sc.track)  # the caller's state, not the reference's
     grid = np.arange(0.0, sc.horizon_s + 2 * DDOT_STEP_S, DDOT_STEP_S)
     prof = ddot_profile_from_mean_model(mp, ini, grid)
-    options = PlanOptions(strategy="milp" if strategy == "milp" else "nlp",
-                          propellant_budget_kg=req.fuel_budget_kg, e_tolerance=req.eccentricity_tolerance)
-    d_dot0 = 0.0
-    plan = plan_optimal(sc.ref, prof.t_s, prof.ddot_mps2, sc.drift0_m, d_dot0, sc.band_m, sc.horizon_s,
-                        satellite=sc.satellite, options=options)
-    x0 = DriftState(0.0, sc.drift0_m, d_dot0, float(sc.ref.ex), float(sc.ref.ey))  # plan_optimal's own x0
+    gain = drift_gain_from_mean_model(mp, sc.ref, sc.x0)
+    d_dot0 = drift_rate_from_mean_model(mp, ini)
+    x0 = DriftState(0.0, sc.drift0_m, d_dot0, float(sc.mean0.ex), float(sc.mean0.ey))
+    lo, hi = sc.band_m
+
+    def solve(ddot: DdotProfile, gain_per_s: float, x: DriftState, margin_m: float) -> Plan:
+        return plan_optimal(sc.ref, ddot.t_s, ddot.ddot_mps2, x.d_m, x.d_dot_mps, sc.band_m, sc.horizon_s,
+                            satellite=sc.satellite, options=plan_options(req, strategy, margin_m), ex0=x.ex,
+                            ey0=x.ey, gain_per_s=gain_per_s)
+
+    plan = solve(prof, gain, x0, 0.0)
+    solved = plan
+    model = replace(PredictionModel.from_reference(sc.ref, prof), gain_per_s=gain)
+    x_plan = x0
+    targeting: dict[str, Any] = {"enabled": bool(req.truth_targeting and plan.maneuvers)}
     finite = all(math.isfinite(m.epoch_s) and math.isfinite(m.delta_a_m) for m in plan.maneuvers)
-    prediction = optimal_prediction(sc.ref, prof, x0, plan, sc.horizon_s) if finite else None  # NaN: numerical
-    return PlanOutcome(plan=plan, scenario=sc, prediction=prediction)
+    u0 = float(sc.mean0.u_rad)
+    if targeting["enabled"] and finite and plan.status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED):
+        rounds: list[dict[str, Any]] = []
+        margin = 0.0
+        for rnd in range(2):
+            ms = sorted(plan.maneuvers, key=lambda m: m.epoch_s)
+            ends = np.array([*(m.epoch_s for m in ms[1:]), sc.horizon_s])
+            d_next = model.predict(x_plan, ms, ends).d_m
+            tg = target_in_truth(prop, sc.y0, sc.track, u0, ms, d_next, sc.horizon_s, sc.band_m, model.gain_per_s,
+                                 0.5 * margin)
+            scales = list(tg.scales) + [1.0] * (len(ms) - len(tg.scales))
+            run = execute(prop, sc.y0, sc.track, u0, ms, sc.horizon_s, scales)
+            out = float(np.sum((run.drift_m < lo) | (run.drift_m > hi))) * float(run.t_s[1] - run.t_s[0])
+            ep = np.array([m.epoch_s for m in ms])
+            da = np.array([m.delta_a_m * s for m, s in zip(ms, scales, strict=True)])
+            prof_id, d0_id, v0_id, gam_id, rms = identify(run.t_s, run.drift_m, ep, da, sc.horizon_s + DDOT_STEP_S)
+            bias = {"ddot_scale": float(np.mean(prof_id.ddot(grid[grid <= sc.horizon_s])) /
+                                        np.mean(prof.ddot(grid[grid <= sc.horizon_s]))),
+                    "gain_ratio": gam_id / model.gain_per_s, "fit_rms_m": rms}
+            rounds.append({"round": rnd, "margin_m": margin, "maneuvers": len(ms), **tg.to_dict(),
+                           "truth_min_drift_m": float(run.drift_m.min()),
+                           "truth_max_drift_m": float(run.drift_m.max()),
+                           "truth_time_outside_band_s": out, "identified_bias": bias})
+            solved = plan  # the model's own solution, before the truth corrections
+            plan = replace(plan, maneuvers=scaled(ms, scales))
+            if out == 0.0 or rnd == 1:
+                break
+            # second round: the model identified from this truth run, a margin for the in-arc model error
+            model = replace(model, ddot=prof_id, gain_per_s=gam_id)
+            x_plan = DriftState(0.0, d0_id, v0_id, x0.ex, x0.ey)
+            margin = max(TARGET_MARGIN_MIN_M, TARGET_MARGIN_FRACTION * 0.5 * (hi - lo))
+            grid_id = np.asarray(prof_id.t_s, dtype=float)
+            replanned = solve(DdotProfile(grid_id, prof_id.ddot_mps2, source=prof_id.source), gam_id, x_plan, margin)
+            if not replanned.maneuvers or replanned.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED):
+                break
+            plan = replanned
+        targeting["rounds"] = rounds
+    # the prediction is the planner's model on its own solution (the sizes it solved for); the maneuvers are the
+    # truth-targeted ones (each reason names its correction) and the verification draws their truth D(t)
+    prediction = (optimal_prediction(sc.ref, model.ddot, x_plan, solved, sc.horizon_s, model.gain_per_s)
+                  if finite else None)
+    provenance = {"initial_drift_state": {"d_m": x0.d_m, "d_dot_m_per_day": x0.d_dot_mps * SECONDS_PER_DAY,
+                                         "ex": x0.ex, "ey": x0.ey, "gain_per_s": gain,
+                                         "source": "the caller's state through the mean-element model"},
+                  "truth_targeting": targeting}
+    return PlanOutcome(plan=plan, scenario=sc, prediction=prediction, provenance=provenance)
 
 
 def nlp_strategy(req: PlanRequest) -> PlanOutcome:

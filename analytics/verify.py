@@ -8,70 +8,16 @@ summary carries the truth D(t) itself, thinned to at most ``MAX_CURVE_POINTS`` s
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
+from datetime import timedelta
 
 import numpy as np
 
 from analytics.case import build_case
 from analytics.outcome import PlanOutcome
 from analytics.schema import PlanRequest, VerificationOut
-from models.drift import ReferenceTrack
-from models.elements import nonsingular_arrays
-from models.propagator import Burn, TruthPropagator, orbit_average
-from models.reference import ReferenceOrbit
 from models.truth import default_truth
-from planner.plan import Maneuver
 
 SERIES_KEY = "drift_series"  # verification.summary[SERIES_KEY] = {"t_days": [...], "drift_m": [...]}
-
-
-@dataclass(frozen=True)
-class OpenLoopResult:
-    t_s: np.ndarray
-    drift_m: np.ndarray
-    burns: tuple[Burn, ...]
-    summary: dict[str, float | int]
-
-
-def burn_schedule(prop: TruthPropagator, y0: np.ndarray, ref: ReferenceOrbit,
-                  maneuvers: Sequence[Maneuver]) -> tuple[Burn, ...]:
-    """Each maneuver's burns at the first passes of u1 (and then u2) at or after its epoch, tangential."""
-    st = prop.stepper(y0)
-    burns: list[Burn] = []
-    for m in sorted(maneuvers, key=lambda x: x.epoch_s):
-        y = st.advance_to(max(m.epoch_s, st.t))
-        u_now = float(nonsingular_arrays(y[None, :])["u"][0])
-        t1 = st.t + ((m.u1_rad - u_now) % (2 * math.pi)) / ref.u_dot
-        for t_b, dv in ((t1, m.dv1_mps), (t1 + ((m.u2_rad - m.u1_rad) % (2 * math.pi)) / ref.u_dot, m.dv2_mps)):
-            if dv != 0.0:
-                st.advance_to(t_b)
-                st.apply_impulse(np.array([0.0, dv, 0.0]))
-                burns.append(Burn(t_b, np.array([0.0, dv, 0.0])))
-    return tuple(burns)
-
-
-def verify_open_loop(prop: TruthPropagator, y0: np.ndarray, ref: ReferenceOrbit, track: ReferenceTrack,
-                     maneuvers: Sequence[Maneuver], horizon_s: float, band_m: tuple[float, float],
-                     sample_s: float = 120.0) -> OpenLoopResult:
-    burns = burn_schedule(prop, y0, ref, maneuvers)
-    period = 2 * math.pi / ref.u_dot
-    t_all = np.arange(0.0, horizon_s + period + sample_s, sample_s)
-    states, _ = prop.propagate(y0, t_all, burns)
-    el = nonsingular_arrays(states)
-    keep = t_all <= horizon_s
-    d_all = track.drift_m(t_all, orbit_average(t_all, el["raan"], period), orbit_average(t_all, el["u"], period))
-    d = d_all[keep]
-    lo, hi = band_m
-    outside = float(np.sum((d < lo) | (d > hi)) * sample_s)
-    summary: dict[str, float | int] = {
-        "max_drift_m": float(d.max()), "min_drift_m": float(d.min()), "time_outside_band_s": outside,
-        "burns": len(burns), "total_dv_mps": float(sum(abs(b.dv_rtn_mps[1]) for b in burns)),
-    }
-    return OpenLoopResult(t_all[keep], d, burns, summary)
-
-
-
 MAX_CURVE_POINTS = 1000
 
 
@@ -83,15 +29,48 @@ def _curve(t_s: np.ndarray, d_m: np.ndarray) -> dict[str, list[float]]:
 
 
 def open_loop_truth_verifier(req: PlanRequest, outcome: PlanOutcome) -> VerificationOut:
+    """The plan's burns executed open loop in the truth (``analytics.targeting.execute``, the one executor):
+    D against the band and the mean e against the tolerance around the frozen point."""
+    from analytics.targeting import execute
+
     sc = outcome.scenario or build_case(req, with_profile=True)
     if sc.profile is None:
         return VerificationOut(status="not-available", method="open-loop truth",
                                message="no solar profile: the truth atmosphere cannot be driven")
     prop = default_truth(sc.satellite, sc.epoch, sc.profile, sc.ref)
-    res = verify_open_loop(prop, sc.y0, sc.ref, sc.track, outcome.plan.maneuvers, sc.horizon_s, sc.band_m)
-    inside = res.summary["time_outside_band_s"] == 0.0
+    e0_dev = (float(sc.mean0.ex - sc.ref.ex), float(sc.mean0.ey - sc.ref.ey))
+    run = execute(prop, sc.y0, sc.track, float(sc.mean0.u_rad), outcome.plan.maneuvers, sc.horizon_s, e0_dev=e0_dev)
+    lo, hi = sc.band_m
+    d, t = run.drift_m, run.t_s
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+    bad = (d < lo) | (d > hi)
+    out_s = float(np.count_nonzero(bad)) * dt
+    e_end = float(run.e_dev[-1])
+    e_ok = e_end <= sc.eccentricity_tolerance
+    summary: dict[str, object] = {
+        "max_drift_m": float(d.max()), "min_drift_m": float(d.min()), "time_outside_band_s": out_s,
+        "days_outside_band": out_s / 86400.0, "burns": len(run.burns),
+        "total_dv_mps": float(sum(abs(b.dv_rtn_mps[1]) for b in run.burns)),
+        "eccentricity_deviation_end": e_end, "eccentricity_deviation_max": float(run.e_dev.max()),
+        "eccentricity_tolerance": sc.eccentricity_tolerance,
+    }
+    if bad.any():
+        k = int(np.argmax(bad))
+        worst = float(max(d.max() - hi, lo - d.min()))
+        summary["first_exit_epoch"] = (sc.epoch + timedelta(seconds=float(t[k]))).isoformat()
+        summary["worst_excess_m"] = worst
+    summary["eccentricity_within_tolerance"] = e_ok
+    # The status is the band's: the planners do not yet plan Δe against the truth's own frozen point (the J2/J3
+    # frozen point of the mean-element theory is off the truth's, so an untouched e vector circles ~1e-4 away);
+    # the e figures are reported beside it, never hidden (issue 15 item 3 is open).
+    passed = not bad.any()
+    msg = ("the planned burns keep the truth ground track inside the band" if not bad.any() else
+           f"the truth ground track leaves the band for {out_s / 86400:.2f} days, first at "
+           f"{summary['first_exit_epoch']}, by up to {summary['worst_excess_m']:.0f} m")
+    msg += (f"; mean e ends {e_end:.2e} from the frozen point ({'within' if e_ok else 'beyond'} the tolerance "
+            f"{sc.eccentricity_tolerance:.2e}; not part of the status yet)")
     return VerificationOut(
-        status="passed" if inside else "failed", method="open-loop truth (Cowell J2..J6, NRLMSIS 2.1, Sun+Moon)",
-        summary={**res.summary, SERIES_KEY: _curve(np.asarray(res.t_s), np.asarray(res.drift_m))},
-        message="the planned burns keep the truth ground track inside the band" if inside else
-        f"the truth ground track leaves the band for {res.summary['time_outside_band_s'] / 86400:.2f} days")
+        status="passed" if passed else "failed",
+        method="open-loop truth (Cowell J2..J6, NRLMSIS 2.1, Sun+Moon): the plan's burns at their listed times, "
+               "D and e orbit-averaged",
+        summary={**summary, SERIES_KEY: _curve(np.asarray(t), np.asarray(d))}, message=msg)

@@ -281,8 +281,9 @@ def plan(
         typer.echo(json.dumps(out, indent=2))
     else:
         summary = out.get("summary", {})
-        _emit({"status": out.get("status"), **{k: v for k, v in summary.items() if not isinstance(v, dict | list)},
-               "wall_s": out["wall_s"]}, False)
+        _emit({"status": out.get("status"), "verification": out["verification"]["status"],
+               "rehearsal": out["rehearsal"]["status"],
+               **{k: v for k, v in summary.items() if not isinstance(v, dict | list)}, "wall_s": out["wall_s"]}, False)
 
 
 def _csv(text: str, kind: type) -> list[Any]:

@@ -41,7 +41,8 @@ def run_main_job(out_dir: str | Path, days: float = 365.0, deadband_m: float = 3
     strategy = "nlp" if "nlp" in default_registry().strategies else "kuga"
     req = PlanRequest.model_validate({
         "horizon_days": days, "strategy": strategy, "deadband": {"min_m": -deadband_m, "max_m": deadband_m},
-        "solar_profile": {"kind": "preset", "name": profile}})
+        "solar_profile": {"kind": "preset", "name": profile},
+        "rehearsal": {"enabled": False}})  # the main job runs the closed loops itself, below
     echo(f"planning {days:g} days, {profile}, ±{deadband_m:g} m with strategy '{strategy}' ...")
     plan = plan_local(req)
     (out / "plan.json").write_text(plan.model_dump_json(indent=2))
@@ -58,7 +59,8 @@ def run_main_job(out_dir: str | Path, days: float = 365.0, deadband_m: float = 3
     page = page.replace("</body>", section + "</body>") if "</body>" in page else page + section
     report = out / "report.html"
     report.write_text(page, encoding="utf-8")
-    echo(f"plan: {plan.summary.maneuver_count} maneuvers, {plan.summary.propellant_kg:.3f} kg ({plan.status})")
+    echo(f"plan: {plan.summary.maneuver_count} maneuvers, {plan.summary.propellant_kg:.3f} kg ({plan.status}); "
+         f"open-loop truth check {plan.verification.status}: {plan.verification.message}")
     for law, s in comparison.items():
         echo(f"closed loop {law}: {s['maneuver_count']} maneuvers, {s['propellant_kg']:.3f} kg, D in "
              f"[{s['min_drift_m']:.0f}, {s['max_drift_m']:.0f}] m, {s['time_outside_band_s'] / 86400:.2f} d outside")

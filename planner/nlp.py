@@ -1061,12 +1061,14 @@ def _finish(problem: ControlProblem, opts: PlanOptions, strategy: str, status: P
 def plan_optimal(ref: ReferenceOrbit, t_grid_s: npt.ArrayLike, ddot_mps2: npt.ArrayLike, d0_m: float,
                  d_dot0_mps: float, deadband_m: tuple[float, float], horizon_s: float,
                  satellite: Satellite | None = None, options: PlanOptions | None = None, t0_s: float = 0.0,
-                 ex0: float | None = None, ey0: float | None = None, cache: SolverCache | None = None) -> Plan:
+                 ex0: float | None = None, ey0: float | None = None, cache: SolverCache | None = None,
+                 gain_per_s: float | None = None) -> Plan:
     """The optimal plan for one request (CLI / API entry point).
 
     ``t_grid_s``/``ddot_mps2``: predicted D̈ samples (s since the plan epoch, m/s²); ``d0_m``,
     ``d_dot0_mps``: the drift and its rate at ``t0_s``; ``deadband_m = (D_min, D_max)``; the plan covers
-    ``[t0_s, t0_s + horizon_s]``. ``ex0``/``ey0`` default to the frozen eccentricity. Propellant uses
+    ``[t0_s, t0_s + horizon_s]``. ``ex0``/``ey0`` default to the frozen eccentricity; ``gain_per_s``
+    (dḊ/dΔa) to Galski's Eq 13 for ``ref`` (``planner.prediction.drift_gain_from_mean_model`` is the model's own). Propellant uses
     ``satellite`` (mass decreasing burn by burn, rocket equation). Bad input raises
     ``models.errors.InputError``; infeasible requests return a plan with status ``infeasible`` and its
     :class:`~planner.plan.Infeasibility`. The plan reports ``maneuver_count``, ``count_lower_bound``
@@ -1079,6 +1081,8 @@ def plan_optimal(ref: ReferenceOrbit, t_grid_s: npt.ArrayLike, ddot_mps2: npt.Ar
         raise InputError(f"deadband_m = {deadband_m!r} is not a (d_min_m, d_max_m) pair") from exc
     profile = DdotProfile(np.asarray(t_grid_s, dtype=float), np.asarray(ddot_mps2, dtype=float), source="forecast")
     model = PredictionModel.from_reference(ref, profile)
+    if gain_per_s is not None:
+        model = replace(model, gain_per_s=float(gain_per_s))
     x0 = DriftState(t0_s, d0_m, d_dot0_mps, ref.ex if ex0 is None else ex0, ref.ey if ey0 is None else ey0)
     budget = opts.dv_budget_mps
     if opts.propellant_budget_kg is not None:

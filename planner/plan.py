@@ -16,6 +16,7 @@ class PlanStatus(StrEnum):
     LIMIT = "limit"  # iteration / time limit
     NUMERICAL = "numerical"
     INVALID_INPUT = "invalid-input"
+    UNVERIFIED = "unverified"  # the planner's solution, but its truth verification failed (where, by how much)
 
 
 @dataclass(frozen=True)

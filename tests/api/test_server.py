@@ -98,7 +98,8 @@ def test_openapi_and_docs(client: TestClient) -> None:
 # ---------------------------------------------------------------------------------------------------
 def test_plan_created_with_prediction_and_provenance(client: TestClient, plan: dict[str, Any]) -> None:
     assert plan["id"].startswith("pln_") and plan["strategy"] == "kuga"
-    assert plan["status"] == "degraded"  # analytic schedule: usable, not proven optimal
+    # analytic schedule: usable, not proven optimal -- unless its truth check failed, then it says so
+    assert plan["status"] == ("degraded" if plan["verification"]["status"] == "passed" else "unverified")
     s = plan["summary"]
     assert s["maneuver_count"] == len(plan["maneuvers"]) >= 1
     # 1 m of Δa costs ≈ 0.522 mm/s (DESIGN.md): the ΔV must follow Δa

@@ -82,7 +82,8 @@ def test_galski_plan_is_the_law_run_directly_through_analytics(galski_plan: dict
                                    navigation=False, ddot_mode=GALSKI_DDOT_MODE))
     assert direct.summary["maneuver_count"] >= 3  # the test means something: several cycles
     p = galski_plan
-    assert p["strategy"] == "galski" and p["status"] == "degraded"
+    assert p["strategy"] == "galski"
+    assert p["status"] == ("degraded" if p["verification"]["status"] == "passed" else "unverified")
     _assert_same_burns(p, direct)
     assert all(m["delta_a_m"] > 0.0 for m in p["maneuvers"])  # Galski commands only positive Δa
     # the plan's D(t) is the closed loop's truth D: the same run gives the same extremes

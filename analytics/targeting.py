@@ -1,0 +1,241 @@
+"""One executor of planned maneuvers in the truth, and the truth targeting of a plan's burns.
+
+The executor (:func:`burn_times`, :func:`execute`)
+---------------------------------------------------
+A maneuver's prediction-model jump is at its ``epoch_s``. Its burns (``u1``, then ``u2`` half an orbit
+later for a two-burn pair) are placed so that the pair is centred on that epoch: the first burn at the
+pass of ``u1`` (mean argument of latitude, ``u0 + u̇ t``) nearest to ``epoch − Δt12/2``. The report,
+the OPM and the truth runs all use these times. (Before: the API executed each pair at the first
+passes *after* the epoch, on average ¾ of an orbit late, and the planner benchmark centred the halves
+at ``t ± P/4``; the two agreed to 0.7 km after a year. What made the API's check drift *west* to
+−17.8 km while the benchmark's drifted *east* to +6.8 km was not the execution but the plan: the API
+planned with Galski's Eq 13 gain, 0.48 % below the mean-element model's dḊ/dΔa, so every burn was
+0.48 % (≈ 1 m) too large, and the excess accumulated burn after burn; it also started from Ḋ = 0.)
+
+Targeting (:func:`target_in_truth`)
+-----------------------------------
+After the NLP solves on its prediction model, each burn's size is corrected in order against the truth
+propagator with the request's own solar profile (perfect knowledge of the state at each burn, the way a
+ground segment computes the burn it uploads): the truth is run from the burn to the next one with trial
+sizes, and the size kept makes the orbit-averaged truth D reach the plan's D at the next burn (secant on
+∂D/∂Δa, three truth runs per arc) unless that leaves less than ``min_clear_m`` to the band inside the
+arc; then the size maximises the arc's smallest clearance. Epochs and count are the plan's.
+:func:`identify` fits the truth run's D(t) for the D̈ profile and dḊ/dΔa the plan should have used
+(the prediction-model bias the plan path reports, and the model of a second planning round).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from models.drift import ReferenceTrack
+from models.elements import nonsingular_arrays
+from models.propagator import Burn, TruthPropagator, orbit_average
+from planner.plan import Maneuver
+from planner.prediction import DdotProfile
+
+DAY = 86400.0
+SAMPLE_S = 120.0  # s, truth sampling of D (orbit-averaged)
+TWO_PI = 2.0 * math.pi
+
+
+def burn_times(m: Maneuver, u0_rad: float, u_rate: float) -> tuple[float, float]:
+    """Times (s since the plan epoch) of the maneuver's two burns, the pair centred on ``m.epoch_s``."""
+    sep = ((m.u2_rad - m.u1_rad) % TWO_PI) / u_rate if m.dv2_mps != 0.0 and m.dv1_mps != 0.0 else 0.0
+    nominal = m.epoch_s - 0.5 * sep
+    if m.dv1_mps == 0.0 and m.dv2_mps != 0.0:  # a single burn booked as the second one
+        u_first = m.u2_rad
+    else:
+        u_first = m.u1_rad
+    du = (u_first - (u0_rad + u_rate * nominal) + math.pi) % TWO_PI - math.pi
+    t1 = nominal + du / u_rate
+    while t1 < 0.0:
+        t1 += TWO_PI / u_rate
+    return t1, t1 + sep
+
+
+def maneuver_burns(m: Maneuver, u0_rad: float, u_rate: float, scale: float = 1.0) -> list[Burn]:
+    """The maneuver's tangential burns (RTN ΔV), sizes scaled by ``scale`` (a targeting correction)."""
+    t1, t2 = burn_times(m, u0_rad, u_rate)
+    out = []
+    if m.dv1_mps != 0.0:
+        out.append(Burn(t1, np.array([0.0, m.dv1_mps * scale, 0.0])))
+    if m.dv2_mps != 0.0:
+        out.append(Burn(t2 if m.dv1_mps != 0.0 else t1, np.array([0.0, m.dv2_mps * scale, 0.0])))
+    return out
+
+
+@dataclass(frozen=True)
+class TruthRun:
+    t_s: np.ndarray
+    drift_m: np.ndarray
+    mean_a_m: np.ndarray
+    e_dev: np.ndarray  # |e − e_frozen| of the orbit-averaged e vector
+    burns: tuple[Burn, ...]
+
+
+def _averaged(track: ReferenceTrack, t: np.ndarray, states: np.ndarray, period: float,
+              e0_dev: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Orbit-averaged D, a and |e − e_frozen|. The averaged e of the osculating truth carries a bias against the
+    mean-element theory's (as a does: models.truth); it is removed by starting the deviation at the initial
+    state's mean deviation ``e0_dev`` (from the case's mean elements) and following the averaged e from there."""
+    el = nonsingular_arrays(states)
+    d = track.drift_m(t, orbit_average(t, el["raan"], period), orbit_average(t, el["u"], period))
+    a = orbit_average(t, el["a"], period)
+    ex = orbit_average(t, el["ex"], period)
+    ey = orbit_average(t, el["ey"], period)
+    return d, a, np.hypot(ex - ex[0] + e0_dev[0], ey - ey[0] + e0_dev[1])
+
+
+def execute(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack, u0_rad: float,
+            maneuvers: Sequence[Maneuver], horizon_s: float, scales: Sequence[float] | None = None,
+            sample_s: float = SAMPLE_S, e0_dev: tuple[float, float] = (0.0, 0.0)) -> TruthRun:
+    """The maneuvers executed open loop in the truth (the one executor); orbit-averaged D, a and e."""
+    ref = track.ref
+    period = TWO_PI / ref.u_dot
+    sc = list(scales) if scales is not None else [1.0] * len(maneuvers)
+    burns = sorted((b for m, s in zip(maneuvers, sc, strict=True) for b in maneuver_burns(m, u0_rad, ref.u_dot, s)),
+                   key=lambda b: b.t_s)
+    t_all = np.arange(0.0, horizon_s + period + sample_s, sample_s)
+    states, _ = prop.propagate(y0, t_all, burns)
+    d, a, e = _averaged(track, t_all, states, period, e0_dev)
+    keep = t_all <= horizon_s + 1e-6
+    return TruthRun(t_all[keep], d[keep], a[keep], e[keep], tuple(burns))
+
+
+@dataclass(frozen=True)
+class Targeting:
+    scales: tuple[float, ...]  # executed / planned size of each maneuver
+    clearance_m: tuple[float, ...]  # each arc's smallest distance to the band in the truth (m; < 0: outside)
+    truth_runs: int
+
+    def to_dict(self) -> dict[str, object]:
+        return {"size_corrections": [s - 1.0 for s in self.scales], "arc_clearance_m": list(self.clearance_m),
+                "truth_runs": self.truth_runs}
+
+
+def target_in_truth(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack, u0_rad: float,
+                    maneuvers: Sequence[Maneuver], d_next_m: Sequence[float] | np.ndarray, horizon_s: float,
+                    band_m: tuple[float, float], gain_per_s: float, min_clear_m: float) -> Targeting:
+    """Each maneuver's size re-aimed, in order, in the truth (see the module docstring).
+
+    ``d_next_m[k]``: the plan's D just before maneuver k+1 (D(T) for the last one)."""
+    ref = track.ref
+    period = TWO_PI / ref.u_dot
+    lo_b, hi_b = band_m
+    ms = sorted(maneuvers, key=lambda m: m.epoch_s)
+    starts = [maneuver_burns(m, u0_rad, ref.u_dot)[0].t_s if (m.dv1_mps or m.dv2_mps) else m.epoch_s for m in ms]
+    st = prop.stepper(y0, 0.0)
+    y, mass = None, prop.satellite.mass_kg
+    scales: list[float] = []
+    clear: list[float] = []
+    runs = 0
+    half_w, mid = 0.5 * (hi_b - lo_b), 0.5 * (hi_b + lo_b)
+
+    def run(y: np.ndarray, mass: float, t1: float, m: Maneuver, scale: float, t_stop: float,
+            t_next: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, float]:
+        s = prop.stepper(y, t1, mass)
+        for b in maneuver_burns(m, u0_rad, ref.u_dot, scale):
+            s.advance_to(b.t_s)
+            s.apply_impulse(b.dv_rtn_mps)
+        t_from = s.t
+        ts = np.arange(t_from, t_stop, SAMPLE_S)
+        if t_next is not None:
+            ts = np.union1d(ts, [t_next])
+        x = s.states_at(ts)
+        d, _, _ = _averaged(track, ts, x, period)
+        y_next = x[int(np.searchsorted(ts, t_next))] if t_next is not None else None
+        return ts, d, y_next, s.mass_kg
+
+    for k, m in enumerate(ms):
+        t1 = float(starts[k])
+        if y is None:
+            y = st.advance_to(t1)
+        last = k == len(ms) - 1
+        t_e = horizon_s if last else float(ms[k + 1].epoch_s)
+        t_next = None if last else float(starts[k + 1])
+        t_stop = max(min(horizon_s, t_e + (period / 2 if not last else 0.0)), t1 + 2.5 * period)
+        scale, sens = 1.0, None
+        trials: list[tuple[float, np.ndarray]] = []
+        da = float(m.delta_a_m)
+        for it in range(3):
+            ts, d, y_n, m_n = run(y, mass, t1, m, scale, t_stop, t_next)
+            runs += 1
+            w = (ts > m.epoch_s + period) & (ts <= t_e)
+            trials.append((scale, d))
+            if it == 2 or not np.any(w) or da == 0.0:
+                break
+            if sens is None:
+                sens = gain_per_s * da * (ts - m.epoch_s)  # ∂D/∂scale
+            else:
+                (s0, d0), (s1, d1) = trials[-2], trials[-1]
+                sens = (d1 - d0) / (s1 - s0) if abs(s1 - s0) > 1e-9 else sens
+            dw, sw = d[w] - mid, sens[w]
+
+            def clearance(x: float, dw: np.ndarray = dw, sw: np.ndarray = sw, x0: float = scale) -> float:
+                dd = dw + sw * (x - x0)
+                return float(min(half_w - np.max(dd), np.min(dd) + half_w))
+
+            j_end = int(np.argmin(np.abs(ts - t_e)))
+            x_end = scale + (float(d_next_m[k]) - float(d[j_end])) / float(sens[j_end]) if sens[j_end] else scale
+            if clearance(x_end) >= min_clear_m:
+                scale = x_end
+                continue
+            a, b = scale - 0.3 * abs(scale) - 0.05, scale + 0.3 * abs(scale) + 0.05
+            for _ in range(80):  # ternary search on the concave clearance
+                m1, m2 = a + (b - a) / 3, b - (b - a) / 3
+                if clearance(m1) < clearance(m2):
+                    a = m1
+                else:
+                    b = m2
+            scale = 0.5 * (a + b)
+        w = (ts > m.epoch_s + period) & (ts <= t_e)
+        clear.append(float(min(hi_b - np.max(d[w]), np.min(d[w]) - lo_b)) if np.any(w) else math.nan)
+        scales.append(scale)
+        if y_n is None:
+            break
+        y, mass = y_n, m_n
+    return Targeting(tuple(scales), tuple(clear), runs)
+
+
+def scaled(maneuvers: Sequence[Maneuver], scales: Sequence[float], note: str = "") -> tuple[Maneuver, ...]:
+    """The maneuvers with their sizes (Δa, Δe, ΔV) scaled by the targeting corrections."""
+    out = []
+    for m, s in zip(sorted(maneuvers, key=lambda x: x.epoch_s), scales, strict=False):
+        out.append(replace(m, delta_a_m=m.delta_a_m * s, delta_ex=m.delta_ex * s, delta_ey=m.delta_ey * s,
+                           dv1_mps=m.dv1_mps * s, dv2_mps=m.dv2_mps * s, propellant_kg=m.propellant_kg * s,
+                           reason=f"{m.reason}; targeted in the truth: size x{s:.5f}{note}"))
+    return tuple(out)
+
+
+def identify(t: np.ndarray, d: np.ndarray, epochs: np.ndarray, da: np.ndarray, t_end: float,
+             lam: float = 1e3) -> tuple[DdotProfile, float, float, float, float]:
+    """Least squares of a truth run's D(t) = d0 + v0 t + Σ c_j Φ_j(t) + γ Σ Δa_k (t − t_k)+: daily
+    piecewise-linear D'' nodes c_j (second differences regularised, weight ``lam``) and one dḊ/dΔa γ for
+    all burns (a free jump per burn is nearly collinear with the D'' nodes). Returns (D'' profile, d0, v0,
+    γ, rms of the fit)."""
+    sel = slice(None, None, 15)
+    tt, dd = t[sel], d[sel]
+    grid = np.arange(0.0, t_end + DAY, DAY)
+    cols = [np.ones_like(tt), tt / DAY]
+    for j in range(grid.size):
+        e = np.zeros(grid.size)
+        e[j] = 1.0 / DAY**2
+        cols.append(DdotProfile(grid, e).i2(tt))
+    g_col = sum((np.maximum(tt - ep, 0.0) * a_k for ep, a_k in zip(epochs, da, strict=True)), np.zeros_like(tt))
+    g_scale = float(np.max(np.abs(g_col))) or 1.0  # columns of comparable size for the SVD
+    cols.append(g_col / g_scale)
+    a = np.column_stack(cols)
+    n = grid.size
+    pen = np.zeros((n - 2, a.shape[1]))
+    for j in range(n - 2):
+        pen[j, 2 + j:5 + j] = (1.0, -2.0, 1.0)
+    x, *_ = np.linalg.lstsq(np.vstack([a, math.sqrt(lam) * pen]), np.concatenate([dd, np.zeros(n - 2)]),
+                            rcond=None)
+    rms = float(np.sqrt(np.mean((dd - a @ x) ** 2)))
+    return (DdotProfile(grid, x[2:2 + n] / DAY**2, source="identified from the truth"), float(x[0]),
+            float(x[1]) / DAY, float(x[2 + n]) / g_scale, rms)

@@ -1,0 +1,113 @@
+"""The plan path (issue 15): plans from the caller's state, targeted in the truth, with an honest status.
+
+Outside references: the truth propagator (Cowell J2..J6, NRLMSIS 2.1, Sun and Moon; checked against Orekit in
+benchmarks/results/orekit.md) is the judge of every plan here, never the planner's own model; the mean-a drift
+rate K = 3 Ω_rel R / (2a) ≈ 8.45 m/day per m (DESIGN.md; Galski Eq 13) sizes the off-reference cases.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from analytics.outcome import PlanOutcome
+from analytics.plan_path import honest_status, run_strategy
+from analytics.registry import default_registry
+from analytics.schema import PlanRequest, VerificationOut
+from analytics.targeting import burn_times
+from planner.plan import Maneuver, Plan, PlanStatus
+
+U_RATE = 2 * math.pi / 6000.0  # rad/s, a ~100-min orbit
+
+
+def _request(**extra: object) -> PlanRequest:
+    body = {"horizon_days": 60.0, "strategy": "nlp", "deadband": {"min_m": -1000.0, "max_m": 1000.0},
+            "solar_profile": {"kind": "preset", "name": "moderate"}, "rehearsal": {"enabled": False}}
+    body.update(extra)
+    return PlanRequest.model_validate(body)
+
+
+def test_burn_pair_is_centred_on_the_maneuver_epoch() -> None:
+    """The executor's pair (u1, u1 + 180°) has its mid-point within half an orbit of the model's jump time; the
+    old rule (first passes after the epoch) put it 3/4 of an orbit late on average."""
+    period = 2 * math.pi / U_RATE
+    for epoch in (10_000.0, 12_345.0, 50_000.0):
+        m = Maneuver(epoch_s=epoch, delta_a_m=100.0, dv1_mps=0.026, dv2_mps=0.026, u1_rad=0.0, u2_rad=math.pi)
+        t1, t2 = burn_times(m, 0.3, U_RATE)
+        assert t2 - t1 == pytest.approx(period / 2)
+        assert abs(0.5 * (t1 + t2) - epoch) <= period / 2 + 1e-6
+        assert (0.3 + U_RATE * t1) % (2 * math.pi) == pytest.approx(0.0, abs=1e-9) or \
+            (0.3 + U_RATE * t1) % (2 * math.pi) == pytest.approx(2 * math.pi, abs=1e-9)
+
+
+def test_failed_truth_check_is_never_optimal() -> None:
+    """DESIGN.md 'What a plan must mean': a failed verification turns optimal into unverified, naming it."""
+    plan = Plan(strategy="nlp", status=PlanStatus.OPTIMAL, horizon_s=86400.0, message="IPOPT Solve_Succeeded")
+    failed = VerificationOut(status="failed", method="open-loop truth",
+                             message="the truth ground track leaves the band for 3.00 days")
+    out = honest_status(PlanOutcome(plan=plan), failed)
+    assert out.plan.status == PlanStatus.UNVERIFIED
+    assert "3.00 days" in out.plan.message
+    passed = VerificationOut(status="passed", method="open-loop truth")
+    assert honest_status(PlanOutcome(plan=plan), passed).plan.status == PlanStatus.OPTIMAL
+
+
+def test_nlp_plan_is_verified_in_the_truth() -> None:
+    """Today's bug: the nlp plan said optimal while its own truth check left the band (223 days in a year)."""
+    reg = default_registry()
+    res = run_strategy(reg.strategies["nlp"], reg.verifier, _request())
+    assert res.verification.status == "passed", res.verification.message
+    assert res.status == "optimal"
+    assert res.verification.summary["time_outside_band_s"] == 0.0
+    assert res.count_lower_bound is not None and res.summary.maneuver_count <= max(res.count_lower_bound + 1,
+                                                                                   1.1 * res.count_lower_bound)
+
+
+def test_plan_starts_from_the_callers_state() -> None:
+    """A state whose mean a is 150 m above the reference drifts west ~1.3 km/day (K ≈ 8.45 m/day per m): the plan
+    must differ from the on-reference one (a lowering burn first) and still hold the band in the truth. Before,
+    the nlp strategy set Ḋ = 0 and returned the identical plan."""
+    reg = default_registry()
+    on_ref = run_strategy(reg.strategies["nlp"], reg.verifier, _request())
+    case_state = on_ref.initial_state
+    # the same state with the velocity scaled so that a rises by ~150 m: Δv/v = Δa/(2a)
+    k = 1.0 + 150.0 / (2.0 * case_state.mean_semi_major_axis_m)
+    st = {"kind": "cartesian", "epoch": case_state.epoch.isoformat(), "frame": "EME2000",
+          "position_m": list(case_state.position_m), "velocity_mps": [v * k for v in case_state.velocity_mps]}
+    off = run_strategy(reg.strategies["nlp"], reg.verifier, _request(initial_state=st))
+    assert off.initial_state.mean_semi_major_axis_m - case_state.mean_semi_major_axis_m == pytest.approx(150.0,
+                                                                                                        abs=15.0)
+    assert off.maneuvers, "a state 150 m high needs a lowering burn"
+    assert off.maneuvers[0].delta_a_m < 0.0
+    assert off.maneuvers[0].epoch_s != pytest.approx(on_ref.maneuvers[0].epoch_s if on_ref.maneuvers else -1.0)
+    # the truth judges it: optimal only if verified; otherwise unverified with the excess named. Before, this
+    # state's 'optimal' plan ran 100+ km out of the band; from the state the truth stays within 2 % of the half band
+    assert (off.status == "optimal") == (off.verification.status == "passed")
+    if off.verification.status != "passed":
+        assert off.status == "unverified"
+        assert off.verification.summary["worst_excess_m"] < 0.02 * 1000.0, off.verification.message
+
+
+def test_constraints_reach_the_planner() -> None:
+    """A blackout over the unconstrained plan's first burn moves that burn out of it (ControlProblem.blackouts)."""
+    reg = default_registry()
+    free = run_strategy(reg.strategies["nlp"], reg.verifier, _request(truth_targeting=False))
+    assert free.maneuvers
+    t = free.maneuvers[0].epoch
+    from datetime import timedelta
+    blackout = {"start": (t - timedelta(days=2)).isoformat(), "end": (t + timedelta(days=2)).isoformat()}
+    held = run_strategy(reg.strategies["nlp"], reg.verifier,
+                        _request(truth_targeting=False, constraints={"blackouts": [blackout]}))
+    for m in held.maneuvers:
+        assert not (t - timedelta(days=2) < m.epoch < t + timedelta(days=2))
+
+
+@pytest.mark.parametrize("field, value", [("min_spacing_hours", -1.0), ("max_dv_per_burn_mps", 0.0),
+                                          ("decay_uncertainty", 1.5), ("navigation_sigma_m", float("nan"))])
+def test_bad_constraint_is_rejected_naming_the_field(field: str, value: float) -> None:
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError) as exc:
+        _request(constraints={field: value})
+    assert field in str(exc.value)
