@@ -9,6 +9,7 @@ jobs (``analytics.jobs``) and the benchmarks all come through here.
 from __future__ import annotations
 
 import importlib
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -74,6 +75,8 @@ def run_strategy(strategy: StrategyFn, verifier: VerifierFn | None, req: PlanReq
                  rehearse: bool = True) -> PlanResult:
     """Strategy, then verifier, then the closed-loop rehearsal (when the request asks for it; ``rehearse=False``
     for the period plans of a budget), then presentation; numerical failures become a ``numerical`` plan."""
+    wall = time.perf_counter()
+    timing: dict[str, float] = {}
     try:
         outcome = strategy(req)
     except (ArithmeticError, RuntimeError) as exc:  # integration failures, overflow: a status, not a crash
@@ -82,6 +85,7 @@ def run_strategy(strategy: StrategyFn, verifier: VerifierFn | None, req: PlanReq
                     message=f"numerical failure in the {req.strategy} strategy: {type(exc).__name__}: {exc}")
         outcome = PlanOutcome(plan=plan, scenario=sc)
     sc = outcome.scenario or build_case(req, with_profile=False)
+    timing["strategy_s"] = time.perf_counter() - wall
     if verifier is None:
         verification = not_verified("no closed-loop verifier is registered in this build "
                                      "(analytics.closed_loop registers one); the prediction is the planner's model")
@@ -90,8 +94,12 @@ def run_strategy(strategy: StrategyFn, verifier: VerifierFn | None, req: PlanReq
             verification = verifier(req, outcome)
         except (ArithmeticError, RuntimeError) as exc:
             verification = VerificationOut(status="error", method="closed-loop", message=f"{type(exc).__name__}: {exc}")
+    timing["verification_s"] = time.perf_counter() - wall - timing["strategy_s"]
     outcome = honest_status(outcome, verification)
     rehearsal = rehearse_outcome(req, outcome, sc) if rehearse else None
+    timing["rehearsal_s"] = time.perf_counter() - wall - timing["strategy_s"] - timing["verification_s"]
+    timing["total_s"] = time.perf_counter() - wall
+    outcome = replace(outcome, provenance={**outcome.provenance, "timing_s": timing})
     try:
         return present_plan(req, outcome, sc, verification, rehearsal)
     except ValidationError as exc:  # a NaN/inf reached a typed field: never returned as a number

@@ -128,12 +128,13 @@ def present_plan(req: PlanRequest, outcome: PlanOutcome, sc: Case,
             used += dm
             burns.append({"center_epoch": iso_epoch(sc.epoch, tc),
                           "ignition_epoch": iso_epoch(sc.epoch, tc - dur / 2.0),
-                          "u_deg": math.degrees(u % (2.0 * math.pi)), "dv_mps": dv, "duration_s": dur,
+                          "u_deg": math.degrees(u % (2.0 * math.pi)), "dv_mps": dv, "dv_rtn_mps": (0.0, dv, 0.0),
+                          "duration_s": dur,
                           "propellant_kg": dm})
         mass -= used
         spent += used
         rows.append(ManeuverOut(
-            index=idx, epoch=iso_epoch(sc.epoch, m.epoch_s), epoch_s=m.epoch_s,
+            index=idx, reference_epoch=iso_epoch(sc.epoch, m.epoch_s), reference_epoch_s=m.epoch_s,
             kind="single" if (m.dv1_mps == 0.0) != (m.dv2_mps == 0.0) else "two-burn",
             delta_a_m=m.delta_a_m, delta_ex=m.delta_ex, delta_ey=m.delta_ey, dv1_mps=m.dv1_mps, dv2_mps=m.dv2_mps,
             u1_deg=math.degrees(m.u1_rad % (2.0 * math.pi)), u2_deg=math.degrees(m.u2_rad % (2.0 * math.pi)),

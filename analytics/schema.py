@@ -635,14 +635,18 @@ class BurnOut(_Response):
     ignition_epoch: datetime
     u_deg: Finite
     dv_mps: Finite = Field(description="signed tangential ΔV (positive along-track)")
+    dv_rtn_mps: tuple[Finite, Finite, Finite] = Field(description="ΔV in the RTN frame (radial, along-track, normal)")
     duration_s: Finite
     propellant_kg: Finite
 
 
 class ManeuverOut(_Response):
+    """One correction. ``reference_epoch`` is where the prediction model puts the change of mean a (the pair of
+    burns is centred on it); it is not an ignition time: each burn's ``ignition_epoch`` is."""
+
     index: int
-    epoch: datetime
-    epoch_s: Finite = Field(description="seconds since the plan epoch")
+    reference_epoch: datetime = Field(description="the correction's model epoch (UTC); not an ignition time")
+    reference_epoch_s: Finite = Field(description="reference_epoch in seconds since the plan epoch")
     kind: Literal["single", "two-burn"]
     delta_a_m: Finite
     delta_ex: Finite

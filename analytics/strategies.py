@@ -53,6 +53,7 @@ The constant-amplitude law only uses D_max (its burns always raise a).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import asdict, replace
 from typing import Any
 
@@ -168,7 +169,9 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
                             satellite=sc.satellite, options=plan_options(req, strategy, margin_m), ex0=x.ex,
                             ey0=x.ey, gain_per_s=gain_per_s)
 
+    t_solve = time.perf_counter()
     plan = solve(prof, gain, x0, 0.0)
+    solve_s = time.perf_counter() - t_solve
     solved = plan
     model = replace(PredictionModel.from_reference(sc.ref, prof), gain_per_s=gain)
     x_plan = x0
@@ -211,6 +214,8 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
                 break
             plan = replanned
         targeting["rounds"] = rounds
+    targeting["wall_s"] = time.perf_counter() - t_solve - solve_s
+    targeting["first_solve_s"] = solve_s
     # the prediction is the planner's model on its own solution (the sizes it solved for); the maneuvers are the
     # truth-targeted ones (each reason names its correction) and the verification draws their truth D(t)
     prediction = (optimal_prediction(sc.ref, model.ddot, x_plan, solved, sc.horizon_s, model.gain_per_s)

@@ -84,7 +84,8 @@ def plan_to_opm(plan: PlanResponse, creation_date: datetime | None = None) -> st
     sat = plan.satellite
     lines = [
         _kv("CCSDS_OPM_VERS", OPM_VERSION),
-        _comment(f"trackkeeper maneuver plan {plan.id}: strategy {plan.strategy}, status {plan.status}"),
+        _comment(f"trackkeeper maneuver plan {plan.id}: strategy {plan.strategy}, status {plan.status}, "
+                 f"truth check {plan.verification.status}, closed-loop rehearsal {plan.rehearsal.status}"),
         _comment(plan.message),
         _kv("CREATION_DATE", _t(created)),
         _kv("ORIGINATOR", ORIGINATOR),

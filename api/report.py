@@ -176,7 +176,7 @@ def drift_plot_png(plan: PlanResponse) -> bytes:
     if ver is not None:
         curves.append(ver)
         title += "; open-loop truth check of the burns"
-    return drift_figure_png(curves, plan.deadband_m, [m.epoch_s / 86400.0 for m in plan.maneuvers],
+    return drift_figure_png(curves, plan.deadband_m, [m.reference_epoch_s / 86400.0 for m in plan.maneuvers],
                             [m.propellant_kg for m in plan.maneuvers], plan.summary.horizon_days, title,
                             f"days since {plan.initial_state.epoch.isoformat()}", plan.summary.fuel_budget_kg)
 
@@ -209,12 +209,17 @@ def render_report(plan: PlanResponse) -> str:
         p = plan.prediction
         fuel += [("predicted D range", f"[{p.min_drift_m:.1f}, {p.max_drift_m:.1f}] m"),
                  ("predicted inside band", "yes" if p.inside_band else f"no ({p.days_outside_band:.2f} days out)")]
-    head = ["#", "epoch (UTC)", "kind", "Δa [m]", "Δe_x", "Δe_y", "ΔV1 [mm/s]", "u1 [deg]", "ΔV2 [mm/s]",
-            "u2 [deg]", "propellant [g]", "mass after [kg]", "reason"]
+    head = ["#", "reference epoch (UTC)", "ignitions (UTC) and durations", "kind", "Δa [m]", "Δe_x", "Δe_y",
+            "ΔV1 [mm/s]", "u1 [deg]", "ΔV2 [mm/s]", "u2 [deg]", "propellant [g]", "mass after [kg]", "reason"]
+
+    def ignitions(m: Any) -> str:
+        return "; ".join(f"{b.ignition_epoch.strftime('%Y-%m-%d %H:%M:%S')} ({b.duration_s:.1f} s)" for b in m.burns)
+
     man_rows = [_row([
-        m.index, m.epoch.strftime("%Y-%m-%d %H:%M:%S"), m.kind, f"{m.delta_a_m:.2f}", f"{m.delta_ex:.2e}",
-        f"{m.delta_ey:.2e}", f"{m.dv1_mps * 1e3:.2f}", f"{m.u1_deg:.1f}", f"{m.dv2_mps * 1e3:.2f}", f"{m.u2_deg:.1f}",
-        f"{m.propellant_kg * 1e3:.2f}", f"{m.mass_after_kg:.3f}", m.reason], left=(1, 2, 12)) for m in plan.maneuvers]
+        m.index, m.reference_epoch.strftime("%Y-%m-%d %H:%M:%S"), ignitions(m), m.kind, f"{m.delta_a_m:.2f}",
+        f"{m.delta_ex:.2e}", f"{m.delta_ey:.2e}", f"{m.dv1_mps * 1e3:.2f}", f"{m.u1_deg:.1f}", f"{m.dv2_mps * 1e3:.2f}",
+        f"{m.u2_deg:.1f}", f"{m.propellant_kg * 1e3:.2f}", f"{m.mass_after_kg:.3f}", m.reason],
+        left=(1, 2, 3, 13)) for m in plan.maneuvers]
     inf = ""
     if plan.infeasibility is not None:
         i = plan.infeasibility
@@ -224,8 +229,16 @@ def render_report(plan: PlanResponse) -> str:
     shown = {k: val for k, val in v.summary.items() if k != SERIES_KEY}
     ver = (f"<p><b>{_e(v.status)}</b> ({_e(v.method)}). {_e(v.message)}</p>"
            + (f"<pre>{_e(json.dumps(shown, indent=2))}</pre>" if shown else ""))
+    r = plan.rehearsal
+    r_fig = {k: getattr(r, k) for k in ("seed", "maneuver_count", "propellant_kg", "total_dv_mps", "min_drift_m",
+                                         "max_drift_m", "wall_s") if getattr(r, k) is not None}
+    if r.time_outside_band_s is not None:
+        r_fig["days_outside_band"] = r.time_outside_band_s / 86400.0
+    rehearsal = (f"<p><b>{_e(r.status)}</b> ({_e(r.method)}). {_e(r.message)}</p>"
+                 + (f"<pre>{_e(json.dumps(r_fig, indent=2))}</pre>" if r_fig else ""))
     body = f"""<h1>Ground-track maintenance plan <code>{_e(plan.id)}</code></h1>
-<p><span class="status {_e(plan.status)}">{_e(plan.status)}</span> strategy <b>{_e(plan.strategy)}</b>,
+<p><span class="status {_e(plan.status)}">{_e(plan.status)}</span> truth check <b>{_e(v.status)}</b>,
+closed-loop rehearsal <b>{_e(plan.rehearsal.status)}</b>; strategy <b>{_e(plan.strategy)}</b>,
 satellite <b>{_e(plan.satellite.name)}</b> ({_e(plan.satellite.object_id)}),
 epoch {_e(plan.initial_state.epoch.isoformat())},
 created {_e(plan.created.isoformat())}</p>
@@ -238,6 +251,7 @@ created {_e(plan.created.isoformat())}</p>
 {_maneuver_table(head, man_rows, "no maneuver in the horizon")}
 {inf}
 <h2>Verification</h2>{ver}
+<h2>Closed-loop rehearsal</h2>{rehearsal}
 <h2>Provenance</h2>{_json_block(plan.provenance, "provenance")}
 <h2>Request</h2><details><summary class="muted">request body</summary>
 <pre>{_e(json.dumps(plan.request.model_dump(mode="json"), indent=2))}</pre></details>"""

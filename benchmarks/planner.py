@@ -13,17 +13,20 @@ Sections (tables printed and written as Markdown):
    several runs; 5-year horizons; one 90-day receding-horizon (MPC) step; the HiGHS integer model.
 2. Counts: maneuver_count vs count_lower_bound (proven, window greedy) and Galski & Orlando's counts.
 3. Open-loop verification in the truth (TruthPropagator, full force model, NRLMSIS 2.1): each maneuver is
-   executed as its two tangential burns centred on the planned epoch (t − P/4, t + P/4; Δe = 0 so any
-   phase works); D is the orbit average (models.propagator.orbit_average). The planner's model: D'' from
+   executed by the plan path's one executor (``analytics.targeting.execute``: its two tangential burns at
+   u1 and u1 + 180°, the pair centred on the planned epoch); D is the orbit average
+   (models.propagator.orbit_average). The planner's model: D'' from
    the mean-element model for the true solar profile (held at the reference a) and the mean-element
    model's dḊ/dΔa. Two executions:
 
    * *as planned*: the sizes as planned, no feedback at all for a year;
    * *perfect knowledge*: the plan made with a small margin (1 % of the half band, ≥ 7 m, for the in-arc
      model error), then executed with the true state known at every burn: each size is re-aimed in order
-     against the truth so the arc reaches the plan's D at the next planned burn (``retarget``); epochs
+     against the truth so the arc reaches the plan's D at the next planned burn
+     (``analytics.targeting.target_in_truth``, what every API plan now does); epochs
      and count stay the plan's. Round 0 plans on the forecast model; round 1 re-plans on D'' and dḊ/dΔa
-     identified from round 0's truth run (``identify``) — the model a perfectly informed planner has.
+     identified from round 0's truth run (``analytics.targeting.identify``) — the model a perfectly
+     informed planner has.
 4. Closed loop (``--sections closed-loop``): nlp-mpc against the Galski law, same truth, noise and seed.
 """
 
@@ -44,9 +47,8 @@ from typing import Any
 
 import numpy as np
 
+from analytics import targeting
 from models import spaceweather
-from models.elements import nonsingular_arrays
-from models.propagator import Burn, orbit_average
 from models.reference import ReferenceOrbit, design_reference
 from models.satellite import preset
 from models.truth import default_truth, mean_element_model
@@ -211,49 +213,11 @@ def speed_section(quick: bool) -> tuple[str, dict[tuple[str, float], Plan]]:
 # --------------------------------------------------------------------------------------------------
 # open-loop truth verification
 # --------------------------------------------------------------------------------------------------
-def execute(sc: Scenario, epochs: np.ndarray, da_exec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Truth run with each maneuver as two equal tangential burns centred on its epoch; orbit-averaged D."""
-    ref = sc.ref
-    period = 2 * math.pi / ref.u_dot
-    burns = []
-    for t_k, da in zip(epochs, da_exec, strict=True):
-        dv = ref.speed_mps * da / (2.0 * ref.a_m)
-        burns += [Burn(float(t_k - period / 4), np.array([0.0, dv / 2, 0.0])),
-                  Burn(float(t_k + period / 4), np.array([0.0, dv / 2, 0.0]))]
-    t = np.arange(0.0, sc.days * DAY + 0.5 * TRUTH_SAMPLE_S, TRUTH_SAMPLE_S)
-    states, _ = sc.prop.propagate(sc.ini.y0, t, burns)
-    el = nonsingular_arrays(states)
-    d = sc.ini.track.drift_m(t, orbit_average(t, el["raan"], period), orbit_average(t, el["u"], period))
-    return t, d
-
-
-def identify(t: np.ndarray, d: np.ndarray, epochs: np.ndarray, da: np.ndarray, t_end: float,
-             lam: float = 1e3) -> tuple[DdotProfile, float, float, float, float]:
-    """Least squares of a truth run's D(t) = d0 + v0 t + Σ c_j Φ_j(t) + γ Σ Δa_k (t − t_k)+: daily
-    piecewise-linear D'' nodes c_j (second differences regularised, weight ``lam``) and one dḊ/dΔa γ for
-    all burns (a free jump per burn is nearly collinear with the D'' nodes). Returns (D'' profile, d0, v0,
-    γ, rms of the fit)."""
-    sel = slice(None, None, 15)
-    tt, dd = t[sel], d[sel]
-    grid = np.arange(0.0, t_end + DAY, DAY)
-    cols = [np.ones_like(tt), tt / DAY]
-    for j in range(grid.size):
-        e = np.zeros(grid.size)
-        e[j] = 1.0 / DAY**2
-        cols.append(DdotProfile(grid, e).i2(tt))
-    g_col = sum((np.maximum(tt - ep, 0.0) * a_k for ep, a_k in zip(epochs, da, strict=True)), np.zeros_like(tt))
-    g_scale = float(np.max(np.abs(g_col))) or 1.0  # columns of comparable size for the SVD
-    cols.append(g_col / g_scale)
-    a = np.column_stack(cols)
-    n = grid.size
-    pen = np.zeros((n - 2, a.shape[1]))
-    for j in range(n - 2):
-        pen[j, 2 + j:5 + j] = (1.0, -2.0, 1.0)
-    x, *_ = np.linalg.lstsq(np.vstack([a, math.sqrt(lam) * pen]), np.concatenate([dd, np.zeros(n - 2)]),
-                            rcond=None)
-    rms = float(np.sqrt(np.mean((dd - a @ x) ** 2)))
-    return (DdotProfile(grid, x[2:2 + n] / DAY**2, source="identified from the truth"), float(x[0]),
-            float(x[1]) / DAY, float(x[2 + n]) / g_scale, rms)
+def execute(sc: Scenario, plan: Plan, scales: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The plan's maneuvers in the truth through the one executor (analytics.targeting.execute); orbit-averaged D."""
+    run = targeting.execute(sc.prop, sc.ini.y0, sc.ini.track, float(sc.ini.mean.u_rad), plan.maneuvers,
+                            sc.days * DAY, None if scales is None else list(scales), sample_s=TRUTH_SAMPLE_S)
+    return run.t_s, run.drift_m
 
 
 def stats(t: np.ndarray, d: np.ndarray, half: float) -> tuple[float, float, float]:
@@ -265,87 +229,6 @@ def forecast_model(sc: Scenario) -> PredictionModel:
     model's own dḊ/da (0.48 % above Galski's Eq 13)."""
     base = PredictionModel.from_reference(sc.ref, sc.profile)
     return replace(base, gain_per_s=drift_gain_from_mean_model(sc.mp, sc.ref, sc.ini.mean.as_array()))
-
-
-def retarget(sc: Scenario, epochs: np.ndarray, da_plan: np.ndarray, half: float, gain: float,
-             d_end_plan: np.ndarray, min_clear_m: float) -> tuple[np.ndarray, list[float]]:
-    """Execution with perfect state knowledge: each maneuver's size is re-aimed, in order, against the truth.
-
-    For maneuver k the truth is propagated from its first half-burn (t_k − P/4) to the next maneuver's epoch
-    t_{k+1} with trial sizes, under the linear sensitivity ∂D/∂Δa (first γ (t − t_k), then from the two
-    runs). The size kept makes the truth reach the plan's D at t_{k+1} (``d_end_plan``: the next arc then
-    starts where the plan starts it) unless that leaves less than ``min_clear_m`` to the band somewhere on
-    (t_k + P, t_{k+1}] (D orbit-averaged); then it maximises the smallest clearance
-    ``min(half − max D, min D + half)`` (concave in the size). Three truth runs per arc; epochs and count
-    are the plan's. Returns the executed sizes and each arc's smallest clearance."""
-    ref, prop = sc.ref, sc.prop
-    period = 2 * math.pi / ref.u_dot
-    ends = [*epochs[1:], sc.days * DAY]
-    st = prop.stepper(sc.ini.y0, 0.0)
-    done: list[float] = []
-    clear: list[float] = []
-
-    def run(y: np.ndarray, mass: float, t1: float, da: float, t_end: float, t_next: float | None):
-        s = prop.stepper(y, t1, mass)
-        dv = ref.speed_mps * da / (2.0 * ref.a_m)
-        s.apply_impulse(np.array([0.0, dv / 2, 0.0]))
-        s.advance_to(t1 + period / 2)
-        s.apply_impulse(np.array([0.0, dv / 2, 0.0]))
-        ts = np.arange(t1 + period / 2, t_end, TRUTH_SAMPLE_S)
-        if t_next is not None:
-            ts = np.union1d(ts, [t_next])
-        x = s.states_at(ts)
-        el = nonsingular_arrays(x)
-        d = sc.ini.track.drift_m(ts, orbit_average(ts, el["raan"], period), orbit_average(ts, el["u"], period))
-        y_next = x[int(np.searchsorted(ts, t_next))] if t_next is not None else None
-        return ts, d, y_next, s.mass_kg
-
-    y, mass = None, prop.satellite.mass_kg
-    for k, (t_k, t_e) in enumerate(zip(epochs, ends, strict=True)):
-        t1 = float(t_k - period / 4)
-        if y is None:
-            y = st.advance_to(t1)
-        last = k == len(epochs) - 1
-        t_next = None if last else float(ends[k] - period / 4)
-        t_stop = max(min(sc.days * DAY, t_e + (period / 2 if not last else 0.0)), t1 + 2.5 * period)  # ≥ 2 orbits
-        trials: list[tuple[float, np.ndarray]] = []
-        da = float(da_plan[k])
-        sens = None
-        for it in range(3):
-            ts, d, y_n, m_n = run(y, mass, t1, da, t_stop, t_next)
-            w = (ts > t_k + period) & (ts <= t_e)
-            trials.append((da, d))
-            if it == 2 or not np.any(w):  # nothing to aim at on an arc shorter than an orbit
-                break
-            if sens is None:
-                sens = gain * (ts - t_k)
-            else:
-                (a0, d0), (a1, d1) = trials[-2], trials[-1]
-                sens = (d1 - d0) / (a1 - a0) if abs(a1 - a0) > 1e-6 else sens
-            dw, sw = d[w], sens[w]
-
-            def clearance(x: float, dw: np.ndarray = dw, sw: np.ndarray = sw, x0: float = da) -> float:
-                dd = dw + sw * (x - x0)
-                return float(min(half - np.max(dd), np.min(dd) + half))
-
-            j_end = int(np.argmin(np.abs(ts - t_e)))
-            x_end = da + (float(d_end_plan[k]) - float(d[j_end])) / float(sens[j_end]) if sens[j_end] else da
-            if clearance(x_end) >= min_clear_m:
-                da = x_end
-                continue
-            lo, hi = da - 0.3 * abs(da) - 5.0, da + 0.3 * abs(da) + 5.0
-            for _ in range(80):  # ternary search on the concave clearance
-                m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
-                if clearance(m1) < clearance(m2):
-                    lo = m1
-                else:
-                    hi = m2
-            da = 0.5 * (lo + hi)
-        w = (ts > t_k + period) & (ts <= t_e)
-        clear.append(float(min(half - np.max(d[w]), np.min(d[w]) + half)) if np.any(w) else math.nan)
-        done.append(da)
-        y, mass = y_n, m_n
-    return np.array(done), clear
 
 
 def truth_section(quick: bool) -> str:
@@ -362,7 +245,7 @@ def truth_section(quick: bool) -> str:
         ep = np.array([m.epoch_s for m in plan.maneuvers])
         da = np.array([m.delta_a_m for m in plan.maneuvers])
         wall = time.perf_counter()
-        t, d = execute(sc, ep, da)
+        t, d = execute(sc, plan)
         truth_s = time.perf_counter() - wall
         lo, hi, out = stats(t, d, half)
         rows_nom.append([name, f"±{half:.0f}", plan.maneuver_count, plan.count_lower_bound, round(lo, 1),
@@ -380,9 +263,13 @@ def truth_section(quick: bool) -> str:
             ends = np.array([*ep[1:], 365 * DAY])
             d_end = model_pk.predict(x0_pk, plan.maneuvers, ends).d_m  # pre-burn D at each next epoch, D(T) last
             wall = time.perf_counter()
-            da_exec, clear = retarget(sc, ep, da, half, model_pk.gain_per_s, d_end, 0.5 * margin)
+            tg = targeting.target_in_truth(sc.prop, sc.ini.y0, sc.ini.track, float(sc.ini.mean.u_rad),
+                                           plan.maneuvers, d_end, 365 * DAY, (-half, half), model_pk.gain_per_s,
+                                           0.5 * margin)
+            scales, clear = np.array(tg.scales), list(tg.clearance_m)
+            da_exec = da * scales
             shoot_s = time.perf_counter() - wall
-            t, d = execute(sc, ep, da_exec)
+            t, d = execute(sc, plan, scales)
             lo, hi, out = stats(t, d, half)
             rel = (da_exec - da) / np.where(da == 0.0, 1.0, da)
             log.append(f"{name} ±{half:.0f} round {rnd} ({'forecast model' if rnd == 0 else 'identified model'}): "
@@ -391,7 +278,7 @@ def truth_section(quick: bool) -> str:
                        f"{np.max(rel):+.4f}]; smallest arc clearance {np.nanmin(clear):.1f} m; truth D "
                        f"[{lo:.1f}, {hi:.1f}] m, {out / DAY:.3f} d outside; re-aiming {shoot_s:.0f} s")
             if rnd == 0:
-                prof_id, d0, v0, gam, rms = identify(t, d, ep, da_exec, 366 * DAY)
+                prof_id, d0, v0, gam, rms = targeting.identify(t, d, ep, da_exec, 366 * DAY)
                 model_pk = replace(model, ddot=prof_id, gain_per_s=gam)
                 x0_pk = DriftState(0.0, d0, v0, sc.ref.ex, sc.ref.ey)
                 log.append(f"{name} ±{half:.0f} identification: fit rms {rms:.2f} m, dḊ/dΔa {gam:.5e} 1/s "
@@ -402,7 +289,8 @@ def truth_section(quick: bool) -> str:
     return "\n".join([
         "## Open-loop plans in the truth simulator (1 year, full force model, NRLMSIS 2.1)", "",
         "The planner's model: D'' from the mean-element model for the true solar profile (held at the reference a), "
-        "the mean-element model's dḊ/da. Each maneuver is executed as two tangential half-burns at t ± P/4.", "",
+        "the mean-element model's dḊ/da. Each maneuver is executed by analytics.targeting.execute (the pair "
+        "centred on its epoch).", "",
         "### As planned, no feedback", "",
         md_table(["profile", "band m", "count", "lower bound", "truth min D m", "truth max D m", "days outside",
                   "truth run s"], rows_nom), "",

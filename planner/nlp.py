@@ -1068,7 +1068,8 @@ def plan_optimal(ref: ReferenceOrbit, t_grid_s: npt.ArrayLike, ddot_mps2: npt.Ar
     ``t_grid_s``/``ddot_mps2``: predicted D̈ samples (s since the plan epoch, m/s²); ``d0_m``,
     ``d_dot0_mps``: the drift and its rate at ``t0_s``; ``deadband_m = (D_min, D_max)``; the plan covers
     ``[t0_s, t0_s + horizon_s]``. ``ex0``/``ey0`` default to the frozen eccentricity; ``gain_per_s``
-    (dḊ/dΔa) to Galski's Eq 13 for ``ref`` (``planner.prediction.drift_gain_from_mean_model`` is the model's own). Propellant uses
+    (dḊ/dΔa) to Galski's Eq 13 for ``ref`` (``planner.prediction.drift_gain_from_mean_model`` is the model's own).
+    Propellant uses
     ``satellite`` (mass decreasing burn by burn, rocket equation). Bad input raises
     ``models.errors.InputError``; infeasible requests return a plan with status ``infeasible`` and its
     :class:`~planner.plan.Infeasibility`. The plan reports ``maneuver_count``, ``count_lower_bound``

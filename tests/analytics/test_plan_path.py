@@ -80,7 +80,7 @@ def test_plan_starts_from_the_callers_state() -> None:
                                                                                                         abs=15.0)
     assert off.maneuvers, "a state 150 m high needs a lowering burn"
     assert off.maneuvers[0].delta_a_m < 0.0
-    assert off.maneuvers[0].epoch_s != pytest.approx(on_ref.maneuvers[0].epoch_s if on_ref.maneuvers else -1.0)
+    assert off.maneuvers[0].reference_epoch_s != pytest.approx(on_ref.maneuvers[0].reference_epoch_s if on_ref.maneuvers else -1.0)
     # the truth judges it: optimal only if verified; otherwise unverified with the excess named. Before, this
     # state's 'optimal' plan ran 100+ km out of the band; from the state the truth stays within 2 % of the half band
     assert (off.status == "optimal") == (off.verification.status == "passed")
@@ -94,13 +94,13 @@ def test_constraints_reach_the_planner() -> None:
     reg = default_registry()
     free = run_strategy(reg.strategies["nlp"], reg.verifier, _request(truth_targeting=False))
     assert free.maneuvers
-    t = free.maneuvers[0].epoch
+    t = free.maneuvers[0].reference_epoch
     from datetime import timedelta
     blackout = {"start": (t - timedelta(days=2)).isoformat(), "end": (t + timedelta(days=2)).isoformat()}
     held = run_strategy(reg.strategies["nlp"], reg.verifier,
                         _request(truth_targeting=False, constraints={"blackouts": [blackout]}))
     for m in held.maneuvers:
-        assert not (t - timedelta(days=2) < m.epoch < t + timedelta(days=2))
+        assert not (t - timedelta(days=2) < m.reference_epoch < t + timedelta(days=2))
 
 
 @pytest.mark.parametrize("field, value", [("min_spacing_hours", -1.0), ("max_dv_per_burn_mps", 0.0),

@@ -74,7 +74,7 @@ def _assert_same_burns(plan: dict[str, Any], direct: Any) -> None:
         assert abs(m["dv1_mps"]) == pytest.approx(d.dv_exec_mps, rel=1e-9)
         # the burn sits where the simulator executed it (maneuver epoch BURN_LEAD_S before, u1 at the burn)
         assert m["burns"][0]["center_epoch"] is not None
-        assert m["epoch_s"] + BURN_LEAD_S == pytest.approx(d.t_exec_s, abs=1e-3)
+        assert m["reference_epoch_s"] + BURN_LEAD_S == pytest.approx(d.t_exec_s, abs=1e-3)
 
 
 def test_galski_plan_is_the_law_run_directly_through_analytics(galski_plan: dict[str, Any]) -> None:
@@ -118,7 +118,7 @@ def test_galski_plan_with_a_drift_offset_shifts_the_band_into_the_simulator_fram
     p0 = _post(client, _body("galski", 8.0))
     p1 = _post(client, _body("galski", 8.0, initial_state={"kind": "on_reference", "drift_m": 600.0}))
     assert p1["prediction"]["drift_m"][0] == pytest.approx(600.0, abs=1.0)
-    assert p1["maneuvers"] and (not p0["maneuvers"] or p1["maneuvers"][0]["epoch_s"] < p0["maneuvers"][0]["epoch_s"])
+    assert p1["maneuvers"] and (not p0["maneuvers"] or p1["maneuvers"][0]["reference_epoch_s"] < p0["maneuvers"][0]["reference_epoch_s"])
     assert p1["provenance"]["law"]["parameters"]["d_max_m"] == pytest.approx(BAND_M - 600.0)
 
 
@@ -156,7 +156,7 @@ def test_nlp_plan_carries_its_prediction_and_the_report_draws_it(client: TestCli
     # each burn turns the predicted track: D̈ > 0 between burns, so the local maxima are at the burns
     t, d = pred["t_days"], pred["drift_m"]
     for m in p["maneuvers"]:
-        k = min(range(len(t)), key=lambda j: abs(t[j] - m["epoch_s"] / 86400.0))
+        k = min(range(len(t)), key=lambda j: abs(t[j] - m["reference_epoch_s"] / 86400.0))
         assert d[k] >= max(d[max(0, k - 3):k + 4]) - 1e-6
     page = client.get(p["links"]["report"]).text
     caption = page.split('id="drift-caption"')[1].split("</p>")[0]
