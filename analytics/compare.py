@@ -9,7 +9,7 @@ Strategies (row ``strategy``):
 * ``nlp-open-loop`` -- the optimal plan (planner/nlp.py ``plan_optimal``) from perfect knowledge of the
   profile, executed open loop in the truth simulator;
 * ``nlp-mpc`` -- the receding-horizon NLP (planner/mpc.py) in the closed loop;
-* ``count-lower-bound`` -- the proven lower bound on the count (planner/milp.py ``count_lower_bound``:
+* ``count-lower-bound`` -- the proven lower bound on the count (planner/bounds.py ``count_lower_bound``:
   the window greedy on the relaxed problem, perfect knowledge of D'' from the mean-element model);
   only ``maneuver_count`` is a number, the other columns are empty.
 
@@ -271,7 +271,7 @@ def _open_loop_row(cell: Cell, t0: float) -> tuple[dict[str, Any], tuple[np.ndar
 
 
 def _bound_row(cell: Cell, t0: float) -> dict[str, Any]:
-    from planner.milp import count_lower_bound
+    from planner.bounds import count_lower_bound
 
     lb = count_lower_bound(_control_problem(cell, _knowledge(cell)))
     note = ("proven" if lb.proven else "not proven: " + lb.notes) + f"; Kuga cover bound {lb.kuga_cover}"

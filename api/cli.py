@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import time
 from datetime import UTC, datetime
 from typing import Any
@@ -50,13 +49,13 @@ def reference(
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Design the phased sun-synchronous frozen reference orbit."""
-    from models.reference import design_reference, parse_local_time
+    from analytics.commands import reference_orbit
 
     try:
-        ref = design_reference(n, p, q, parse_local_time(ltdn))
+        out = reference_orbit(n, p, q, ltdn)
     except InputError as exc:
         _fail(exc)
-    _emit({k: (float(v) if isinstance(v, float) else v) for k, v in ref.to_dict().items()}, as_json)
+    _emit(out, as_json)
 
 
 @app.command()
@@ -69,34 +68,13 @@ def propagate(
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Propagate the truth model (full force model) freely from the reference state."""
-    from models import satellite as sat_mod
-    from models import spaceweather
-    from models.propagator import ForceModel
-    from models.reference import design_reference
-    from models.truth import default_truth, natural_run
+    from analytics.commands import free_propagation
 
     try:
-        t0 = time.perf_counter()
-        start = _epoch(epoch)
-        sat = sat_mod.preset(satellite)
-        if not (0 < days <= 3660):
-            raise InputError(f"days: {days} is outside (0, 3660]")
-        prof = spaceweather.preset(profile, start=start, days=int(math.ceil(days)) + 2)
-        ref = design_reference(14, 9, 26, 10.5)
-        prop = default_truth(sat, start, prof, ref, ForceModel(drag=drag))
-        run = natural_run(prop, ref, days)
+        out = free_propagation(satellite, profile, days, _epoch(epoch), drag)
     except InputError as exc:
         _fail(exc)
-    wall = time.perf_counter() - t0
-    _emit({
-        "satellite": satellite, "profile": profile, "days": days,
-        "force_model": prop.force_model.describe(),
-        "delta_mean_a_m": float(run.mean_a_m[-1] - run.mean_a_m[0]),
-        "final_drift_m": float(run.drift_m[-1]),
-        "max_abs_drift_m": float(abs(run.drift_m).max()),
-        "integrator_steps": run.steps,
-        "wall_s": round(wall, 3),
-    }, as_json)
+    _emit(out, as_json)
 
 
 @law_app.command("kuga")
@@ -110,19 +88,10 @@ def law_kuga(
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Kuga, Lopes & Rao 1996: optimal offset and interval, and with xi/epsilon the robust laws."""
-    from planner import kuga
+    from analytics.commands import kuga_law
 
     try:
-        decay = decay_rate_m_per_day / 86400.0
-        opt = kuga.optimal(decay, deadband_m, a_ref_m)
-        out: dict[str, Any] = {"offset_m": opt.offset_m, "interval_days": opt.interval_s / 86400.0,
-                               "peak_time_days": opt.peak_time_s / 86400.0}
-        if xi > 0 or epsilon_m > 0:
-            sel = kuga.select_strategy(decay, deadband_m, xi, epsilon_m, a_ref_m, min_cycle_days * 86400.0)
-            chosen = sel.to_dict()
-            out["selected_strategy"] = chosen.pop("strategy")
-            out["selected_offset_m"] = chosen.pop("offset_m")
-            out.update({k: v for k, v in chosen.items() if k != "optimal"})
+        out = kuga_law(decay_rate_m_per_day, deadband_m, xi, epsilon_m, min_cycle_days, a_ref_m)
     except InputError as exc:
         _fail(exc)
     _emit(out, as_json)
@@ -137,16 +106,12 @@ def law_two_burn(
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Kuga Eqs 46-53: the two tangential burns realising (Delta a, Delta e) at least cost."""
-    from planner.two_burn import two_burn
+    from analytics.commands import two_burn_law
 
     try:
-        if not (math.isfinite(a_m) and a_m > 6.4e6):
-            raise InputError(f"a_m: {a_m} must be a finite orbit radius > 6.4e6 m")
-        tb = two_burn(delta_a_m, delta_ex, delta_ey, a_m, math.sqrt(3.986004418e14 / a_m))
+        d = two_burn_law(delta_a_m, delta_ex, delta_ey, a_m)
     except InputError as exc:
         _fail(exc)
-    d = tb.to_dict()
-    d["u1_deg"], d["u2_deg"] = math.degrees(tb.u1_rad), math.degrees(tb.u2_rad)
     _emit(d, as_json)
 
 
@@ -334,14 +299,10 @@ def budget(
     from datetime import date
 
     from analytics.cli_support import run_budget
-    from models import spaceweather
+    from analytics.commands import budget_profile
 
     try:
-        prof: Any = profile
-        if profile.endswith(".csv"):
-            prof = spaceweather.from_csv(profile)
-        elif profile.endswith(".json"):
-            prof = spaceweather.from_json(profile)
+        prof = budget_profile(profile)
         try:
             first = date.fromisoformat(start) if start else None
         except ValueError as exc:

@@ -31,8 +31,6 @@ import re
 from dataclasses import dataclass
 from datetime import UTC, datetime
 
-import numpy as np
-
 from api.schemas import PlanResponse
 
 OPM_VERSION = "3.0"
@@ -77,7 +75,7 @@ def _safe(text: str) -> str:
 
 def plan_to_opm(plan: PlanResponse, creation_date: datetime | None = None) -> str:
     """The plan's initial state, spacecraft and every burn as an OPM (KVN text, trailing newline)."""
-    from models.elements import keplerian_from_cartesian
+    from analytics.commands import osculating_elements
 
     created = creation_date or datetime.now(UTC)
     st = plan.initial_state
@@ -106,7 +104,7 @@ def plan_to_opm(plan: PlanResponse, creation_date: datetime | None = None) -> st
         lines.append(_kv(key, _num(v / 1e3, ".6f"), "km"))
     for key, v in zip(("X_DOT", "Y_DOT", "Z_DOT"), st.velocity_mps, strict=True):
         lines.append(_kv(key, _num(v / 1e3, ".9f"), "km/s"))
-    kep = keplerian_from_cartesian(np.array(st.position_m), np.array(st.velocity_mps))
+    kep = osculating_elements(st.position_m, st.velocity_mps)
     lines += [
         "",
         _comment("osculating Keplerian elements at EPOCH"),

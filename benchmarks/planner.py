@@ -52,7 +52,8 @@ from models import spaceweather
 from models.reference import ReferenceOrbit, design_reference
 from models.satellite import preset
 from models.truth import default_truth, mean_element_model
-from planner.milp import count_lower_bound, milp_plan
+from planner.bounds import count_lower_bound
+from planner.milp import milp_plan
 from planner.nlp import PlanOptions, SolverCache, plan_optimal, solve_problem
 from planner.plan import Plan
 from planner.prediction import (

@@ -1,4 +1,5 @@
-"""Ground-track drift: Galski's D (Eq 1) and Kuga's drift relations (Eqs 2-7).
+"""Ground-track drift: Galski's D (Eq 1) and the drift-rate gain of a semi-major-axis offset (Galski Eq 13;
+Kuga's Eqs 2-7 in the dead-band laws of planner/kuga.py).
 
 Sign conventions: Galski's D grows eastward under drag (a below reference -> satellite ahead ->
 D increases). Kuga's L is measured from the right (east) boundary towards the left one:
@@ -14,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models.constants import MU_EARTH, R_EARTH
+from models.constants import R_EARTH
 from models.reference import ReferenceOrbit
 
 TWO_PI = 2 * math.pi
@@ -44,28 +45,6 @@ class ReferenceTrack:
         d_raan = wrap_pi(np.asarray(raan_rad) - self.raan_ref(t_s))
         d_u = wrap_pi(np.asarray(u_rad) - self.u_ref(t_s))
         return np.asarray(R_EARTH * (d_raan + d_u / self.ref.revs_per_day))
-
-
-def period_change_s(delta_a_m: float, a_ref_m: float) -> float:
-    """Kuga Eq 2: dT = 2 pi (3/2) sqrt(a/mu) da."""
-    return 3 * math.pi * math.sqrt(a_ref_m / MU_EARTH) * delta_a_m
-
-
-def kuga_gain_per_s(ref: ReferenceOrbit) -> float:
-    """K = (3/2) Omega_rel R / a (Kuga Eqs 5 and 7): drift rate per metre of semi-major-axis offset."""
-    return 1.5 * ref.earth_rate_rel * R_EARTH / ref.a_m
-
-
-def kuga_drift_rate_mps(delta_a_m: float, ref: ReferenceOrbit) -> float:
-    """Kuga Eq 5: dL/dt = (3/2) Omega_rel R da / a."""
-    return kuga_gain_per_s(ref) * delta_a_m
-
-
-def kuga_drift_m(t_s: np.ndarray | float, offset_m: float, decay_rate_mps: float,
-                 ref: ReferenceOrbit) -> np.ndarray:
-    """Kuga Eq 7: L(t) = K (da0 t + a_dot t^2 / 2)."""
-    t = np.asarray(t_s)
-    return np.asarray(kuga_gain_per_s(ref) * (offset_m * t + 0.5 * decay_rate_mps * t * t))
 
 
 def drift_rate_change_per_delta_a(ref: ReferenceOrbit) -> float:

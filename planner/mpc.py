@@ -76,7 +76,7 @@ from models.drift import drift_rate_change_per_delta_a
 from models.errors import InputError
 from models.reference import ReferenceOrbit
 from planner.controller import ManeuverCommand, Observation
-from planner.milp import greedy_plan
+from planner.greedy import greedy_plan
 from planner.nlp import PlanOptions, SolverCache, solve_problem
 from planner.plan import Maneuver, Plan, PlanStatus
 from planner.prediction import (

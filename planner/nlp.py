@@ -1,5 +1,5 @@
 """The optimal planner: CasADi + IPOPT over the horizon, warm-started by the window greedy
-(``planner.milp``), with the count fixed at the greedy's (or the MILP's) minimum.
+(``planner.greedy``, ``planner.milp``), with the count fixed at the greedy's (or the MILP's) minimum.
 
 Transcription ("free arc durations with exact arc evaluation"): the decision variables per maneuver k are
 its epoch t_k (continuous, bounded to the allowed window it was assigned to), Δa_k, Δe_{x,k}, Δe_{y,k},
@@ -60,7 +60,9 @@ from models.constants import G0
 from models.errors import InputError
 from models.reference import ReferenceOrbit
 from models.satellite import Satellite, propellant_for_dv
-from planner.milp import GreedyResult, LowerBound, count_lower_bound, greedy_plan, milp_plan
+from planner.bounds import LowerBound, count_lower_bound
+from planner.greedy import GreedyResult, greedy_plan
+from planner.milp import milp_plan
 from planner.plan import Infeasibility, Maneuver, Plan, PlanStatus
 from planner.prediction import (
     ArcState,
@@ -1073,7 +1075,7 @@ def plan_optimal(ref: ReferenceOrbit, t_grid_s: npt.ArrayLike, ddot_mps2: npt.Ar
     ``satellite`` (mass decreasing burn by burn, rocket equation). Bad input raises
     ``models.errors.InputError``; infeasible requests return a plan with status ``infeasible`` and its
     :class:`~planner.plan.Infeasibility`. The plan reports ``maneuver_count``, ``count_lower_bound``
-    (proven, ``planner.milp``) and ``count_gap``.
+    (proven, ``planner.bounds``) and ``count_gap``.
     """
     opts = options or PlanOptions()
     try:

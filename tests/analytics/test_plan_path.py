@@ -80,7 +80,8 @@ def test_plan_starts_from_the_callers_state() -> None:
                                                                                                         abs=15.0)
     assert off.maneuvers, "a state 150 m high needs a lowering burn"
     assert off.maneuvers[0].delta_a_m < 0.0
-    assert off.maneuvers[0].reference_epoch_s != pytest.approx(on_ref.maneuvers[0].reference_epoch_s if on_ref.maneuvers else -1.0)
+    first_on_ref = on_ref.maneuvers[0].reference_epoch_s if on_ref.maneuvers else -1.0
+    assert off.maneuvers[0].reference_epoch_s != pytest.approx(first_on_ref)
     # the truth judges it: optimal only if verified; otherwise unverified with the excess named. Before, this
     # state's 'optimal' plan ran 100+ km out of the band; from the state the truth stays within 2 % of the half band
     assert (off.status == "optimal") == (off.verification.status == "passed")

@@ -118,7 +118,8 @@ def test_galski_plan_with_a_drift_offset_shifts_the_band_into_the_simulator_fram
     p0 = _post(client, _body("galski", 8.0))
     p1 = _post(client, _body("galski", 8.0, initial_state={"kind": "on_reference", "drift_m": 600.0}))
     assert p1["prediction"]["drift_m"][0] == pytest.approx(600.0, abs=1.0)
-    assert p1["maneuvers"] and (not p0["maneuvers"] or p1["maneuvers"][0]["reference_epoch_s"] < p0["maneuvers"][0]["reference_epoch_s"])
+    assert p1["maneuvers"] and (not p0["maneuvers"] or p1["maneuvers"][0]["reference_epoch_s"]
+                                                < p0["maneuvers"][0]["reference_epoch_s"])
     assert p1["provenance"]["law"]["parameters"]["d_max_m"] == pytest.approx(BAND_M - 600.0)
 
 

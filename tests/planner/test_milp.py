@@ -1,4 +1,5 @@
-"""Fewest maneuvers (planner/milp.py): the window greedy and its lower bound against Kuga's analytic cycle
+"""Fewest maneuvers (planner/greedy.py, bounds.py, milp.py): the window
+greedy and its lower bound against Kuga's analytic cycle
 (Eqs 11-12), a brute-force search, and the HiGHS integer formulation.
 """
 
@@ -12,7 +13,9 @@ import pytest
 from models.errors import InputError
 from models.reference import design_reference
 from planner import kuga
-from planner.milp import count_lower_bound, greedy_plan, kuga_cover_bound, milp_plan
+from planner.bounds import count_lower_bound, kuga_cover_bound
+from planner.greedy import greedy_plan
+from planner.milp import milp_plan
 from planner.plan import PlanStatus
 from planner.prediction import ControlProblem, DdotProfile, DriftState, Margins, PredictionModel
 

@@ -19,7 +19,7 @@ from models.reference import design_reference
 from models.satellite import preset, propellant_for_dv
 from planner import kuga
 from planner.controller import ManeuverCommand, Observation
-from planner.milp import greedy_plan
+from planner.greedy import greedy_plan
 from planner.mpc import MpcSettings, NlpMpcController
 from planner.nlp import (
     PlanOptions,
