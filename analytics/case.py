@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 from typing import Any
 
 import numpy as np
@@ -32,7 +32,7 @@ from models.errors import InputError
 from models.reference import ReferenceOrbit, design_reference, parse_local_time, secular_rates
 from models.satellite import Satellite
 from models.satellite import preset as satellite_preset
-from models.spaceweather import SolarProfile, ValueFlag, ap_from_kp, from_celestrak, from_records
+from models.spaceweather import SolarProfile, ValueFlag, ap_from_kp, celestrak_coverage, from_celestrak, from_records
 from models.spaceweather import preset as profile_preset
 
 MAX_RAAN_OFFSET_DEG = 1.0  # deg: initial node allowed off the LTDN node (4 min of local time)
@@ -127,8 +127,11 @@ def build_profile(spec: PlanRequest, span_days: float | None = None) -> SolarPro
     p = spec.solar_profile
     if isinstance(p, PresetProfile):
         return profile_preset(p.name, start=start, days=need)
-    if isinstance(p, CelestrakProfile):
-        prof = from_celestrak(p.start, (p.end - p.start).days + 1)
+    if isinstance(p, CelestrakProfile):  # start/end default to the horizon (within the data's coverage)
+        last_day = celestrak_coverage()[1]
+        first_day = p.start or start.date()
+        end_day = p.end or min(last_day, (start + timedelta(days=need - 1)).date())
+        prof = from_celestrak(first_day, (end_day - first_day).days + 1)
     else:
         prof = _inline_profile(p)
     first = (start - prof.start).days

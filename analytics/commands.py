@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import time
-from datetime import datetime
+from datetime import UTC, date, datetime, timedelta
 from typing import Any
 
 import numpy as np
@@ -86,3 +86,37 @@ def budget_profile(spec: str) -> Any:
 def osculating_elements(position_m: Any, velocity_mps: Any) -> Keplerian:
     """Osculating Keplerian elements of an EME2000 state (Vallado Alg. 9), for the OPM's optional block."""
     return keplerian_from_cartesian(np.asarray(position_m, dtype=float), np.asarray(velocity_mps, dtype=float))
+
+
+PRESETS = ("moderate", "critical", "critical_360", "quiet")
+
+
+def profile_request(spec: str, epoch: datetime | None, days: float) -> tuple[dict[str, Any], datetime]:
+    """The one solar-profile syntax of the command line (``models.solar_inputs.solar_profile_from_spec``) as the
+    API's ``solar_profile`` member, and the epoch it implies (given, else the profile's first day: a CelesTrak
+    year ``2003`` starts 2003-01-01). Presets and CelesTrak years/ranges stay symbolic; files, splices and
+    ``@shift``/``@scale`` modifiers become an inline day series (their provenance named in its name)."""
+    from models.solar_inputs import solar_profile_from_spec
+
+    base = spec.strip()
+    if base in PRESETS:
+        return {"kind": "preset", "name": base}, epoch or datetime(2001, 1, 1, tzinfo=UTC)
+    if base.isdigit() and len(base) == 4:
+        start = epoch or datetime(int(base), 1, 1, tzinfo=UTC)
+        return {"kind": "celestrak"}, start
+    if ".." in base and "@" not in base and "+" not in base:
+        a, _, b = base.partition("..")
+        try:
+            first, last = date.fromisoformat(a), date.fromisoformat(b)
+        except ValueError as exc:
+            raise InputError(f"profile: '{spec}' is not a range YYYY-MM-DD..YYYY-MM-DD") from exc
+        start = epoch or datetime(first.year, first.month, first.day, tzinfo=UTC)
+        return {"kind": "celestrak", "start": first.isoformat(), "end": last.isoformat()}, start
+    prof = solar_profile_from_spec(base, epoch=epoch, days=days + 3)
+    start = epoch or prof.start
+    rows = [{"date": (prof.start.date() + timedelta(days=k)).isoformat(),
+             "f107_sfu": float(prof.f107_sfu[k]), "f107a_sfu": float(prof.f107a_sfu[k]),
+             "ap_3h": [float(x) for x in prof.ap[k]]} for k in range(prof.n_days)]
+    observed = bool(np.all(prof.f107_flag == spaceweather.ValueFlag.OBSERVED))
+    name = "".join(c if c.isalnum() or c in " _.-" else "_" for c in prof.name).lstrip(" _.-")[:63] or "profile"
+    return {"kind": "inline", "name": name, "flag": "observed" if observed else "predicted", "days": rows}, start

@@ -32,6 +32,8 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError, PydanticUndefined
 
+from models.spaceweather import celestrak_coverage
+
 ABSOLUTE_MAX_HORIZON_DAYS = 3660.0  # days: hard schema bound (10 years); settings may only lower it
 
 R_EARTH_M = 6378137.0  # m, WGS-84 (models/constants.py)
@@ -399,15 +401,24 @@ class PresetProfile(_Tagged):
 
 
 class CelestrakProfile(_Tagged):
-    """Real history and forecasts shipped with the ``spaceweather`` package, ``start`` to ``end`` inclusive."""
+    """Real history and forecasts shipped with the ``spaceweather`` package, ``start`` to ``end`` inclusive;
+    either defaults to the plan's horizon (the epoch's day, the horizon's last day)."""
 
     kind: Literal["celestrak"] = "celestrak"
-    start: date
-    end: date
+    start: date | None = None
+    end: date | None = None
 
     @field_validator("start", "end")
     @classmethod
-    def _in_range(cls, d: date, info: ValidationInfo) -> date:
+    def _in_range(cls, d: date | None, info: ValidationInfo) -> date | None:
+        if d is None:
+            return d
+        first, last = celestrak_coverage()
+        if not (first <= d <= last):
+            raise PydanticCustomError(
+                "date_range", "{field} = {value} is outside the CelesTrak data's range {allowed}",
+                {"field": info.field_name, "value": d.isoformat(), "allowed": f"[{first}, {last}]"},
+            )
         if not (EPOCH_MIN.date() - timedelta(days=200) <= d <= EPOCH_MAX.date()):
             raise PydanticCustomError(
                 "date_range", "{field} = {value} is outside the allowed range {allowed}",
@@ -417,9 +428,9 @@ class CelestrakProfile(_Tagged):
 
     @field_validator("end")
     @classmethod
-    def _ordered(cls, end: date, info: ValidationInfo) -> date:
+    def _ordered(cls, end: date | None, info: ValidationInfo) -> date | None:
         start = info.data.get("start")
-        if isinstance(start, date) and end < start:
+        if isinstance(start, date) and end is not None and end < start:
             raise PydanticCustomError(
                 "date_order", "end = {value} comes before start = {start} (unordered dates)",
                 {"value": end.isoformat(), "start": start.isoformat(), "allowed": f">= {start.isoformat()}"},
@@ -494,6 +505,9 @@ ProfileSpec = Annotated[
 def profile_span(profile: PresetProfile | CelestrakProfile | InlineProfile) -> tuple[date, date] | None:
     """First and last day (inclusive) of an explicit profile; None for a preset (made to measure)."""
     if isinstance(profile, CelestrakProfile):
+        if profile.start is None or profile.end is None:
+            first, last = celestrak_coverage()
+            return profile.start or first, profile.end or last
         return profile.start, profile.end
     if isinstance(profile, InlineProfile):
         return profile.first_day, profile.last_day

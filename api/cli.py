@@ -200,10 +200,17 @@ def serve(
 
 @app.command()
 def plan(
-    profile: str = typer.Option("moderate", help="solar profile preset (moderate | critical | ...)"),
+    ctx: typer.Context,
+    profile: str = typer.Option("moderate", help="solar profile: a preset (moderate | critical | quiet | "
+                                "critical_360), a CelesTrak year 2003 or range 2003-03-01..2003-09-01, a file (SWPC "
+                                "27-day / 45-day / solar-cycle, CelesTrak SW-All, .csv/.json series), a+b, @shift=N, "
+                                "@scale=k"),
+    epoch: str | None = typer.Option(None, help="plan epoch, UTC ISO-8601 (default: the profile's first day; "
+                                     "2001-01-01 for presets)"),
     deadband_m: float = typer.Option(3900.0, help="dead-band half-width: D in [-x, +x] m"),
     days: float = typer.Option(365.0, help="planning horizon (days)"),
-    strategy: str = typer.Option("kuga", help="nlp | milp | kuga | galski | constant (closed loop, ~50 s a year)"),
+    strategy: str = typer.Option("nlp", help="nlp (optimal, truth-targeted, rehearsed) | milp | kuga | galski | "
+                                 "constant (the last two: closed-loop laws)"),
     fuel_budget_kg: float | None = typer.Option(None, help="propellant available over the horizon (kg)"),
     request: str | None = typer.Option(None, help="a full PlanRequest JSON file (the API's schema) instead"),
     as_json: bool = typer.Option(False, "--json"),
@@ -212,18 +219,37 @@ def plan(
     """Plan maneuvers over a horizon with the API's request schema, in this process."""
     from pydantic import ValidationError
 
+    from analytics.commands import profile_request
     from api.report import write_report
     from api.schemas import PlanRequest, error_items
     from api.service import Rejected, plan_local
 
     body: dict[str, Any]
     if request:
-        with open(request) as fh:
-            body = json.load(fh)
+        given = [f"--{n.replace('_', '-')}" for n in ("profile", "epoch", "deadband_m", "days", "strategy",
+                                                      "fuel_budget_kg")
+                 if getattr(ctx.get_parameter_source(n), "name", None) == "COMMANDLINE"]
+        if given:
+            typer.echo(f"error: {', '.join(given)}: not allowed with --request (the request file is the whole "
+                       "request; edit it instead)", err=True)
+            raise typer.Exit(code=2)
+        try:
+            with open(request) as fh:
+                body = json.load(fh)
+        except OSError as exc:
+            typer.echo(f"error: --request: cannot read {request!r}: {exc.strerror}", err=True)
+            raise typer.Exit(code=2) from None
+        except json.JSONDecodeError as exc:
+            typer.echo(f"error: --request: {request!r} is not JSON (line {exc.lineno}: {exc.msg})", err=True)
+            raise typer.Exit(code=2) from None
     else:
+        try:
+            prof, start = profile_request(profile, _epoch(epoch) if epoch else None, days)
+        except InputError as exc:
+            _fail(exc)
         body = {"horizon_days": days, "strategy": strategy,
-                "deadband": {"min_m": -deadband_m, "max_m": deadband_m},
-                "solar_profile": {"kind": "preset", "name": profile}}
+                "deadband": {"min_m": -deadband_m, "max_m": deadband_m}, "solar_profile": prof,
+                "initial_state": {"kind": "on_reference", "epoch": start.isoformat()}}
         if fuel_budget_kg is not None:
             body["fuel_budget_kg"] = fuel_budget_kg
     t0 = time.perf_counter()

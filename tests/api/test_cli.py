@@ -78,3 +78,23 @@ def test_simulate_bad_inputs_fail_before_running() -> None:
     for args, field in cases:
         res = runner.invoke(app, ["simulate", *args])
         assert res.exit_code == 2 and field in res.output, res.output
+
+
+def test_plan_request_errors_are_one_line(tmp_path: object) -> None:
+    """Issue 17 front door: a missing request file was a traceback (rc 1); flags beside --request were ignored."""
+    res = runner.invoke(app, ["plan", "--request", "/nonexistent/request.json"])
+    assert res.exit_code == 2 and "cannot read" in res.output and "Traceback" not in res.output
+    from pathlib import Path
+
+    f = Path(str(tmp_path)) / "req.json"
+    f.write_text("{}")
+    res = runner.invoke(app, ["plan", "--request", str(f), "--days", "90", "--strategy", "nlp"])
+    assert res.exit_code == 2 and "--days" in res.output and "--strategy" in res.output
+
+
+def test_plan_profile_year_sets_the_epoch() -> None:
+    """`plan --profile 2016` (refused before) plans on CelesTrak's 2016 from 2016-01-01 (the year's first day)."""
+    d = _json(["plan", "--profile", "2016", "--days", "5", "--deadband-m", "1000", "--strategy", "kuga", "--json"])
+    assert str(d["initial_state"]["epoch"]).startswith("2016-01-01")  # type: ignore[index]
+    sw = d["provenance"]["space_weather"]  # type: ignore[index]
+    assert sw["name"].startswith("celestrak") and sw["start"].startswith("2016-01-01")
