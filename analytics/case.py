@@ -21,9 +21,11 @@ from analytics.schema import (
     InlineProfile,
     MeanElementsReference,
     OnReferenceState,
+    OpmState,
     PlanRequest,
     PresetProfile,
     SatellitePreset,
+    TleState,
 )
 from models.constants import OMEGA_EARTH, R_EARTH, SECONDS_PER_DAY
 from models.drift import ReferenceTrack
@@ -180,6 +182,11 @@ def _initial_state(spec: PlanRequest, sat: Satellite, ref: ReferenceOrbit,
         y0 = np.concatenate([r, v])
     elif isinstance(st, CartesianState):
         y0 = np.array([*st.position_m, *st.velocity_mps], dtype=float)
+    elif isinstance(st, TleState | OpmState):
+        from models.initial_state import state_from_opm, state_from_tle
+
+        cs = state_from_tle(st.tle, st.epoch) if isinstance(st, TleState) else state_from_opm(st.opm)
+        y0 = np.concatenate([cs.r_eci_m, cs.v_eci_mps])
     else:  # pragma: no cover - the discriminated union has three members
         raise InputError(f"initial_state.kind = {st.kind!r} is unknown")
     cons = TruthPropagator(ForceModel(zonal_degree=6, drag="none", third_body=False), sat, epoch)

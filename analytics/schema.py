@@ -29,9 +29,11 @@ from pydantic import (
     Field,
     ValidationInfo,
     field_validator,
+    model_validator,
 )
 from pydantic_core import PydanticCustomError, PydanticUndefined
 
+from models.errors import InputError
 from models.spaceweather import celestrak_coverage
 
 ABSOLUTE_MAX_HORIZON_DAYS = 3660.0  # days: hard schema bound (10 years); settings may only lower it
@@ -242,6 +244,63 @@ class ElementsState(_Tagged):
         return _utc_epoch(v, "epoch")
 
 
+def _state_epoch(data: Any, kind: str, parse: Any) -> Any:
+    """Fill ``epoch`` of a TLE / OPM state from its text when not given (an InputError names the line)."""
+    if isinstance(data, dict) and data.get("kind", kind) == kind and data.get("epoch") is None:
+        text = data.get(kind)
+        if isinstance(text, str):
+            try:
+                data = {**data, "epoch": parse(text)}
+            except InputError as exc:
+                raise PydanticCustomError("state_text", "{field}: {reason}", {
+                    "field": kind, "reason": str(exc), "allowed": f"a valid {kind.upper()}"}) from exc
+    return data
+
+
+class TleState(_Tagged):
+    """A two-line element set (optionally with its name line), propagated by SGP4 to ``epoch`` (default: the
+    element set's own epoch) and converted TEME -> EME2000 (models.initial_state)."""
+
+    kind: Literal["tle"] = "tle"
+    tle: str = Field(min_length=138, max_length=240, description="the two (or three, with a name) TLE lines")
+    epoch: AwareDatetime = Field(description="plan epoch (default: the element set's epoch)")
+    drift_m: float = _drift_field()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _default_epoch(cls, data: Any) -> Any:
+        from models.initial_state import state_from_tle
+
+        return _state_epoch(data, "tle", lambda t: state_from_tle(t).epoch.isoformat())
+
+    @field_validator("epoch")
+    @classmethod
+    def _epoch(cls, v: datetime) -> datetime:
+        return _utc_epoch(v, "epoch")
+
+
+class OpmState(_Tagged):
+    """A CCSDS OPM (KVN text, the format trackkeeper writes): its state vector (EME2000, GCRF or TEME; UTC, TAI,
+    TT or GPS time) at its EPOCH."""
+
+    kind: Literal["opm"] = "opm"
+    opm: str = Field(min_length=40, max_length=100_000, pattern=r"\n", description="the OPM text (KVN), not a path")
+    epoch: AwareDatetime = Field(description="the OPM's EPOCH (filled from the text)")
+    drift_m: float = _drift_field()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _default_epoch(cls, data: Any) -> Any:
+        from models.initial_state import state_from_opm
+
+        return _state_epoch(data, "opm", lambda t: state_from_opm(t if "\n" in t else t + "\n").epoch.isoformat())
+
+    @field_validator("epoch")
+    @classmethod
+    def _epoch(cls, v: datetime) -> datetime:
+        return _utc_epoch(v, "epoch")
+
+
 _POS = phys(..., -1e8, 1e8, "m", "EME2000 position component")
 _VEL = phys(..., -2e4, 2e4, "m/s", "EME2000 velocity component")
 
@@ -299,7 +358,8 @@ class CartesianState(_Tagged):
 
 
 InitialStateSpec = Annotated[
-    Union[OnReferenceState, ElementsState, CartesianState], Field(discriminator="kind")  # noqa: UP007
+    Union[OnReferenceState, ElementsState, CartesianState, TleState, OpmState],  # noqa: UP007
+    Field(discriminator="kind"),
 ]
 
 
