@@ -190,11 +190,15 @@ def present_plan(req: PlanRequest, outcome: PlanOutcome, sc: Case,
         **_finite_json(plan.provenance),
         **_finite_json(outcome.provenance),
     }
+    fb = outcome.provenance.get("fuel_bound") or {}
+    bound_kg = fb.get("lower_kg") if fb.get("status") == "optimal" else None
+    gap = (spent / bound_kg - 1.0) if bound_kg else None
     summary = PlanSummaryOut(
         maneuver_count=len(rows), total_dv_mps=float(sum(r.total_dv_mps for r in rows)), propellant_kg=spent,
         initial_mass_kg=sat.mass_kg, final_mass_kg=mass, fuel_budget_kg=sc.fuel_budget_kg,
         fuel_remaining_kg=None if sc.fuel_budget_kg is None else sc.fuel_budget_kg - spent,
         total_delta_a_m=float(sum(r.delta_a_m for r in rows)), horizon_days=req.horizon_days,
+        propellant_lower_bound_kg=bound_kg, propellant_gap_to_bound=gap,
     )
     inf_out = None if infeasibility is None else InfeasibilityOut(
         constraint=infeasibility.constraint, epoch_s=infeasibility.epoch_s,

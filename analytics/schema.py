@@ -798,6 +798,9 @@ class InitialStateOut(_Response):
 
 
 class PlanSummaryOut(_Response):
+    """Fuel figures; ``propellant_lower_bound_kg`` is the proven minimum for the planned problem's forecast
+    (nlp/milp only, planner.fuel_bound) and ``propellant_gap_to_bound`` the plan's excess over it (fraction)."""
+
     maneuver_count: int
     total_dv_mps: Finite
     propellant_kg: Finite
@@ -807,6 +810,8 @@ class PlanSummaryOut(_Response):
     fuel_remaining_kg: Finite | None
     total_delta_a_m: Finite
     horizon_days: Finite
+    propellant_lower_bound_kg: Finite | None = None
+    propellant_gap_to_bound: Finite | None = None
 
 
 class SatelliteOut(_Response):

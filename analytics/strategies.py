@@ -146,6 +146,21 @@ def plan_options(req: PlanRequest, strategy: str, margin_m: float = 0.0) -> Plan
                        margins=margins)
 
 
+def _fuel_bound(req: PlanRequest, sc: Case, prof: DdotProfile, gain: float, x0: DriftState) -> dict[str, Any]:
+    """The proven minimum-fuel bound of the planned problem (planner.fuel_bound, cvxpy + Clarabel) on the same
+    forecast, gain and initial state; window/spacing constraints are not in it, so it stays a lower bound."""
+    from planner.fuel_bound import propellant_bounds
+
+    try:
+        fb = propellant_bounds(sc.ref, prof.t_s, prof.ddot_mps2, x0.d_m, x0.d_dot_mps, sc.band_m, sc.horizon_s,
+                               satellite=sc.satellite, e0=(x0.ex, x0.ey), e_tolerance=req.eccentricity_tolerance,
+                               gain_per_s=gain)
+    except (InputError, ArithmeticError, RuntimeError) as exc:
+        return {"status": "error", "message": f"{type(exc).__name__}: {exc}"}
+    return {"status": fb.status.value, "lower_kg": fb.lower_kg, "upper_kg": fb.upper_kg,
+            "grid_step_s": fb.grid_step_s, "solve_s": fb.solve_s, "solver": fb.solver, "message": fb.message}
+
+
 def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
     """nlp / milp from the caller's state, targeted in the truth (see the module docstring)."""
     from analytics.targeting import execute, identify, scaled, target_in_truth
@@ -220,7 +235,8 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
     # truth-targeted ones (each reason names its correction) and the verification draws their truth D(t)
     prediction = (optimal_prediction(sc.ref, model.ddot, x_plan, solved, sc.horizon_s, model.gain_per_s)
                   if finite else None)
-    provenance = {"initial_drift_state": {"d_m": x0.d_m, "d_dot_m_per_day": x0.d_dot_mps * SECONDS_PER_DAY,
+    provenance: dict[str, Any] = {"fuel_bound": _fuel_bound(req, sc, prof, gain, x0)}
+    provenance |= {"initial_drift_state": {"d_m": x0.d_m, "d_dot_m_per_day": x0.d_dot_mps * SECONDS_PER_DAY,
                                          "ex": x0.ex, "ey": x0.ey, "gain_per_s": gain,
                                          "source": "the caller's state through the mean-element model"},
                   "truth_targeting": targeting}

@@ -63,6 +63,7 @@ violated, and ``infeasible`` when the tightened band leaves no room (grid too co
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Sequence
@@ -344,7 +345,7 @@ def propellant_bounds(ref: ReferenceOrbit, t_grid_s: npt.ArrayLike, ddot_mps2: n
                       d_dot0_mps: float, band_m: tuple[float, float], horizon_s: float, *, satellite: Satellite,
                       e0: tuple[float, float] | None = None, e_tolerance: float | None = None,
                       grid_step_s: float = 6 * 3600.0, t0_s: float = 0.0,
-                      solver: Literal["CLARABEL", "OSQP"] = "CLARABEL") -> FuelBound:
+                      solver: Literal["CLARABEL", "OSQP"] = "CLARABEL", gain_per_s: float | None = None) -> FuelBound:
     """Lower and upper bounds on the propellant of keeping D in ``band_m = (D_min, D_max)`` over
     ``[t0_s, t0_s + horizon_s]`` on the forecast ``(t_grid_s, ddot_mps2)`` (module docstring).
 
@@ -388,6 +389,8 @@ def propellant_bounds(ref: ReferenceOrbit, t_grid_s: npt.ArrayLike, ddot_mps2: n
     t0 = _real("t0_s", t0_s, "s")
     profile = DdotProfile(np.asarray(t_grid_s, dtype=float), np.asarray(ddot_mps2, dtype=float), source="forecast")
     model = PredictionModel.from_reference(ref, profile)
+    if gain_per_s is not None:  # the planner's dḊ/dΔa (e.g. the mean-element model's), as plan_optimal takes it
+        model = dataclasses.replace(model, gain_per_s=float(gain_per_s))
     if e0 is None:
         ex0, ey0 = float(ref.ex), float(ref.ey)
     else:

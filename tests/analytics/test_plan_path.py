@@ -62,6 +62,11 @@ def test_nlp_plan_is_verified_in_the_truth() -> None:
     assert res.verification.summary["time_outside_band_s"] == 0.0
     assert res.count_lower_bound is not None and res.summary.maneuver_count <= max(res.count_lower_bound + 1,
                                                                                    1.1 * res.count_lower_bound)
+    # issue 20: the proven minimum-fuel bound (cvxpy, planner.fuel_bound) of the same forecast is reported; the
+    # truth-targeted sizes differ from the model's by < 1 %, so the plan sits within that of the bound or above it
+    lb = res.summary.propellant_lower_bound_kg
+    assert lb is not None and lb > 0.0
+    assert res.summary.propellant_kg >= 0.99 * lb
 
 
 def test_plan_starts_from_the_callers_state() -> None:
