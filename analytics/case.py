@@ -28,7 +28,7 @@ from analytics.schema import (
     TleState,
 )
 from models.constants import OMEGA_EARTH, R_EARTH, SECONDS_PER_DAY
-from models.drift import ReferenceTrack
+from models.drift import ReferenceTrack, drift_from_grid_m
 from models.elements import Keplerian, NonSingular, cartesian_from_keplerian, true_from_mean
 from models.errors import InputError
 from models.reference import ReferenceOrbit, design_reference, parse_local_time, secular_rates
@@ -208,6 +208,9 @@ def _initial_state(spec: PlanRequest, sat: Satellite, ref: ReferenceOrbit,
             f"{math.degrees(d_raan):+.3f} deg from the reference node at LTDN {ref.ltdn_h:.2f} h "
             f"({math.degrees(raan0):.3f} deg); allowed range ±{MAX_RAAN_OFFSET_DEG:g} deg"
         )
+    grid = getattr(spec.reference, "grid_node_longitude_deg", None)
+    if grid is not None and "drift_m" not in st.model_fields_set:  # the caller's D, if given, overrides
+        d0 = drift_from_grid_m(ref, epoch, mean.raan_rad, mean.u_rad, math.radians(grid))
     u_ref0 = mean.u_rad - (d0 / R_EARTH - d_raan) * revs
     return y0, mean, ReferenceTrack(ref, raan0, u_ref0), d0
 

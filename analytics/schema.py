@@ -167,6 +167,9 @@ class RepeatReference(_Tagged):
     P: int = Field(default=9, ge=0, le=199, strict=True, validate_default=True,  # checked against a given Q
                    description="numerator of the daily fraction, P < Q")
     ltdn: str = Field(default="10:30", pattern=_LTDN_RE, description="local time of the descending node HH:MM")
+    grid_node_longitude_deg: float | None = phys(
+        None, -180.0, 360.0, "deg", "Earth-fixed longitude of one descending node of the reference ground-track grid "
+        "(e.g. path 1's); with it, D at epoch of an elements/cartesian/tle/opm state is computed from the state")
 
     @field_validator("P")
     @classmethod

@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from datetime import datetime, timedelta
 
 import numpy as np
 
 from models.constants import R_EARTH
 from models.reference import ReferenceOrbit
+from models.timescale import eme2000_to_earth_fixed
 
 TWO_PI = 2 * math.pi
 
@@ -55,3 +57,24 @@ def drift_rate_change_per_delta_a(ref: ReferenceOrbit) -> float:
 def drift_acceleration_from_decay(decay_rate_mps: float, ref: ReferenceOrbit) -> float:
     """D_ddot (m/s^2) produced by a semi-major-axis decay rate a_dot (m/s)."""
     return drift_rate_change_per_delta_a(ref) * decay_rate_mps
+
+
+def drift_from_grid_m(ref: ReferenceOrbit, epoch: datetime, raan_rad: float, u_rad: float,
+                      grid_node_longitude_rad: float) -> float:
+    """D (Galski Eq 1) of a state from the Earth: the Earth-fixed longitude of its next descending node against
+    the nearest node of the reference grid (the N·Q + P descending-node longitudes of one repeat cycle, one of
+    them ``grid_node_longitude_rad``), times the equatorial radius. East positive, as D.
+
+    The node time and right ascension follow the mean elements (``raan_rad``, ``u_rad`` at ``epoch``, the
+    reference's secular rates); the rotation to the Earth-fixed frame uses UT1 and the leap seconds of the
+    packaged IERS tables (``models.timescale``). Why it equals Eq 1: a satellite Δu ahead of the reference
+    crosses the node Δu/u̇ earlier, when the Earth has turned (ω_E − Ω̇)Δu/u̇ less, so its node lies
+    ΔΩ + Δu/(N + P/Q) east of the reference's."""
+    dt = ((math.pi - u_rad) % (2.0 * math.pi)) / ref.u_dot
+    raan_n = raan_rad + ref.raan_dot * dt
+    node = np.array([-math.cos(raan_n), -math.sin(raan_n), 0.0])  # the position at u = π (descending node)
+    x = eme2000_to_earth_fixed(epoch + timedelta(seconds=dt)) @ node
+    lam = math.atan2(float(x[1]), float(x[0]))
+    spacing = 2.0 * math.pi / (ref.N * ref.Q + ref.P) if ref.Q > 0 else 2.0 * math.pi / ref.N
+    dl = (lam - grid_node_longitude_rad + 0.5 * spacing) % spacing - 0.5 * spacing
+    return float(R_EARTH * dl)

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import math
 import re
-import warnings
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
@@ -39,10 +38,10 @@ import numpy as np
 import numpy.typing as npt
 
 from models.errors import InputError
+from models.timescale import TT_MINUS_TAI_S, tai_minus_utc_s
 
 FloatArray = npt.NDArray[np.float64]
 
-TT_MINUS_TAI_S = 32.184  # s, TT - TAI (IAU 1991 definition)
 GPS_MINUS_TAI_S = -19.0  # s, GPS = TAI - 19 s (GPS time origin 1980-01-06)
 JD_UNIX_EPOCH = 2440587.5  # Julian date of 1970-01-01T00:00:00
 FRAMES = ("EME2000", "J2000", "GCRF", "GCRS", "ICRF", "TEME")
@@ -92,17 +91,6 @@ def _jd_pair(t: datetime) -> tuple[float, float]:
     days = (midnight - datetime(1970, 1, 1, tzinfo=UTC)).days
     frac = (t - midnight).total_seconds() / 86400.0
     return JD_UNIX_EPOCH + days, frac
-
-
-def tai_minus_utc_s(t: datetime) -> float:
-    """Leap seconds TAI - UTC at ``t`` (ERFA's table, eraDat; after its last entry the last value)."""
-    import erfa
-
-    t = t.astimezone(UTC)
-    frac = (t - datetime(t.year, t.month, t.day, tzinfo=UTC)).total_seconds() / 86400.0
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # "dubious year": a date past the table's horizon
-        return float(erfa.dat(t.year, t.month, t.day, frac))
 
 
 def tt_jd(t: datetime) -> tuple[float, float]:

@@ -43,8 +43,8 @@ from models.constants import (
 )
 from models.errors import InputError
 from models.satellite import Satellite, propellant_for_dv
+from models.timescale import tt_minus_utc_s
 
-TT_MINUS_UTC_S = 69.184  # s, TAI-UTC = 37 s since 2017 (IERS Bulletin C) + 32.184 s
 DRAG_MODELS = ("msis", "msis00", "exponential", "none")
 # dop853: scipy.integrate.DOP853 stepped from Python; cyrk: CyRK's compiled DOP853 (same method)
 INTEGRATORS = ("dop853", "cyrk")
@@ -149,7 +149,7 @@ class TruthPropagator:
         p[F.P_THIRD] = 1.0 if force_model.third_body else 0.0
         p[F.P_SRP] = 1.0 if force_model.srp else 0.0
         p[F.P_CRAM] = satellite.cr * satellite.srp_area_m2 / satellite.mass_kg
-        p[F.P_JD0] = julian_date(epoch) + TT_MINUS_UTC_S / 86400.0
+        p[F.P_JD0] = julian_date(epoch) + tt_minus_utc_s(epoch) / 86400.0  # TT: leap seconds of the epoch
         p[F.P_MUS], p[F.P_MUM], p[F.P_AU], p[F.P_PSRP] = MU_SUN, MU_MOON, AU, SOLAR_PRESSURE_1AU
         p[F.P_TAB_T0], p[F.P_DU] = self.density.table_t0_s, self.density.du
         p[F.P_ALT0], p[F.P_DALT] = self.density.alt0_m, self.density.dalt_m
