@@ -2,8 +2,8 @@
 
 nlp-mpc (``planner.mpc``) with the plan's band re-plans from the on-board navigator's estimate
 (``analytics.navigator``, fed by noisy GPS fixes) on the Cowell truth with NRLMSIS drag on the request's
-profile, with burn-magnitude execution errors, and with a D'' forecast computed from a solar profile that
-differs from the truth by the request's stated error (F10.7 scale, phase shift). The seed is the request's:
+profile, with 1-σ burn-magnitude execution errors (``rehearsal.magnitude_error_pct``, default 2 %), and
+with a D'' forecast computed from a solar profile that differs from the truth by the request's stated error (F10.7 scale, phase shift). The seed is the request's:
 the rehearsal is deterministic. The figures are the process's, not the uploaded plan's: they say how the
 band is held when the forecast, the navigation and the burns are not perfect.
 
@@ -23,7 +23,6 @@ from analytics.case import Case
 from analytics.schema import OnReferenceState, PlanRequest, RehearsalOut
 from models.constants import R_EARTH, SECONDS_PER_DAY
 
-EXECUTION_ERROR_PCT = 2.0  # 1-σ burn magnitude error, % of |ΔV| (as the Monte Carlo budget's default)
 MIN_DAYS = 0.1
 
 
@@ -56,13 +55,14 @@ def rehearse(req: PlanRequest, case: Case) -> RehearsalOut:
         forecast = forecast.scaled(f107_factor=opts.forecast_scale,
                                    name=f"{forecast.name}@scale={opts.forecast_scale:g},shift={shift}d")
     lsc = LoopScenario(law="nlp-mpc", profile="request", deadband_m=0.5 * (hi - lo), days=req.horizon_days,
-                       navigation=True, epoch=case.epoch, seed=opts.seed, magnitude_error_pct=EXECUTION_ERROR_PCT)
+                       navigation=True, epoch=case.epoch, seed=opts.seed,
+                       magnitude_error_pct=opts.magnitude_error_pct)
     ddot = ddot_model(lsc.ddot, forecast, case.satellite, ref, case.epoch, lsc.days)
     controller = build_controller(lsc, ref, ddot, limits_m=limits)
     u0 = math.radians(st.argument_of_latitude_deg) + d0 * ref.revs_per_day / R_EARTH
     u0 = (u0 + math.pi) % (2.0 * math.pi) - math.pi
     cfg = SimulationConfig(days=req.horizon_days, deadband_m=max(abs(limits[0]), abs(limits[1])), navigation=True,
-                           seed=opts.seed, u0_rad=u0, magnitude_error_pct=EXECUTION_ERROR_PCT)
+                           seed=opts.seed, u0_rad=u0, magnitude_error_pct=opts.magnitude_error_pct)
     res = simulate(cfg, controller, case.profile, case.satellite, ref, case.epoch, forecast_profile=forecast)
     d = np.asarray(res.samples.true_drift_m, dtype=float) + d0
     outside_s = float(np.count_nonzero((d < lo) | (d > hi))) * cfg.dt_c_s
@@ -71,7 +71,7 @@ def rehearse(req: PlanRequest, case: Case) -> RehearsalOut:
     return RehearsalOut(
         status="passed" if passed else "failed",
         method=("closed loop (analytics.closed_loop.simulate): nlp-mpc re-planning on the navigator's estimate; "
-                f"truth Cowell J2..J6 + NRLMSIS 2.1 + Sun/Moon; GPS noise; {EXECUTION_ERROR_PCT:g} % burn "
+                f"truth Cowell J2..J6 + NRLMSIS 2.1 + Sun/Moon; GPS noise; {opts.magnitude_error_pct:g} % burn "
                 f"magnitude error; controller forecast F10.7 x{opts.forecast_scale:g}, "
                 f"shifted {opts.forecast_shift_days:g} days"),
         seed=opts.seed, maneuver_count=int(s["maneuver_count"]), time_outside_band_s=outside_s,

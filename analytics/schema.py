@@ -448,6 +448,7 @@ class RehearsalOptions(_Request):
     seed: int = Field(default=1, ge=0, le=2**31 - 1, strict=True, description="random seed of noise and errors")
     forecast_scale: float = phys(1.0, 0.5, 2.0, "-", "the controller's F10.7 forecast = truth x this")
     forecast_shift_days: float = phys(0.0, -27.0, 27.0, "days", "the controller's forecast shifted by this")
+    magnitude_error_pct: float = phys(2.0, 0.0, 20.0, "%", "1-σ burn magnitude execution error")
 
     def wanted(self, strategy: str) -> bool:
         return self.enabled if self.enabled is not None else strategy in ("nlp", "milp")
