@@ -4,8 +4,9 @@ nlp-mpc (``planner.mpc``) with the plan's band re-plans from the on-board naviga
 (``analytics.navigator``, fed by noisy GPS fixes) on the Cowell truth with NRLMSIS drag on the request's
 profile, with 1-σ burn-magnitude execution errors (``rehearsal.magnitude_error_pct``, default 2 %), and
 with a D'' forecast computed from a solar profile that differs from the truth by the request's stated
-error (F10.7 scale, phase shift). The seed is the request's: the rehearsal is deterministic. The figures are the process's, not the uploaded plan's: they say how the
-band is held when the forecast, the navigation and the burns are not perfect.
+error (F10.7 scale, phase shift). The seed is the request's: the rehearsal is deterministic. The figures
+are the process's, not the uploaded plan's: they say how the band is held when the forecast, the
+navigation and the burns are not perfect.
 
 The simulator starts on the reference orbit at the request's D (``initial_state.kind = on_reference``);
 for element or Cartesian states the rehearsal is reported as not run (the closed loop has no
