@@ -1,4 +1,4 @@
-"""The plan-level strategies, peers in one registry (``analytics.plan_path.default_registry``).
+"""The plan-level strategies, peers in one registry (``analytics.registry.default_registry``).
 
 ``kuga`` -- Kuga's laws cycle by cycle on the mean-element prediction (orbit mechanics in planner/kuga_schedule.py)
 -----------------------------------------------------------------------------------------------------------------
@@ -7,11 +7,17 @@ See :func:`kuga_strategy`.
 
 ``nlp``, ``milp`` -- the optimal planners (planner/nlp.py, planner/milp.py)
 ---------------------------------------------------------------------------
-The planner's D-ddot forecast comes from the mean-element model driven by the request's solar
-profile (drag at the reference altitude plus the luni-solar inclination term), sampled every 6 h.
-The plan's drift prediction is the planner's own model (``planner.prediction.PredictionModel``) on
-that forecast, evaluated with the planned maneuvers on a grid over the horizon
-(:func:`optimal_prediction`).
+From the caller's state: D at epoch (the request's, or from the reference grid, ``analytics.case``), Ḋ and
+dḊ/dΔa from the mean-element model at the state's mean elements (``planner.prediction``), the e vector of
+the state; the D-ddot forecast is the mean-element model's along that state on the request's solar profile
+(drag at the reference altitude plus the luni-solar terms), sampled every 6 h. The request's constraints
+become :class:`planner.nlp.PlanOptions` (:func:`plan_options`). After the solve, every burn is targeted in
+the truth (``analytics.targeting``): round 0 corrects the sizes arc by arc; if the truth still leaves the
+band, round 1 re-plans on the D'' and dḊ/dΔa identified from round 0's truth run, with a margin of 1 % of
+the half band (≥ 7 m), and targets again. Each round's corrections, clearances and identified bias are in
+``provenance.truth_targeting``. The plan's drift prediction is the planner's own model on its own solution
+(:func:`optimal_prediction`); the verification draws the truth D(t) of the returned, targeted burns. The
+proven minimum-fuel bound of the same forecast is in ``provenance.fuel_bound`` (``planner.fuel_bound``).
 
 ``galski``, ``constant`` -- the closed-loop laws (planner/galski.py)
 --------------------------------------------------------------------
