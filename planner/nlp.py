@@ -11,10 +11,13 @@ tables, ``planner.prediction.CasadiOps``), so the arcs need no integration grid.
 ends, and the lower bound at the arc's minimum, which is a decision variable t_m with ``d/dt(D − m)(t_m) = 0``,
 ``t_k ≤ t_m ≤ t_{k+1}`` and ``D(t_m) − m ≥ D_min`` ("interior" arcs), or at an end node (arcs whose
 envelope is monotone: ``Ḋ⁺ − ṁ ≥ 0`` "increasing", or ``≤ 0`` at the end "decreasing"). The kinds come
-from the warm start and only change bounds, so one NLP structure per count is built and cached
-(:class:`SolverCache`, keyed by everything the structure embeds). By default (``fixed_tables``) the D̈
-tables are constants of the graph, so a new forecast builds a new structure; with ``fixed_tables=False``
-they are parameters and a new forecast on the same grid reuses the solver (slower derivatives).
+from the warm start and only change bounds, so one NLP structure (and its IPOPT solver object) per count is
+built and cached (:class:`SolverCache`, keyed by everything the structure embeds: the count, the sampled arcs,
+the D̈ grid's node count and step, the e rotation, a, V, the solver options). The D̈ node tables, the grid
+start, the gain dḊ/dΔa and max |D̈| are parameters, so a new forecast on a grid of the same size and step (a
+receding horizon's re-plan) or a learnt gain reuses the solver. By default (``fixed_tables``) the tables are
+read through a parametric linear interpolant over the node index (SX arc functions on a uniform grid); with
+``fixed_tables=False`` they are gathered with a symbolic index (MX, slower derivatives).
 
 Cost (Kuga Eqs 51/53): ``Σ V·max(|Δa_k|/2a, |Δe_k|/2)`` through the smooth epigraph
 ``s_k ≥ ±V Δa_k/2a``, ``s_k ≥ (V/2)(sqrt(|Δe_k|² + η²) − η)`` (a smooth second-order cone, η = 1e-8),
@@ -44,6 +47,7 @@ points bound D as well and the count lower bound is flagged unproven.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import time
@@ -148,8 +152,9 @@ class PlanOptions:
     ``'drift_rate'`` (add the Δa still owed for Ḋ(T), Ḋ(T)/|γ|, so nothing is gained by leaving the track
     at the top of the band at T — the receding-horizon setting); ``first_burn_late_weight`` rewards a late
     first burn (mm/s per day; MPC: coast as long as possible); ``samples_per_arc`` interior band checks per
-    arc, used only when D'' < 0 somewhere (non-convex arcs); ``fixed_tables``: D'' tables as constants in
-    the expression graph (fast) instead of parameters (one solver per grid, slower derivatives).
+    arc, used only when D'' < 0 somewhere (non-convex arcs); ``fixed_tables``: D'' tables read through a
+    parametric interpolant (SX arc functions on a uniform grid, fast) instead of gathered (MX, slower
+    derivatives); either way they are parameters of one structure per grid size and step.
     """
 
     strategy: Literal["nlp", "milp"] = "nlp"
@@ -237,6 +242,7 @@ class _Layout:
     n_g: int
     n_tab: int
     sampled: tuple[int, ...] = ()
+    node_major: bool = True  # the table parameters node by node (parametric interpolant), else row by row
 
 
 @dataclass
@@ -247,8 +253,9 @@ class _Built:
 
 
 class SolverCache:
-    """NLP structures by (count, model constants: D̈ grid and, with fixed tables, values; γ, ω̇, e_y frozen,
-    a, V); reuse across calls that share them (benchmarks, repeated requests).
+    """NLP structures (with their solver objects) by (count, sampled arcs, model constants: the D̈ grid's size
+    and step, ω̇, e_y frozen, a, V; solver options); reuse across calls that share them (re-plans, benchmarks,
+    repeated requests). D̈ values, grid start and γ are parameters of the structure.
     Explicit object, no module state. Solvers are not thread-safe (MUMPS): one cache per process."""
 
     def __init__(self, max_entries: int = 32) -> None:
@@ -271,11 +278,16 @@ class SolverCache:
 
 
 def _model_key(model: PredictionModel, options: PlanOptions) -> tuple[Any, ...]:
-    """Everything ``_build`` embeds as a constant: the model's scalars, the D̈ grid, and with
-    ``fixed_tables`` the D̈ values too (else they are parameters)."""
+    """Everything ``_build`` embeds as a constant: the model's scalars (the e rotation, a, V) and the D̈ grid —
+    on a uniform grid only its node count and step (its start is a parameter), else its times. The D̈ values,
+    the grid start, the gain dḊ/dΔa and max |D̈| are parameters: a new forecast or a learnt gain reuses the
+    structure and its solver (the receding horizon's re-plans)."""
     tab = model.ddot.tables
-    digest = hashlib.sha1((tab if options.fixed_tables else tab[0]).tobytes()).hexdigest()
-    return (digest, model.gain_per_s, model.argp_rate_rad_s, model.ey_frozen, model.a_m, model.v_mps)
+    if model.ddot.uniform:
+        grid: tuple[Any, ...] = ("uniform", int(tab.shape[1]), float(tab[0][1] - tab[0][0]))
+    else:
+        grid = ("grid", hashlib.sha1(tab[0].tobytes()).hexdigest())
+    return (grid, model.argp_rate_rad_s, model.ey_frozen, model.a_m, model.v_mps)
 
 
 def _ipopt_opts(options: PlanOptions) -> dict[str, Any]:
@@ -304,6 +316,68 @@ def _samples_per_arc(profile: DdotProfile, options: PlanOptions) -> int:
     return 0 if profile.min_ddot_mps2 >= 0.0 else options.samples_per_arc
 
 
+class _GivenOps:
+    """I1/I2 of ``planner.prediction`` at symbols whose node values (t_k, a, b, I1, I2) are handed in
+    (:func:`_node_values`): the formulas of ``prediction._piecewise`` with the lookup done outside."""
+
+    def __init__(self) -> None:
+        self._given: list[tuple[Any, Any]] = []
+        self._memo: list[tuple[Any, tuple[Any, Any]]] = []
+
+    def give(self, t: Any, values: Any) -> None:
+        self._given.append((t, values))
+
+    def _get(self, t: Any) -> tuple[Any, Any]:
+        for key, val in self._memo:
+            if key is t:
+                return val
+        for key, nv in self._given:
+            if key is t:
+                tk, a, b, i1, i2 = (nv[r] for r in range(5))
+                tau = t - tk
+                val = (i1 + tau * (a + 0.5 * b * tau), i2 + tau * (i1 + tau * (0.5 * a + b * tau / 6.0)))
+                self._memo.append((t, val))
+                return val
+        raise RuntimeError("planner.nlp: no D'' node values were handed in for this lookup time")
+
+    def i1(self, t: Any) -> Any:
+        return self._get(t)[0]
+
+    def i2(self, t: Any) -> Any:
+        return self._get(t)[1]
+
+    @staticmethod
+    def cos(x: Any) -> Any:
+        return ca.cos(x)
+
+    @staticmethod
+    def sin(x: Any) -> Any:
+        return ca.sin(x)
+
+    @staticmethod
+    def sqrt(x: Any) -> Any:
+        return ca.sqrt(x)
+
+
+def _node_values(prof: DdotProfile, t_row_s: Any, tab: Any, grid_t0: Any) -> Any:
+    """(5, m) node values (t_k, a, b, I1, I2) of the interval holding each time of the (1, m) MX row
+    ``t_row_s`` (s): the index by arithmetic on a uniform grid (start ``grid_t0``, a parameter) or
+    ``casadi.low`` on the grid, the values from the node-major parameter ``tab`` through a parametric linear
+    interpolant at that integer index (exact). The index is piecewise constant, so the values' derivatives are
+    zero, and declared so (``casadi.stop_diff``): no derivative of the NLP runs through the tables."""
+    tables = prof.tables
+    n = int(tables.shape[1])
+    m = int(t_row_s.numel())
+    if prof.uniform:
+        h = float(tables[0][1] - tables[0][0])
+        k = ca.fmax(ca.fmin(ca.floor((t_row_s - grid_t0) / h), n - 2), 0)
+    else:
+        k = ca.fmin(ca.low(ca.DM(tables[0]), t_row_s.T, {"lookup_mode": "binary"}).T, n - 2)
+    f = ca.interpolant("ddot_nodes", "linear", [np.arange(n, dtype=float)], 5, {"lookup_mode": ["exact"]})
+    vals = f.map(m, [False, True], [False], {})(k, tab)
+    return ca.stop_diff(vals, 1)
+
+
 def _build(model: PredictionModel, K: int, options: PlanOptions, sampled: tuple[int, ...] = ()) -> _Built:
     """Symbolic NLP for K burns (module docstring)."""
     t_build = time.perf_counter()
@@ -311,16 +385,23 @@ def _build(model: PredictionModel, K: int, options: PlanOptions, sampled: tuple[
     n_tab = int(prof.tables.size)
     tab = ca.MX.sym("tables", n_tab)
     # the arc functions in SX (scalar graphs: their derivatives evaluate several times faster than MX) unless
-    # they need MX: parametric tables (gathers with a symbolic index) or a non-uniform grid (casadi.low)
-    sym: Any = ca.SX if options.fixed_tables and prof.uniform else ca.MX
+    # they gather the tables with a symbolic index (``fixed_tables=False``). By default the D̈ node values at
+    # each arc's lookup times are looked up outside them (:func:`_node_values`, derivatives declared zero: the
+    # node index is piecewise constant) and handed in as inputs (:class:`_GivenOps`)
+    given = options.fixed_tables
+    sym: Any = ca.SX if given else ca.MX
     tab_a = sym.sym("tables", n_tab)
-    ops = MemoOps(CasadiOps(prof, None if options.fixed_tables else tab_a))
-    gain = model.gain_per_s
+    t0_a = sym.sym("grid_t0")  # first node of a uniform grid (a parameter: the structure fits any start)
+    nv_arc = sym.sym("nodes", 15)  # node values (t_k, a, b, I1, I2) at the arc's start, end and minimum
+    ops: Any = _GivenOps() if given else MemoOps(CasadiOps(prof, tab_a, t0=t0_a if prof.uniform else None))
     eyf = model.ey_frozen
     # ---- the arc function (mapped over the K + 1 arcs) ----
     a_in = sym.sym("a_in", 13)  # ta, Da, Va, qxa, qya, tb, tm, Dn, Vn, qxn, qyn, m1, xi  (scaled units)
     ta, Da, Va, qxa, qya, tb_, tm_, Dn, Vn, qxn, qyn, m1, xi = ca.vertsplit(a_in)
     ta_s, tb_s, tm_s = TD * ta, TD * tb_, TD * tm_
+    if given:
+        for j, t_ in enumerate((ta_s, tb_s, tm_s)):
+            ops.give(t_, nv_arc[5 * j:5 * j + 5])
     x_a = ArcState(ta_s, DS * Da, VS * Va, ES * qxa, eyf + ES * qya)
     x_b = arc_end(ops, model, x_a, tb_s)
     h_d = tb_ - ta
@@ -346,13 +427,16 @@ def _build(model: PredictionModel, K: int, options: PlanOptions, sampled: tuple[
         slope_b,  # ≤ 0 (decreasing arcs)
     )
     n_samp = _samples_per_arc(prof, options) if sampled else 0
-    c_abs = float(np.max(np.abs(prof.ddot_mps2)))
+    c_abs = sym.sym("max_abs_ddot")  # m/s², the samples' bulge bound (a parameter)
+    nv_samp = sym.sym("nodes_samples", 5 * n_samp)  # node values at the samples
     f_samp = None
     if n_samp:  # non-convex arcs (D'' < 0 on them): bound D at interior samples, only for those arcs
         rows_up, rows_lo = [], []
         for i in range(n_samp):
             frac = (i + 1.0) / (n_samp + 1.0)
             ts = ta_s + frac * (tb_s - ta_s)
+            if given:
+                ops.give(ts, nv_samp[5 * i:5 * i + 5])
             e_s = excess(ops, ta_s, ts)
             d_s = (x_a.d + x_a.v * (ts - ta_s) + e_s) / DS
             m_s = m1 * frac * h_d + xi * e_s / DS
@@ -360,9 +444,11 @@ def _build(model: PredictionModel, K: int, options: PlanOptions, sampled: tuple[
             dip = c_abs * (TD * h_d / (n_samp + 1.0)) ** 2 / 8.0 / DS
             rows_up.append(d_s + m_s + dip)
             rows_lo.append(d_s - m_s - dip)
-        f_samp = ca.Function("arc_samples", [a_in, tab_a], [ca.vertcat(*rows_up, *rows_lo)])
-    f_arc = ca.Function("arc", [a_in, tab_a], [out])
-    f_map = f_arc.map(K + 1, [False, True], [False], {})  # the tables are shared, not repeated per arc
+        f_samp = ca.Function("arc_samples", [a_in, tab_a, t0_a, c_abs, nv_arc, nv_samp],
+                             [ca.vertcat(*rows_up, *rows_lo)])
+    f_arc = ca.Function("arc", [a_in, tab_a, t0_a, nv_arc], [out])
+    # the tables are shared, not repeated per arc
+    f_map = f_arc.map(K + 1, [False, True, True, False], [False], {})
     # ---- decision vector ----
     sizes = {"tb": K, "da": K, "dex": K, "dey": K, "s": K, "D": K + 1, "V": K + 1, "qx": K + 1, "qy": K + 1,
              "tm": K + 1, "z": K + 1, "zb": 1, "zc": K, "ze": K}
@@ -372,11 +458,12 @@ def _build(model: PredictionModel, K: int, options: PlanOptions, sampled: tuple[
         sl[name] = slice(pos, pos + size)
         pos += size
     x = ca.MX.sym("x", pos)
-    # x0 (5), T_end, m1_burn, m1_init, xi, weights (5), rho, s_ref, late, terminal, e tracking
-    p_other = ca.MX.sym("p", 5 + 1 + 3 + 5 + 5)
+    # x0 (5), T_end, m1_burn, m1_init, xi, weights (5), rho, s_ref, late, terminal, e tracking, grid start,
+    # gain dḊ/dΔa (1/s), max |D̈| (m/s²)
+    p_other = ca.MX.sym("p", 5 + 1 + 3 + 5 + 5 + 3)
     p = ca.vertcat(tab, p_other)
     (t0, D0, V0, qx0, qy0, t_end, m1b, m1i, xi_p, w_obj, w_band, w_bud, w_cap, w_e, rho, s_ref,
-     w_late, w_term, w_q) = ca.vertsplit(p_other)
+     w_late, w_term, w_q, p_grid_t0, gain, p_cabs) = ca.vertsplit(p_other)
     X = {name: x[s] for name, s in sl.items()}
     cg = gain * AS / VS  # km/day per Δa unit
     if K > 0:
@@ -395,7 +482,12 @@ def _build(model: PredictionModel, K: int, options: PlanOptions, sampled: tuple[
     xi_row = ca.repmat(xi_p, 1, K + 1)
     arg = ca.vertcat(ta_row, Da_row, Va_row, qxa_row, qya_row, tb_row, X["tm"].T, X["D"].T, X["V"].T, X["qx"].T,
                      X["qy"].T, m1_row, xi_row)
-    arcs = f_map(arg, tab)  # 12 x (K + 1)
+    if given:
+        ta_sec, tb_sec = TD * ta_row, TD * tb_row
+        nodes_arc = ca.vertcat(*(_node_values(prof, tt, tab, p_grid_t0) for tt in (ta_sec, tb_sec, TD * X["tm"].T)))
+    else:
+        nodes_arc = ca.MX.zeros(15, K + 1)
+    arcs = f_map(arg, tab, p_grid_t0, nodes_arc)  # 12 x (K + 1)
     z_row = X["z"].T
     groups: list[tuple[str, Any]] = [
         ("cont", ca.vec(arcs[0:4, :])),
@@ -410,7 +502,14 @@ def _build(model: PredictionModel, K: int, options: PlanOptions, sampled: tuple[
     ]
     if f_samp is not None:
         idx = list(sampled)
-        smp = f_samp.map(len(idx), [False, True], [False], {})(arg[:, idx], tab)  # 2 n_samp x |S|
+        if given:
+            ta_i, tb_i = ta_sec[:, idx], tb_sec[:, idx]
+            nodes_s = ca.vertcat(*(_node_values(prof, ta_i + ((i + 1.0) / (n_samp + 1.0)) * (tb_i - ta_i), tab,
+                                                p_grid_t0) for i in range(n_samp)))
+        else:
+            nodes_s = ca.MX.zeros(5 * n_samp, len(idx))
+        smp = f_samp.map(len(idx), [False, True, True, True, False, False], [False], {})(
+            arg[:, idx], tab, p_grid_t0, p_cabs, nodes_arc[:, idx], nodes_s)  # 2 n_samp x |S|
         z_s = z_row[:, idx]
         groups += [("samp_up", ca.vec((smp[0:n_samp, :] - ca.repmat(z_s, n_samp, 1)).T)),
                    ("samp_lo", ca.vec((smp[n_samp:2 * n_samp, :] + ca.repmat(z_s, n_samp, 1)).T))]
@@ -441,7 +540,7 @@ def _build(model: PredictionModel, K: int, options: PlanOptions, sampled: tuple[
     g = ca.vertcat(*g_parts)
     k_norm = max(K, 1)
     # terminal cost: the Δa still owed for the final drift rate, Ḋ(T)/|γ| (makes ΣΔa + owed = the drag's demand)
-    term = (model.v_mps / (2.0 * model.a_m) / SS) * (X["V"][K] * VS / abs(gain))
+    term = (model.v_mps / (2.0 * model.a_m) / SS) * (X["V"][K] * VS / ca.fabs(gain))
     # e tracking: a small pull of the post-burn e towards the frozen point; it also removes the flat directions of
     # Δe inside the free cone |Δe| ≤ |Δa|/a (IPOPT stalls on them otherwise)
     # rho also weighs (c_a Δa)²: when an e-correction dominates a burn's cost, Δa is otherwise free in its cone
@@ -452,7 +551,8 @@ def _build(model: PredictionModel, K: int, options: PlanOptions, sampled: tuple[
         + w_bud * X["zb"] + w_cap * ca.sum1(X["zc"]) + w_e * ca.sum1(X["ze"])
     solver = ca.nlpsol("plan", "ipopt", {"x": x, "p": p, "f": f, "g": g}, _ipopt_opts(options))
     lay = _Layout(K, pos, sl["tb"], sl["da"], sl["dex"], sl["dey"], sl["s"], sl["D"], sl["V"], sl["qx"], sl["qy"],
-                  sl["tm"], sl["z"], sl["zb"], sl["zc"], sl["ze"], g_sl, gpos, n_tab, tuple(sampled) if n_samp else ())
+                  sl["tm"], sl["z"], sl["zb"], sl["zc"], sl["ze"], g_sl, gpos, n_tab, tuple(sampled) if n_samp else (),
+                  options.fixed_tables)
     return _Built(solver, lay, time.perf_counter() - t_build)
 
 
@@ -562,8 +662,10 @@ def _params(problem: ControlProblem, lay: _Layout, weights: tuple[float, float, 
     # margin rates m1 in km/day: (m/s) / VS
     other = [x0.t_s / TD, x0.d_m / DS, x0.d_dot_mps / VS, x0.ex / ES, (x0.ey - m.ey_frozen) / ES,
              problem.t_end_s / TD, mg.rate_mps(m.gain_per_s, True) / VS, mg.rate_mps(m.gain_per_s, False) / VS,
-             mg.xi, *weights, regularization, s_ref, late_weight, terminal_weight, E_TRACK_WEIGHT]
-    return np.concatenate((m.ddot.tables.ravel(), np.array(other, dtype=float)))
+             mg.xi, *weights, regularization, s_ref, late_weight, terminal_weight, E_TRACK_WEIGHT,
+             float(m.ddot.tables[0][0]), m.gain_per_s, float(np.max(np.abs(m.ddot.ddot_mps2)))]
+    tab = CasadiOps.node_values(m.ddot) if lay.node_major else m.ddot.tables.ravel()
+    return np.concatenate((tab, np.array(other, dtype=float)))
 
 
 def _bounds(problem: ControlProblem, lay: _Layout, ws: WarmStart, elastic: Literal["none", "resources", "all"],
@@ -690,9 +792,8 @@ def _sampled(ws: WarmStart) -> tuple[int, ...]:
 def _get_built(problem: ControlProblem, K: int, options: PlanOptions, cache: SolverCache,
                sampled: tuple[int, ...] = ()) -> _Built:
     n_samp = _samples_per_arc(problem.model.ddot, options)
-    c_abs = float(np.max(np.abs(problem.model.ddot.ddot_mps2))) if n_samp else 0.0  # the samples' bulge bound
     key = (K, _model_key(problem.model, options), options.fixed_tables, options.tol, options.max_iter,
-           options.time_limit_s, options.hessian, n_samp, c_abs, sampled)
+           options.time_limit_s, options.hessian, n_samp, sampled)
     built = cache.get(key)
     if built is None:
         built = _build(problem.model, K, options, sampled)
@@ -1028,6 +1129,12 @@ def _maneuvers(problem: ControlProblem, ep: Vec, da: Vec, dex: Vec, dey: Vec, sa
 
 
 def _versions() -> dict[str, str]:
+    """Package versions for the provenance (a copy: looked up once per process)."""
+    return dict(_versions_once())
+
+
+@functools.cache
+def _versions_once() -> dict[str, str]:
     out = {}
     for pkg in ("casadi", "highspy", "numpy", "scipy"):
         try:

@@ -322,25 +322,39 @@ class CasadiOps(_CasadiMath):
     exactly, and its sparsity is one entry per call, where a gather with a symbolic index is seen by CasADi's
     sparsity propagation as depending on the whole table (an NLP build over a 5-year 6 h grid spent seconds
     there). With fixed tables on a uniform grid the symbols may be SX as well as MX (the interpolant is a call
-    node)."""
+    node).
 
-    def __init__(self, profile: DdotProfile, tables: Any = None) -> None:
+    ``node_values`` (and, on a uniform grid, ``t0``): the same interpolant with its values (and the grid start)
+    as symbols, filled by :meth:`node_values` of a profile with the same node count and step. The graph then
+    depends only on the node count and step (on a non-uniform grid: on its times), so one NLP serves every
+    forecast on such a grid (``planner.nlp``: the receding horizon's re-plans), in SX as well."""
+
+    def __init__(self, profile: DdotProfile, tables: Any = None, node_values: Any = None, t0: Any = None) -> None:
         tab = profile.tables
         self._n = tab.shape[1]
         self._uniform = profile.uniform
-        self._t0 = float(tab[0][0])
+        self._t0: Any = float(tab[0][0]) if t0 is None else t0
         self._h = float(tab[0][1] - tab[0][0])
         self._grid = ca.DM(tab[0])
         self._times = ca.MX(self._grid)
         self._flat: Any = None  # parametric tables: the rows a, b, I1, I2 back to back
         self._nodes: Any = None  # fixed tables: node index -> (t, a, b, I1, I2)
-        if tables is None:
-            values = np.ascontiguousarray(tab.T).ravel()  # node-major: the 5 rows of node j together
-            self._nodes = ca.interpolant("ddot_nodes", "linear", [np.arange(self._n, dtype=float)], values.tolist(),
+        self._values: Any = None  # symbolic node values of the parametric interpolant
+        if node_values is not None:
+            self._nodes = ca.interpolant("ddot_nodes", "linear", [np.arange(self._n, dtype=float)], 5,
                                          {"lookup_mode": ["exact"]})
+            self._values = node_values
+        elif tables is None:
+            self._nodes = ca.interpolant("ddot_nodes", "linear", [np.arange(self._n, dtype=float)],
+                                         self.node_values(profile).tolist(), {"lookup_mode": ["exact"]})
         else:
             self._flat = tables[self._n:]
         self._last: tuple[Any, Any] | None = None  # (index, node values): one interpolant call per lookup
+
+    @staticmethod
+    def node_values(profile: DdotProfile) -> FloatArray:
+        """The node tables node-major (the 5 rows of node j together): the values behind ``node_values``."""
+        return np.ascontiguousarray(profile.tables.T).ravel()
 
     @property
     def n_params(self) -> int:
@@ -357,7 +371,7 @@ class CasadiOps(_CasadiMath):
         if self._nodes is None:
             return self._times[k] if row == 0 else self._flat[k + (row - 1) * self._n]
         if self._last is None or self._last[0] is not k:
-            self._last = (k, self._nodes(k))
+            self._last = (k, self._nodes(k) if self._values is None else self._nodes(k, self._values))
         return self._last[1][row]
 
     def i1(self, t: Scalar) -> Scalar:
