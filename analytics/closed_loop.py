@@ -70,6 +70,7 @@ ProgressCallback = Callable[[float], None]
 TWO_PI = 2.0 * math.pi
 _MIN_EXEC_SIGMA_PCT = 0.5  # %, floor of the magnitude uncertainty the navigator assumes for a burn
 _MIN_EXEC_SIGMA_DEG = 0.1  # deg, floor of the pointing uncertainty the navigator assumes
+_BLOCK_STEPS = 960  # control steps computed ahead at most (2 days at 180 s)
 
 
 def _check(name: str, value: object, lo: float, hi: float, unit: str, lo_open: bool = False) -> float:
@@ -424,6 +425,17 @@ class _Loop:
             log.done = True
             self.ctl.notify_executed(log.cmd, tb)
 
+    def block_steps(self, k: int, n: int, t_steps: np.ndarray) -> int:
+        """How many control steps from step ``k`` on can be computed ahead (0: none, step by step): none while
+        impulses are pending, and only those whose fixes the truth's dense output already covers
+        (``Stepper.dense_until_s``: sampling there does not advance the integrator, so a burn commanded in
+        the block can still be executed at its epoch). At most ``_BLOCK_STEPS``."""
+        if self.truth_pending or self.nav_pending:
+            return 0
+        # the last fix of step j is at t_steps[j]
+        m = min(n - k + 1, _BLOCK_STEPS, int(np.searchsorted(t_steps, self.stepper.dense_until_s, side="right")) - k)
+        return m if m >= 2 else 0
+
     def truth_at(self, times: np.ndarray) -> np.ndarray:
         """Truth states at increasing times, executing due impulses (an impulse at t precedes a sample at t)."""
         pend = self.truth_pending
@@ -587,13 +599,56 @@ def simulate(config: SimulationConfig, controller: Controller, truth_profile: So
     ctl_name = str(getattr(controller, "name", type(controller).__name__))
     r = 0
 
-    for k in range(n_tot + 1):
+    def after_step(k: int, t: float, est: np.ndarray, d: float, sig: float, a: float, ex: float, ey: float,
+                   u: float) -> None:
+        nonlocal r
+        est_d[k] = d
+        est_sig[k] = sig
+        if t >= warmup:
+            cmd = controller.observe(Observation(t, d, sig, a, ex, ey, u))
+            if cmd is not None:
+                loop.schedule(cmd, t, est.copy(), u)
+        if r < rec_idx.size and rec_idx[r] == k:
+            sm = _controller_smoothed_drift(controller)
+            if sm is not None:
+                rec_smoothed[r] = float(sm)
+            rec_mass[r] = loop.stepper.mass_kg
+            r += 1
+        if progress is not None and k % progress_every == 0:
+            progress(k / n if n else 1.0)
+
+    k = 0
+    while k <= n:
         t = k * dt
-        if k > n:  # half an orbit past the end, for centred averaging windows (no control)
-            if k == n + 1:  # impulses due after the end are not executed
-                loop.truth_pending.clear()
-                loop.nav_pending.clear()
-            truth_y[k] = loop.truth_at(t_all[k:k + 1])[0]
+        m_blk = loop.block_steps(k, n, t_all) if nav is not None and k > 0 else 0
+        if m_blk:
+            # steps computed ahead in one go (truth from the dense output already integrated, GPS, navigator and
+            # observations compiled): the same numbers as step by step. A command that leaves impulses pending
+            # ends the block there; the navigator goes back to its state after that step.
+            n_upd = nav.n_updates
+            t_steps = t_all[k:k + m_blk]
+            times = t_steps if sub == 1 else (t_steps[:, None] + sub_offsets[None, :]).ravel()
+            states = loop.stepper.states_at(times)
+            z, _ = loop.gps.positions(times, states, consume=False)
+            err2 = np.sum(((z - states[:, :3]) ** 2).reshape(m_blk, -1), axis=1)
+            xs, ps, obs = nav.process_steps(times, z, sub, t_steps, loop.consts)
+            obs_l = obs.tolist()
+            for i in range(m_blk):
+                kk = k + i
+                tk = float(t_steps[i])
+                loop.t_truth = tk
+                loop.gps.consume(sub)
+                gps_err2 += float(err2[i])
+                n_fix += sub
+                truth_y[kk] = states[(i + 1) * sub - 1]
+                est = xs[i, :6]
+                est_y[kk] = est
+                after_step(kk, tk, est, *obs_l[i])
+                if loop.truth_pending or loop.nav_pending:
+                    if i < m_blk - 1:
+                        nav.restore(tk, xs[i], ps[i], n_upd + (i + 1) * sub)
+                    break
+            k = kk + 1
             continue
         if nav is None:
             y = loop.truth_at(t_all[k:k + 1])[0]
@@ -616,20 +671,14 @@ def simulate(config: SimulationConfig, controller: Controller, truth_profile: So
         truth_y[k] = y
         est_y[k] = est
         d, sig, a, ex, ey, u = _observe(np.ascontiguousarray(est), np.ascontiguousarray(cov), t, loop.consts)
-        est_d[k] = d
-        est_sig[k] = sig
-        if t >= warmup:
-            cmd = controller.observe(Observation(t, d, sig, a, ex, ey, u))
-            if cmd is not None:
-                loop.schedule(cmd, t, est.copy(), u)
-        if r < rec_idx.size and rec_idx[r] == k:
-            sm = _controller_smoothed_drift(controller)
-            if sm is not None:
-                rec_smoothed[r] = float(sm)
-            rec_mass[r] = loop.stepper.mass_kg
-            r += 1
-        if progress is not None and k % progress_every == 0:
-            progress(k / n if n else 1.0)
+        after_step(k, t, est, d, sig, a, ex, ey, u)
+        k += 1
+    # half an orbit past the end, for centred averaging windows (no control); impulses due after the end are not
+    # executed
+    loop.truth_pending.clear()
+    loop.nav_pending.clear()
+    if n_tot > n:
+        truth_y[n + 1:] = loop.truth_at(t_all[n + 1:])
     if progress is not None:
         progress(1.0)
 

@@ -28,6 +28,8 @@ from models.errors import InputError
 
 __all__ = ["GpsFix", "GpsReceiver", "GpsSettings"]
 
+_NOISE_CHUNK = 4096  # fixes of white noise drawn at a time
+
 _LIMITS = {  # field: (low, high, unit) inclusive
     "sigma_pos_m": (0.0, 1.0e4, "m"),
     "sigma_vel_mps": (0.0, 100.0, "m/s"),
@@ -107,6 +109,23 @@ class GpsReceiver:
         self._horizon = 0.0  # schedule is complete on [0, _horizon)
         self._zero = np.zeros(3)
         self._axis_sigma = settings.bias_step_m / math.sqrt(3.0)
+        # white noise drawn ahead in chunks (the same numbers in the same order as one draw per fix), so that
+        # fixes can be computed ahead and taken back (``positions(consume=False)``, ``consume``)
+        self._buf = np.empty((0, 6))
+        self._pos = 0
+        self._arrays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # the step schedule as arrays
+
+    def _peek_noise(self, n: int) -> np.ndarray:
+        if self._buf.shape[0] - self._pos < n:
+            fresh = self._noise.standard_normal((max(n, _NOISE_CHUNK), 6))
+            self._buf = np.concatenate((self._buf[self._pos:], fresh))
+            self._pos = 0
+        return self._buf[self._pos:self._pos + n]
+
+    def consume(self, n: int) -> None:
+        """Mark the next ``n`` fixes' noise as used (after ``positions(..., consume=False)``)."""
+        self._peek_noise(n)
+        self._pos += n
 
     def _extend(self, t: float) -> None:
         s = self.settings
@@ -140,16 +159,40 @@ class GpsReceiver:
     def fix(self, t_s: float, state: np.ndarray) -> GpsFix:
         """One fix from the true state (6,) at ``t_s``."""
         s = self.settings
-        w = self._noise.standard_normal(6)
+        w = self._peek_noise(1)[0].copy()
+        self._pos += 1
         b = self.bias_at(t_s)
         return GpsFix(t_s, state[:3] + s.sigma_pos_m * w[:3] + b, state[3:6] + s.sigma_vel_mps * w[3:], b)
 
-    def positions(self, t_s: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Measured positions (n, 3) and their systematic parts (n, 3) for true states (n, 6)."""
+    def biases_at(self, t_s: np.ndarray) -> np.ndarray:
+        """:meth:`bias_at` at increasing times (n, 3), vectorised."""
+        t = np.asarray(t_s, dtype=float)
+        if not self.settings.has_bias or t.size == 0:
+            return np.zeros((t.size, 3))
+        if t[-1] >= self._horizon:
+            self._extend(float(t[-1]))
+        arrs = self._arrays
+        n_have = 0 if arrs is None else arrs[0].size
+        if n_have != len(self._starts):  # append the steps generated since (the schedule only grows)
+            new = (np.array(self._starts[n_have:]), np.array(self._ends[n_have:]),
+                   np.array(self._vecs[n_have:]).reshape(-1, 3))
+            arrs = new if arrs is None else (np.concatenate((arrs[0], new[0])), np.concatenate((arrs[1], new[1])),
+                                             np.concatenate((arrs[2], new[2])))
+            self._arrays = arrs
+        starts, ends, vecs = arrs
+        k = np.searchsorted(starts, t, side="right") - 1  # bisect_right - 1, as bias_at
+        inside = (k >= 0) & (t < ends[np.maximum(k, 0)])
+        return np.where(inside[:, None], vecs[np.maximum(k, 0)], 0.0)
+
+    def positions(self, t_s: np.ndarray, states: np.ndarray, consume: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Measured positions (n, 3) and their systematic parts (n, 3) for true states (n, 6). With
+        ``consume=False`` the fixes' white noise stays the next to be used (see :meth:`consume`)."""
         n = len(t_s)
-        w = self._noise.standard_normal((n, 6))  # same stream layout as ``fix``
+        w = self._peek_noise(n)  # same stream layout as ``fix``
+        if consume:
+            self._pos += n
         if n == 1:
             b = self.bias_at(float(t_s[0]))[None, :]
         else:
-            b = np.array([self.bias_at(float(t)) for t in t_s]).reshape(n, 3)
+            b = self.biases_at(t_s)
         return states[:, :3] + self.settings.sigma_pos_m * w[:, :3] + b, b

@@ -218,6 +218,14 @@ class Stepper:
         self._backend.restart(t, np.asarray(y, dtype=float), self.p)
         self.t, self.y = self._backend.t, self._backend.y
 
+    @property
+    def dense_until_s(self) -> float:
+        """The latest time :meth:`states_at` answers from the dense output already computed, without
+        advancing the integrator (``cyrk``: the end of the current solve; ``dop853``: of the last step).
+        Samples up to it may be taken ahead of time: a later :meth:`advance_to` anywhere after the last
+        restart still works, and the states do not depend on how the samples are grouped."""
+        return self._backend.dense_until_s
+
     def states_at(self, times: np.ndarray) -> np.ndarray:
         """States at increasing times >= the time of the last restart (advances the integrator)."""
         out = self._backend.states_at(np.asarray(times, dtype=float))
@@ -260,6 +268,10 @@ class _ScipyDop853:
         self._solver = DOP853(fun, t, y, t_bound=np.inf, rtol=self.prop.rtol, atol=self.prop.atol)
         self._dense: Any = None
         self.t, self.y = t, y.copy()
+
+    @property
+    def dense_until_s(self) -> float:
+        return float(self._solver.t)
 
     def _step(self) -> None:
         s = self._solver
@@ -421,6 +433,10 @@ class _CyrkDop853:
         self._sol, self._seg_t1 = sol, sol.t_last_full
         if sol.t.size >= 3:
             self._h = float(sol.t[-2] - sol.t[-3])
+
+    @property
+    def dense_until_s(self) -> float:
+        return self._seg_t1 if self._sol is not None else self._seg_t0
 
     def states_at(self, times: np.ndarray) -> np.ndarray:
         n = len(times)

@@ -490,3 +490,105 @@ def test_navigator_dynamics_match_the_truth_with_sun_and_moon_from_a_later_time(
     effect_nav = end[True][1] - end[False][1]
     assert np.linalg.norm(effect_truth) > 5.0  # m: the Sun and Moon matter over 2 h
     assert np.linalg.norm(effect_nav - effect_truth) < 0.02 * np.linalg.norm(effect_truth)
+
+
+def test_compiled_kalman_update_and_time_update_match_the_textbook_matrix_forms() -> None:
+    """The navigator's written-out update and time update against the matrix formulas (Brown & Hwang,
+    *Introduction to Random Signals and Applied Kalman Filtering*, 4th ed., Eqs 4.2.17 and 4.2.27: K = P H^T
+    (H P H^T + R)^-1, Joseph form P+ = (I - K H) P (I - K H)^T + K R K^T; P- = F P F^T + Q) with numpy's
+    dense products, H = [I 0 I], F = diag(Phi, beta I)."""
+    from analytics.navigator import _predict, _rk4_stm, _update, gravity_params
+
+    rng = np.random.default_rng(7)
+    a = rng.standard_normal((9, 9))
+    P0 = a @ a.T * 1e3 + np.eye(9) * 10.0
+    x0 = np.concatenate([initial_state_on_reference(REF, EPOCH).y0, rng.standard_normal(3) * 30.0])
+    z = x0[:3] + x0[6:] + rng.standard_normal(3) * 100.0
+    sig_z = 100.0
+    x, P = x0.copy(), P0.copy()
+    _update(x, P, z, sig_z)
+    H = np.hstack([np.eye(3), np.zeros((3, 3)), np.eye(3)])
+    K = P0 @ H.T @ np.linalg.inv(H @ P0 @ H.T + sig_z**2 * np.eye(3))
+    ikh = np.eye(9) - K @ H
+    assert np.allclose(x, x0 + K @ (z - H @ x0), rtol=1e-12, atol=1e-9)
+    assert np.allclose(P, ikh @ P0 @ ikh.T + sig_z**2 * K @ K.T, rtol=1e-10, atol=1e-9)
+    # time update: F P F^T + Q with the filter's own transition matrix
+    p = gravity_params(6)
+    dt, q_acc, tau_b, sig_b = 180.0, 1e-10, 480.0, 57.0
+    x, P = x0.copy(), P0.copy()
+    _predict(x, P, 0.0, dt, p, 60.0, q_acc, tau_b, sig_b)
+    y, phi = _rk4_stm(x0[:6], 0.0, dt, p, 60.0)
+    beta = math.exp(-dt / tau_b)
+    F = np.eye(9)
+    F[:6, :6] = phi
+    F[6:, 6:] *= beta
+    Q = np.zeros((9, 9))
+    Q[:3, :3] = np.eye(3) * q_acc * dt**3 / 3
+    Q[:3, 3:6] = Q[3:6, :3] = np.eye(3) * q_acc * dt**2 / 2
+    Q[3:6, 3:6] = np.eye(3) * q_acc * dt
+    Q[6:, 6:] = np.eye(3) * sig_b**2 * (1 - beta**2)
+    assert np.allclose(x[:6], y, rtol=0, atol=1e-9) and np.allclose(x[6:], beta * x0[6:], rtol=1e-15)
+    assert np.allclose(P, F @ P0 @ F.T + Q, rtol=1e-10, atol=1e-9)
+
+
+def test_the_sun_and_moon_quadratic_matches_the_ephemerides_inside_a_control_step() -> None:
+    """The filter reads the Sun and Moon from a quadratic through three ephemeris evaluations per 180 s:
+    within 1 m of the analytic ephemerides (models.ephemeris) at the intermediate stage times."""
+    from analytics.navigator import _third_body
+    from models import forces as F
+    from models.ephemeris import moon_position_m, sun_position_m
+
+    p = np.zeros(F.N_PARAMS)
+    p[F.P_THIRD] = 1.0
+    jd0 = 2451910.5 + 17.3
+    nodes = np.array([np.concatenate([sun_position_m(jd0 + q * 90.0 / 86400.0),
+                                      moon_position_m(jd0 + q * 90.0 / 86400.0)]) for q in range(3)])
+    sun, moon = np.empty(3), np.empty(3)
+    for u in (0.1, 1 / 6, 0.5, 0.77, 5 / 6):
+        _third_body(u, nodes, p, sun, moon)
+        jd = jd0 + u * 180.0 / 86400.0
+        assert np.linalg.norm(sun - sun_position_m(jd)) < 1.0
+        assert np.linalg.norm(moon - moon_position_m(jd)) < 1.0
+
+
+class _LateCommander:
+    """Commands a pure Δa burn at fixed times (to exercise the closed loop's steps computed ahead)."""
+
+    name = "late"
+
+    def __init__(self, times_s: tuple[float, ...], delta_a_m: float) -> None:
+        self.times = list(times_s)
+        self.delta_a_m = delta_a_m
+        self.executed: list[float] = []
+        self.seen: list[tuple[float, float]] = []
+
+    def observe(self, obs: Observation) -> ManeuverCommand | None:
+        self.seen.append((obs.t_s, obs.drift_m))
+        if self.times and obs.t_s >= self.times[0]:
+            self.times.pop(0)
+            return ManeuverCommand(obs.t_s, self.delta_a_m, 0.0, 0.0, "test")
+        return None
+
+    def notify_executed(self, cmd: ManeuverCommand, t_s: float) -> None:
+        self.executed.append(t_s)
+
+
+def test_steps_computed_ahead_equal_the_step_by_step_loop(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The loop computes steps ahead from the truth's dense output (GPS, navigator, observations in one
+    compiled call) and rolls back at a command. Reference: the same run with that switched off (one step at a
+    time): identical samples, maneuvers and observations, with commands inside what was computed ahead."""
+    import analytics.closed_loop as cl
+
+    cfg = SimulationConfig(days=1.5, deadband_m=4000.0, force_model=EXPO, seed=4, magnitude_error_pct=2.0)
+    runs = []
+    for block in (True, False):
+        if not block:
+            monkeypatch.setattr(cl._Loop, "block_steps", lambda self, k, n, t: 0)
+        ctl = _LateCommander((0.4 * 86400.0 + 7.0, 0.9 * 86400.0 + 100.0), 5.0)
+        runs.append((run(cfg, ctl), ctl))
+    (a, ca_), (b, cb) = runs
+    assert len(a.maneuvers) == 2 and a.maneuvers == b.maneuvers
+    assert ca_.seen == cb.seen and ca_.executed == cb.executed
+    for name in ("true_drift_m", "est_drift_m", "est_sigma_m"):
+        assert np.array_equal(getattr(a.samples, name), getattr(b.samples, name))
+    assert a.summary["gps_position_rms_m"] == pytest.approx(b.summary["gps_position_rms_m"], rel=1e-12)

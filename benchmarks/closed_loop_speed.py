@@ -1,0 +1,145 @@
+"""Closed loop in seconds (issue 18): closed-loop years of today's code side by side with a baseline revision.
+
+Each case is the command line's closed-loop year (``trackkeeper simulate --profile moderate --deadband-m X
+--law L --days 365 --seed 1``: full truth, GPS + navigator at 180 s, NRLMSIS 2.1, physics D'' forecast)
+run in a fresh subprocess, once with this working tree and once with the baseline revision extracted by
+``git archive`` into a temporary directory (its own numba cache, kept between runs). Each subprocess first
+runs a 0.2-day loop of the same law (numba cache loads, imports), then times the year: wall and CPU seconds
+(``time.process_time``) of ``analytics.scenario.run_scenario``, maneuver count, days outside the band. Runs
+of the two trees alternate so that the load of this shared machine hits both alike; the ratio is the
+baseline's CPU seconds over today's.
+
+    PYTHONPATH=. python -m benchmarks.closed_loop_speed [--baseline efbbd86] [--reps 1] \
+        [--cases nlp3900,nlp100,galski] [--out benchmarks/results/closed_loop_speed.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# key: (label, law, band m, target s of work)
+CASES: dict[str, tuple[str, str, float, float]] = {
+    "nlp3900": ("nlp-mpc year, moderate ±3900 m, seed 1", "nlp-mpc", 3900.0, 5.0),
+    "nlp100": ("nlp-mpc year, moderate ±100 m, seed 1", "nlp-mpc", 100.0, 8.0),
+    "galski": ("Galski year, moderate ±3900 m, seed 1", "galski", 3900.0, 4.0),
+}
+
+_CHILD = r"""
+import json, sys, time
+from analytics.scenario import Scenario, run_scenario
+law, band = sys.argv[1], float(sys.argv[2])
+run_scenario(Scenario(law=law, profile="moderate", deadband_m=band, days=0.2, seed=1))  # warm-up
+w, c = time.perf_counter(), time.process_time()
+res = run_scenario(Scenario(law=law, profile="moderate", deadband_m=band, days=365.0, seed=1))
+wall, cpu = time.perf_counter() - w, time.process_time() - c
+s = res.summary
+print("RESULT " + json.dumps({"wall_s": wall, "cpu_s": cpu, "count": s["maneuver_count"],
+                              "days_outside": s["time_outside_band_s"] / 86400.0,
+                              "total_delta_a_m": s["total_delta_a_m"], "max_drift_m": s["max_drift_m"],
+                              "min_drift_m": s["min_drift_m"]}))
+"""
+
+
+def baseline_tree(rev: str) -> Path:
+    """The baseline revision's files (``git archive``), extracted once into the temporary directory."""
+    full = subprocess.run(["git", "rev-parse", rev], cwd=ROOT, check=True, capture_output=True,
+                          text=True).stdout.strip()
+    dest = Path(tempfile.gettempdir()) / f"trackkeeper-baseline-{full[:12]}"
+    if not (dest / "analytics" / "closed_loop.py").exists():
+        dest.mkdir(parents=True, exist_ok=True)
+        archive = subprocess.run(["git", "archive", full], cwd=ROOT, check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    return dest
+
+
+def run_case(tree: Path, law: str, band: float) -> dict[str, Any]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(tree)
+    env["NUMBA_CACHE_DIR"] = str(tree / ".numba_cache") if tree != ROOT else env.get(
+        "NUMBA_CACHE_DIR", str(ROOT / ".numba_cache"))
+    proc = subprocess.run([sys.executable, "-c", _CHILD, law, str(band)], cwd=tree, env=env, capture_output=True,
+                          text=True)
+    for line in proc.stdout.splitlines():
+        if line.startswith("RESULT "):
+            out: dict[str, Any] = json.loads(line[7:])
+            return out
+    raise RuntimeError(f"{tree}: {law} ±{band:g} m failed:\n{proc.stderr[-3000:]}")
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.1f}"
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--baseline", default="efbbd86", help="git revision of the baseline")
+    ap.add_argument("--reps", type=int, default=1)
+    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--out", default=None, help="also write the markdown here")
+    args = ap.parse_args(argv)
+    keys = [k.strip() for k in args.cases.split(",") if k.strip()]
+    for k in keys:
+        if k not in CASES:
+            ap.error(f"--cases: '{k}' is not one of {', '.join(CASES)}")
+    base = baseline_tree(args.baseline)
+    load0 = os.getloadavg()
+    t_start = datetime.now(UTC)
+    results: dict[str, dict[str, list[dict[str, Any]]]] = {k: {"baseline": [], "today": []} for k in keys}
+    for rep in range(args.reps):
+        for k in keys:
+            _, law, band, _ = CASES[k]
+            order = [("baseline", base), ("today", ROOT)]
+            if rep % 2:
+                order.reverse()
+            for name, tree in order:
+                r = run_case(tree, law, band)
+                results[k][name].append(r)
+                print(f"{k} {name}: {json.dumps(r)}", file=sys.stderr, flush=True)
+    load1 = os.getloadavg()
+    rows = []
+    for k in keys:
+        label, _, _, target = CASES[k]
+        b, t = results[k]["baseline"], results[k]["today"]
+        bw, bc = min(r["wall_s"] for r in b), min(r["cpu_s"] for r in b)
+        tw, tc = min(r["wall_s"] for r in t), min(r["cpu_s"] for r in t)
+        counts = f"{'/'.join(str(r['count']) for r in b)} → {'/'.join(str(r['count']) for r in t)}"
+        outside = " → ".join("/".join(f"{r['days_outside']:.2f}" for r in rs) for rs in (b, t))
+        same = all(rb["total_delta_a_m"] == rt["total_delta_a_m"] for rb, rt in zip(b, t, strict=True))
+        rows.append(f"| {label} | {_fmt(bw)} | {_fmt(bc)} | {_fmt(tw)} | {_fmt(tc)} | {bc / tc:.1f}× | "
+                    f"≤ {target:g} | {counts} | {outside} | {'yes' if same else 'no'} |")
+    lines = [
+        "# Closed loop in seconds (issue 18)", "",
+        f"Command: `PYTHONPATH=. python -m benchmarks.closed_loop_speed --baseline {args.baseline} --reps "
+        f"{args.reps}` ({t_start:%Y-%m-%d %H:%M} UTC; python {platform.python_version()}, {platform.machine()}, "
+        f"{os.cpu_count()} cores shared with other jobs; load average (1, 5, 15 min) "
+        f"{load0[0]:.2f}, {load0[1]:.2f}, {load0[2]:.2f} at the start, {load1[0]:.2f}, {load1[1]:.2f}, "
+        f"{load1[2]:.2f} at the end).", "",
+        "Each case is `trackkeeper simulate --profile moderate --deadband-m X --law L --days 365 --seed 1` "
+        "(`analytics.scenario.run_scenario`), run in a fresh subprocess after a 0.2-day warm-up loop, with "
+        f"the baseline revision `{args.baseline}` (git archive) and today's tree alternately; seconds are the "
+        f"best of {args.reps} run(s), the ratio is baseline CPU over today's CPU; the target is today's CPU "
+        "seconds (issue 18). 'identical ΣΔa': the maneuver sizes summed to the last digit.", "",
+        "| case | baseline wall s | baseline CPU s | today wall s | today CPU s | CPU ratio | target s | "
+        "count (baseline → today) | days outside (baseline → today) | identical ΣΔa |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+        *rows, "",
+    ]
+    text = "\n".join(lines)
+    print(text)
+    if args.out:
+        Path(args.out).write_text(text)
+
+
+if __name__ == "__main__":
+    main()
