@@ -621,7 +621,7 @@ def simulate(config: SimulationConfig, controller: Controller, truth_profile: So
     while k <= n:
         t = k * dt
         m_blk = loop.block_steps(k, n, t_all) if nav is not None and k > 0 else 0
-        if m_blk:
+        if m_blk and nav is not None:
             # steps computed ahead in one go (truth from the dense output already integrated, GPS, navigator and
             # observations compiled): the same numbers as step by step. A command that leaves impulses pending
             # ends the block there; the navigator goes back to its state after that step.

@@ -173,11 +173,13 @@ class GpsReceiver:
             self._extend(float(t[-1]))
         arrs = self._arrays
         n_have = 0 if arrs is None else arrs[0].size
-        if n_have != len(self._starts):  # append the steps generated since (the schedule only grows)
+        if arrs is None or n_have != len(self._starts):  # append the steps generated since (it only grows)
             new = (np.array(self._starts[n_have:]), np.array(self._ends[n_have:]),
                    np.array(self._vecs[n_have:]).reshape(-1, 3))
-            arrs = new if arrs is None else (np.concatenate((arrs[0], new[0])), np.concatenate((arrs[1], new[1])),
-                                             np.concatenate((arrs[2], new[2])))
+            if arrs is not None:
+                new = (np.concatenate((arrs[0], new[0])), np.concatenate((arrs[1], new[1])),
+                       np.concatenate((arrs[2], new[2])))
+            arrs = new
             self._arrays = arrs
         starts, ends, vecs = arrs
         k = np.searchsorted(starts, t, side="right") - 1  # bisect_right - 1, as bias_at

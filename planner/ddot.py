@@ -28,6 +28,7 @@ data-generation step that does, on request of the project (it could move to anal
 from __future__ import annotations
 
 import argparse
+import bisect
 import json
 import math
 import os
@@ -122,9 +123,30 @@ class TabulatedDdot:
         if not np.all(np.isfinite(self.values)):
             raise InputError("ddot model: non-finite D-ddot on the tabulation grid")
         self.source = model
+        self._t: list[float] = self.t_s.tolist()  # plain floats for the scalar path
+        self._v: list[float] = self.values.tolist()
 
     def ddot_mps2(self, t_s: float) -> float:
-        return float(np.interp(t_s, self.t_s, self.values))
+        """``numpy.interp`` at one time, in plain floats (the same operations, bit for bit: the closed loop asks
+        every 180 s and numpy's per-call overhead was most of the cost)."""
+        x = float(t_s)
+        xp, fp = self._t, self._v
+        if not x == x:  # NaN: numpy's answer
+            return float(np.interp(x, self.t_s, self.values))
+        if x >= xp[-1]:
+            return fp[-1]
+        if x < xp[0]:
+            return fp[0]
+        j = bisect.bisect_right(xp, x) - 1
+        if xp[j] == x:
+            return fp[j]
+        slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+        res = slope * (x - xp[j]) + fp[j]
+        if res != res:
+            res = slope * (x - xp[j + 1]) + fp[j + 1]
+            if res != res and fp[j] == fp[j + 1]:
+                res = fp[j]
+        return res
 
 
 class _RatesSource(Protocol):

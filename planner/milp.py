@@ -577,14 +577,14 @@ def kuga_cover_bound(problem: ControlProblem, first_exit_s: float | None) -> int
     s = float(first_exit_s)
     j = int(np.searchsorted(t, s, side="right"))
     cmin = float(p.model.ddot.ddot(s))
-    while j < t.size:
-        cmin = min(cmin, float(dd[j]))
-        if cmin > 0.0 and t[j] - s > 2.0 * math.sqrt(2.0 * w / cmin):
+    t_l, dd_l = t.tolist(), dd.tolist()  # plain floats: the loop runs over every hour of the horizon
+    for tj, dj in zip(t_l[j:], dd_l[j:], strict=True):
+        cmin = min(cmin, dj)
+        if cmin > 0.0 and tj - s > 2.0 * math.sqrt(2.0 * w / cmin):
             # the arc from s ends before t[j] (a safe over-estimate of its reach): next arc starts there
             count += 1
-            s = float(t[j])
-            cmin = float(dd[j])
-        j += 1
+            s = tj
+            cmin = dj
     return count
 
 

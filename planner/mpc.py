@@ -131,6 +131,10 @@ class MpcSettings:
     top_ddot_window_s: float = 3 * DAY  # the top of the band is lowered by the rise at the max D̈ of this window
     mission_end_s: float | None = None  # the mission ends here: its last burn is sized for it (see below)
     mission_end_slack_s: float | None = None  # ... keep D in the band this long after it (None: see below)
+    keep_coasting_plans: bool = True  # event-triggered re-planning while coasting (NlpMpcController._kept_plan)
+    keep_min_lead_s: float = 5 * DAY  # ... only while the plan's first burn is at least this far
+    keep_max_age_s: float = 7 * DAY  # ... and the plan at most this old
+    keep_tolerance_fraction: float = 0.01  # ... and the estimate within this fraction of the band of its prediction
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.d_min_m) and math.isfinite(self.d_max_m) and self.d_min_m < self.d_max_m):
@@ -149,7 +153,10 @@ class MpcSettings:
                   ("ddot_offset_sigma", self.ddot_offset_sigma, 0.0, 1.0),
                   ("ddot_offset_tau_s", self.ddot_offset_tau_s, 3600.0, 365 * DAY),
                   ("jump_prior_sigma", self.jump_prior_sigma, 1e-4, 1.0),
-                  ("top_ddot_window_s", self.top_ddot_window_s, 0.0, 3660 * DAY))
+                  ("top_ddot_window_s", self.top_ddot_window_s, 0.0, 3660 * DAY),
+                  ("keep_min_lead_s", self.keep_min_lead_s, 3 * DAY, 3660 * DAY),
+                  ("keep_max_age_s", self.keep_max_age_s, 0.0, 3660 * DAY),
+                  ("keep_tolerance_fraction", self.keep_tolerance_fraction, 0.0, 0.1))
         for name, value, lo, hi in checks:
             if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
                 raise InputError(f"settings.{name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
@@ -160,7 +167,7 @@ class MpcSettings:
                                                               and lo <= v <= hi)):
                 raise InputError(f"settings.{name} = {v!r} s is outside the allowed range [{lo:g}, {hi:g}] s (or None)")
         g = self.gain_per_s
-        for name in ("robust", "learn_gain", "fit_across_burns", "plan_with_ddot_offset"):
+        for name in ("robust", "learn_gain", "fit_across_burns", "plan_with_ddot_offset", "keep_coasting_plans"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"settings.{name} = {getattr(self, name)!r} is not a bool")
         if g is not None and not (isinstance(g, int | float) and math.isfinite(g) and -1e-3 <= g < 0.0):
@@ -246,8 +253,9 @@ class NlpMpcController:
         self._gain_den = settings.gain_prior_weight_m ** 2
         self.gain_samples: list[tuple[float, float, float]] = []  # (t_burn, Δa, measured jump / Δa)
         self._burns: list[_Burn] = []  # executed burns still inside the fit window
-        self.last_plan: Plan | None = None
+        self.last_plan: Plan | None = None  # the last solved plan and its problem
         self.last_problem: ControlProblem | None = None
+        self._solved: tuple[float, float, float] | None = None  # (t, gain, last burn) of the last solve
         self._options = options or PlanOptions(n_starts=settings.n_starts, time_limit_s=5.0,
                                                min_spacing_s=settings.min_spacing_s, first_burn_late_weight=1.0,
                                                terminal="drift_rate", max_iter=300)
@@ -383,7 +391,10 @@ class NlpMpcController:
         self._obs.append(obs)
         keep = t - self.settings.fit_window_s
         if self._obs and self._obs[0].t_s < keep - 3600.0:
-            self._obs = [o for o in self._obs if o.t_s >= keep]
+            i = 0  # observations come in increasing time: drop the leading ones older than the window
+            while i < len(self._obs) and self._obs[i].t_s < keep:
+                i += 1
+            del self._obs[:i]
             self._burns = [b for b in self._burns if b.t_last_s >= keep]
         if self._pending is not None and t >= self._pending.t_s:
             p = self._pending
@@ -470,13 +481,18 @@ class NlpMpcController:
                     # the reserve at the bottom is for the arcs after a planned burn: errors since the last burn are
                     # absorbed instead of answered by a small burn just before the end
                     problem = final
-        plan = solve_problem(problem, options, self._cache, strategy_label="nlp-mpc")
-        if plan.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and problem.margins.lower_reserve_m > 0.0:
-            # the reserve is a preference: without room for it (e.g. already above D_max − reserve) plan without
-            problem = replace(problem, margins=replace(margins, lower_reserve_m=0.0))
+        kept = self._kept_plan(t_now, problem)
+        if kept is not None:  # event-triggered re-planning: the coasting plan still holds (see _kept_plan)
+            plan = kept
+        else:
             plan = solve_problem(problem, options, self._cache, strategy_label="nlp-mpc")
-        self.last_problem = problem
-        self.last_plan = plan
+            if plan.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and problem.margins.lower_reserve_m > 0.0:
+                # the reserve is a preference: without room for it (e.g. already above D_max − reserve) plan without
+                problem = replace(problem, margins=replace(margins, lower_reserve_m=0.0))
+                plan = solve_problem(problem, options, self._cache, strategy_label="nlp-mpc")
+            self.last_problem = problem
+            self.last_plan = plan
+            self._solved = (t_now, self.gain_per_s, self._last_burn_t)
         first = plan.maneuvers[0] if plan.maneuvers else None
         usable = plan.status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) or (
             plan.status == PlanStatus.INFEASIBLE and first is not None)
@@ -507,10 +523,38 @@ class NlpMpcController:
             t_next = second_t if math.isfinite(second_t) else first.epoch_s + 10 * DAY
             t_arc = np.linspace(first.epoch_s, min(t_next, problem.t_end_s), 200)[1:]
             arc_min = float(np.min(model.predict(problem.x0, [first], t_arc).d_m))
-        self.decisions.append(MpcDecision(t_now, d_hat, v_hat, s_d, s_v, str(plan.status), plan.maneuver_count,
+        self.decisions.append(MpcDecision(t_now, d_hat, v_hat, s_d, s_v, "kept" if kept is not None else
+                                          str(plan.status), plan.maneuver_count,
                                           plan.count_lower_bound, None if first is None else first.epoch_s,
                                           None if first is None else first.delta_a_m,
                                           time.perf_counter() - wall, self.gain_per_s, c_hat, arc_min))
+
+    def _kept_plan(self, t_now: float, problem: ControlProblem) -> Plan | None:
+        """The last solved plan, if a re-plan now could not change what the controller does
+        (``keep_coasting_plans``): it was solved with the same gain and no burn since, its first burn is at
+        least ``keep_min_lead_s`` away (so the next decision comes ``coast_replan_s`` later either way, and no
+        command is due), it is at most ``keep_max_age_s`` old, the band's top is the same within the tolerance,
+        and the estimate agrees with its prediction for now: |ΔD| and |ΔḊ| × (time to its first burn) within
+        ``keep_tolerance_fraction`` of the band width. Off with a known mission end."""
+        st = self.settings
+        plan, last, solved = self.last_plan, self.last_problem, self._solved
+        if not st.keep_coasting_plans or plan is None or last is None or solved is None or st.mission_end_s is not None:
+            return None
+        if plan.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) or not plan.maneuvers:
+            return None
+        t_solved, gain, last_burn = solved
+        lead = plan.maneuvers[0].epoch_s - t_now
+        min_lead = max(st.keep_min_lead_s, st.coast_replan_s + 2 * DAY)  # a fresh plan would coast a full interval
+        if gain != self.gain_per_s or last_burn != self._last_burn_t or lead < min_lead \
+                or t_now - t_solved > st.keep_max_age_s:
+            return None
+        tol = st.keep_tolerance_fraction * (st.d_max_m - st.d_min_m)
+        if abs(problem.d_max_m - last.d_max_m) > tol or abs(problem.d_min_m - last.d_min_m) > tol:
+            return None
+        pred = last.model.predict(last.x0, [], [t_now])  # coasting: its first burn is after t_now
+        dd = abs(problem.x0.d_m - float(pred.d_m[0]))
+        dv = abs(problem.x0.d_dot_mps - float(pred.d_dot_mps[0]))
+        return plan if dd <= tol and dv * lead <= tol else None
 
     def _learn_gain(self, t_now: float, span: float) -> None:
         """Once a full lock-out of post-burn data exists, the last burn's Ḋ jump fitted without its prior

@@ -1004,6 +1004,7 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
     elif opts.n_starts > 1 and greedy.feasible and greedy.count == K:
         starts.append(WarmStart.from_greedy(greedy))
     best: _Solution | None = None
+    best_ver: Verification | None = None  # its independent check (of the same snapped schedule)
     last_sol: _Solution | None = None
     tried: list[dict[str, Any]] = []
     # the arc kinds (convex with an interior minimum, monotone, or sampled where D'' < 0) are the warm start's. When
@@ -1052,7 +1053,7 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
                 reclassify_left -= 1
                 queue.insert(0, WarmStart(tuple(ep), tuple(da), tuple(dex), tuple(dey), kinds, mins, _RECLASSIFIED))
         if good and (best is None or sol.f < best.f - 1e-9):
-            best = sol
+            best, best_ver = sol, ver_k
         if ok and sol.status == PlanStatus.LIMIT:
             last_sol = sol
     diag["starts"] = tried
@@ -1060,7 +1061,7 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
         ep, da, dex, dey = _extract(best)
         wins = _window_bounds(problem, best.warm.epochs_s)  # IPOPT relaxes bounds by 1e-8: snap back inside
         ep = np.array([min(max(e, lo), hi) for e, (lo, hi) in zip(ep, wins, strict=True)])
-        ver = verify_schedule(problem, ep, da, dex, dey, opts.verify_step_s)
+        ver = best_ver if best_ver is not None else verify_schedule(problem, ep, da, dex, dey, opts.verify_step_s)
         diag["verification"] = ver.to_dict()
         diag["ipopt"] = {"return_status": best.return_status, "iterations": best.iterations, "solve_s": best.solve_s}
         status = map_ipopt_status(best.return_status)

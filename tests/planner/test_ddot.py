@@ -273,3 +273,20 @@ def test_polynomial_and_physics_forecasts_carry_the_same_luni_solar_term(ref):
     rel = np.abs(p / f - 1.0)
     assert np.max(rel) < 0.07, np.max(rel)
     assert np.max(np.abs(drag_only / f - 1.0)) > 0.15  # without the luni-solar term the routes part
+
+
+def test_tabulated_ddot_is_numpy_interp_bit_for_bit() -> None:
+    """The scalar path of TabulatedDdot against numpy.interp (the reference it replaces): identical floats at
+    random times, at the nodes, between them and outside the table."""
+    from planner.ddot import TabulatedDdot
+
+    class _Wavy:
+        def ddot_mps2(self, t_s: float) -> float:
+            return 2e-7 * (1.0 + 0.3 * math.sin(t_s / 86400.0) + 0.01 * math.cos(t_s / 977.0))
+
+    tab = TabulatedDdot(_Wavy(), 0.0, 40 * 86400.0)
+    rng = np.random.default_rng(3)
+    times = np.concatenate([rng.uniform(-5e3, 41 * 86400.0, 2000), tab.t_s[::7], tab.t_s[:50] + 0.5,
+                            [tab.t_s[-1], tab.t_s[0], -1.0, 1e9]])
+    for t in times:
+        assert tab.ddot_mps2(float(t)) == float(np.interp(float(t), tab.t_s, tab.values))
