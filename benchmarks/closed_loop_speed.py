@@ -11,6 +11,8 @@ baseline's CPU seconds over today's.
 
     PYTHONPATH=. python -m benchmarks.closed_loop_speed [--baseline efbbd86] [--reps 1] \
         [--cases nlp3900,nlp100,galski] [--out benchmarks/results/closed_loop_speed.md]
+
+``--out`` rewrites the table part of the file and keeps its notes from the heading "## What changed" on.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
+_NOTES = "## What changed"  # --out: from this heading on, the file's notes are kept
 
 # key: (label, law, band m, target s of work)
 CASES: dict[str, tuple[str, str, float, float]] = {
@@ -138,7 +141,10 @@ def main(argv: list[str] | None = None) -> None:
     text = "\n".join(lines)
     print(text)
     if args.out:
-        Path(args.out).write_text(text)
+        out = Path(args.out)
+        old = out.read_text() if out.exists() else ""
+        keep = old.find(_NOTES)  # the hand-written notes below the table survive a re-run
+        out.write_text(text + ("\n" + old[keep:] if keep >= 0 else ""))
 
 
 if __name__ == "__main__":
