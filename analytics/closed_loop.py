@@ -27,6 +27,13 @@ short-period ripple at 180 s spacing). The truth is propagated half an orbit pas
 last window is centred. Mean a, e_x, e_y are one-orbit means of the osculating values, computed per
 segment between burns (one-sided windows next to a burn) so that a burn's jump is not smeared.
 
+Speed (issue 18): while no impulse is pending, the steps whose fixes the truth's dense output already covers
+(``Stepper.dense_until_s``) are computed ahead in one go: truth states, GPS fixes (the noise stream drawn in
+chunks, the same numbers in the same order), the navigator and the observations in one compiled call
+(``Navigator.process_steps``); the controller still sees one observation per step, and a command that leaves
+impulses pending ends the block there (the navigator goes back to its state after that step). The result is
+the step-by-step loop's, bit for bit (tests/analytics/test_closed_loop.py).
+
 Simplifications (see the module's tests and the report of benchmarks):
 * the navigator processes one fix per Δt_C by default (``nav_every_fix=True`` processes every GPS
   fix, at 20x the cost); the estimate error stays well below the raw GPS error either way;
