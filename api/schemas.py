@@ -25,6 +25,7 @@ import annotated_types as at
 from pydantic import (
     AwareDatetime,
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
     ValidationInfo,
@@ -49,7 +50,7 @@ StrategyName = Literal["nlp", "milp", "kuga", "galski", "constant"]
 STRATEGY_NAMES: tuple[str, ...] = get_args(StrategyName)
 PresetProfileName = Literal["moderate", "critical", "critical_360", "quiet"]
 PlanStatusName = Literal["optimal", "degraded", "infeasible", "limit", "numerical", "invalid-input"]
-JobStatusName = Literal["queued", "running", "succeeded", "failed", "interrupted"]
+JobStatusName = Literal["queued", "running", "succeeded", "failed", "cancelled", "interrupted"]
 
 
 def phys(
@@ -102,6 +103,24 @@ class _Tagged(_Request):
 
 class _Response(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+_ISO_WITH_OFFSET = re.compile(
+    r"^\d{4}-\d{2}-\d{2}[Tt ]\d{2}:\d{2}(:\d{2}(\.\d{1,9})?)?([Zz]|[+-]\d{2}:?\d{2})$")
+ISO_EPOCH_ALLOWED = "an ISO-8601 date-time with a UTC offset, e.g. 2001-01-01T00:00:00Z"
+
+
+def _iso_text_only(v: Any) -> Any:
+    """Epochs only as ISO-8601 text with an offset: never a number read as Unix time (0, "1000000000")."""
+    if isinstance(v, datetime):  # constructed in Python (defaults, the command line)
+        return v
+    if not isinstance(v, str) or not _ISO_WITH_OFFSET.match(v.strip()):
+        raise PydanticCustomError("datetime_parsing", "epoch = {value} is not {allowed}",
+                                  {"value": json_safe(v), "allowed": ISO_EPOCH_ALLOWED})
+    return v
+
+
+IsoEpoch = Annotated[AwareDatetime, BeforeValidator(_iso_text_only)]
 
 
 def _utc_epoch(v: datetime, field: str) -> datetime:
@@ -212,7 +231,7 @@ class OnReferenceState(_Tagged):
     """The satellite on the reference orbit at ``epoch`` (numerically averaged osculating state)."""
 
     kind: Literal["on_reference"] = "on_reference"
-    epoch: AwareDatetime = Field(default=DEFAULT_EPOCH, description="ISO-8601 with offset; converted to UTC")
+    epoch: IsoEpoch = Field(default=DEFAULT_EPOCH, description="ISO-8601 with offset; converted to UTC")
     argument_of_latitude_deg: float = phys(0.0, 0.0, 360.0, "deg", "mean argument of latitude", hi_open=True)
     drift_m: float = _drift_field()
 
@@ -226,7 +245,7 @@ class ElementsState(_Tagged):
     """Osculating Keplerian elements in EME2000 at ``epoch`` (mean elements by numerical averaging)."""
 
     kind: Literal["elements"] = "elements"
-    epoch: AwareDatetime
+    epoch: IsoEpoch
     semi_major_axis_m: float = phys(..., LEO_MIN_M, LEO_MAX_M, "m", "osculating semi-major axis")
     eccentricity: float = phys(..., 0.0, 0.1, "-", "osculating eccentricity", hi_open=True)
     inclination_deg: float = phys(..., 1.0, 179.0, "deg", "inclination (a defined node)")
@@ -249,7 +268,7 @@ class CartesianState(_Tagged):
     """Osculating Cartesian state in EME2000 (m, m/s) at ``epoch``."""
 
     kind: Literal["cartesian"] = "cartesian"
-    epoch: AwareDatetime
+    epoch: IsoEpoch
     frame: Literal["EME2000"] = "EME2000"
     position_m: tuple[Annotated[float, _POS], Annotated[float, _POS], Annotated[float, _POS]]
     velocity_mps: tuple[Annotated[float, _VEL], Annotated[float, _VEL], Annotated[float, _VEL]]

@@ -10,13 +10,19 @@ Endpoints (OpenAPI at ``/docs`` and ``/openapi.json``)::
     POST /v1/budgets              start a propellant-budget job, 202 + the job
     POST /v1/comparisons          start a strategy comparison job, 202 + the job
     GET  /v1/jobs/{id}            job status, progress, result or error
-    GET  /healthz                 database, registered strategies and job kinds, limits
+    DELETE /v1/jobs/{id}          cancel a queued or running job (the computation is stopped)
+    GET  /healthz                 database, registered strategies and job kinds, limits (never waits)
 
 Cross-cutting rules: request bodies above ``body_limit_bytes`` get 413 before any parsing (FastAPI
-ignores Starlette's limit, so a middleware enforces it); with a token configured every write needs
-``Authorization: Bearer <token>`` (401 without, 403 with a wrong one); POSTs take an ``Idempotency-Key``;
-every 4xx/5xx body is an :class:`~api.schemas.ErrorResponse`, 422s listing field, value and allowed
-range. Handlers hold no logic: they call :class:`api.service.PlanService`.
+ignores Starlette's limit, so a middleware enforces it) and must arrive within ``body_timeout_s`` (408);
+the request head within ``header_timeout_s`` (the connection is closed). With a token configured every
+request but ``/healthz`` and the docs needs ``Authorization: Bearer <token>`` (401 without, 403 with a
+wrong one; reads also take ``read_token``), declared as the OpenAPI ``bearer`` security scheme. POSTs
+take an ``Idempotency-Key``; a full queue is 429 with ``Retry-After``; a full disk 507; every 4xx/5xx
+body is an :class:`~api.schemas.ErrorResponse`, 422s listing field, value and allowed range. HEAD is
+answered on every GET route, OPTIONS with the path's ``Allow`` list. Handlers hold no logic: they call
+:class:`api.service.PlanService`. Plans wait for their computation in their own thread pool, so health
+and reads never queue behind them; a plan whose client disconnects is stopped.
 """
 
 from __future__ import annotations
@@ -25,17 +31,24 @@ import argparse
 import hmac
 import json
 import logging
+import signal
+import sys
+import threading
 from collections.abc import AsyncIterator, Awaitable, Callable, MutableMapping
 from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Annotated, Any
 
+import anyio
 from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request, Response
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
+from api.jobs import EngineError
 from api.schemas import (
     BudgetRequest,
     ComparisonRequest,
@@ -52,6 +65,7 @@ from api.schemas import (
 )
 from api.service import PlanService, Registry, ServiceError
 from api.settings import Settings
+from api.storage import Storage, StorageError, StorageWriteError
 
 log = logging.getLogger("trackkeeper.server")
 
@@ -108,7 +122,23 @@ def _install_error_handlers(app: FastAPI) -> None:
             return _error_json(422, "validation_error", item.message, [item])
         code = {401: "unauthorized", 403: "forbidden", 404: "not_found", 405: "method_not_allowed",
                 413: "payload_too_large"}.get(exc.status_code, "http_error")
-        return _error_json(exc.status_code, code, str(exc.detail), headers=dict(exc.headers or {}))
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:  # every method of the path, not only the first matching route's
+            headers["Allow"] = ", ".join(_allowed_methods(request.app, request.scope))
+        return _error_json(exc.status_code, code, str(exc.detail), headers=headers)
+
+    async def on_engine(request: Request, exc: Exception) -> Response:
+        assert isinstance(exc, EngineError)
+        headers = None if exc.retry_after_s is None else {"Retry-After": str(max(1, round(exc.retry_after_s)))}
+        return _error_json(exc.status_code, exc.code, exc.message, headers=headers)
+
+    async def on_storage(request: Request, exc: Exception) -> Response:
+        assert isinstance(exc, StorageError)
+        log.error("storage refused %s %s: %s", request.method, request.url.path, exc)
+        if isinstance(exc, StorageWriteError) and exc.full:
+            return _error_json(507, "insufficient_storage", f"the server's disk is full: {exc}")
+        return _error_json(503, "storage_unavailable", f"the database cannot be written: {exc}",
+                           headers={"Retry-After": "30"})
 
     async def on_unexpected(request: Request, exc: Exception) -> Response:
         log.exception("unhandled error on %s %s", request.method, request.url.path)
@@ -117,6 +147,8 @@ def _install_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, on_validation)
     app.add_exception_handler(ServiceError, on_service)
     app.add_exception_handler(StarletteHTTPException, on_http)
+    app.add_exception_handler(EngineError, on_engine)
+    app.add_exception_handler(StorageError, on_storage)
     app.add_exception_handler(Exception, on_unexpected)
 
 
@@ -126,13 +158,14 @@ def _install_error_handlers(app: FastAPI) -> None:
 class BodyLimitMiddleware:
     """413 for a body above ``limit`` bytes, by Content-Length or by counting a streamed body."""
 
-    def __init__(self, app: ASGIApp, limit: int) -> None:
+    def __init__(self, app: ASGIApp, limit: int, timeout_s: float = 30.0) -> None:
         self.app = app
         self.limit = int(limit)
+        self.timeout_s = float(timeout_s)
 
     async def _reject(self, send: Send, status: int, message: str) -> None:
-        body = json.dumps({"error": "payload_too_large" if status == 413 else "bad_request", "message": message,
-                           "detail": []}).encode()
+        error = {413: "payload_too_large", 408: "request_timeout"}.get(status, "bad_request")
+        body = json.dumps({"error": error, "message": message, "detail": []}).encode()
         await send({"type": "http.response.start", "status": status,
                     "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
                                 (b"connection", b"close")]})
@@ -157,8 +190,14 @@ class BodyLimitMiddleware:
         chunks: list[Message] = []
         total = 0
         more = True
+        deadline = anyio.current_time() + self.timeout_s
         while more:
-            msg = await receive()
+            with anyio.move_on_after(max(0.0, deadline - anyio.current_time())) as scope_:
+                msg = await receive()
+            if scope_.cancelled_caught:
+                await self._reject(send, 408, f"the request body did not arrive within {self.timeout_s:g} s "
+                                              "(body_timeout_s)")
+                return
             if msg["type"] != "http.request":
                 chunks.append(msg)
                 break
@@ -177,6 +216,53 @@ class BodyLimitMiddleware:
         await self.app(scope, replay, send)
 
 
+def _allowed_methods(app: Any, scope: Scope) -> list[str]:
+    """Every method some route serves on this path (plus HEAD for GET and OPTIONS)."""
+    methods: set[str] = set()
+    for route in getattr(app, "routes", []):
+        match, _ = route.matches({**scope, "method": "GET"})
+        if match == Match.NONE:
+            match, _ = route.matches({**scope, "method": "POST"})
+        route_methods = getattr(route, "methods", None)
+        if match != Match.NONE and route_methods:
+            methods |= set(route_methods)
+    if not methods:
+        return []
+    if "GET" in methods:
+        methods.add("HEAD")
+    methods.add("OPTIONS")
+    return sorted(methods)
+
+
+class MethodsMiddleware:
+    """``OPTIONS`` answered 204 with the path's ``Allow`` list; ``HEAD`` served by the GET route, no body."""
+
+    def __init__(self, app: ASGIApp, router: Any) -> None:
+        self.app = app
+        self.router = router
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or scope["method"] not in ("OPTIONS", "HEAD"):
+            await self.app(scope, receive, send)
+            return
+        if scope["method"] == "OPTIONS":
+            allowed = _allowed_methods(self.router, scope)
+            if not allowed:
+                await self.app(scope, receive, send)  # the 404
+                return
+            await send({"type": "http.response.start", "status": 204,
+                        "headers": [(b"allow", ", ".join(allowed).encode()), (b"content-length", b"0")]})
+            await send({"type": "http.response.body", "body": b""})
+            return
+
+        async def no_body(message: Message) -> None:
+            if message["type"] == "http.response.body":
+                message = {**message, "body": b""}
+            await send(message)
+
+        await self.app({**scope, "method": "GET"}, receive, no_body)
+
+
 # --------------------------------------------------------------------------------------------------
 # dependencies
 # --------------------------------------------------------------------------------------------------
@@ -185,20 +271,38 @@ def get_service(request: Request) -> PlanService:
     return svc
 
 
-def require_token(request: Request) -> None:
+_bearer = HTTPBearer(auto_error=False, scheme_name="bearer",
+                     description="TRACKKEEPER_TOKEN (every request) or TRACKKEEPER_READ_TOKEN (reads only); "
+                                 "required only when the server has a token set")
+BearerDep = Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
+
+
+def _check_token(request: Request, accepted: list[str], what: str) -> None:
+    auth = request.headers.get("authorization")
+    if not auth:
+        raise StarletteHTTPException(401, f"a bearer token is required for {what} (Authorization: Bearer <token>)",
+                                     headers={"WWW-Authenticate": 'Bearer realm="trackkeeper"'})
+    scheme, _, cred = auth.partition(" ")
+    ok = scheme.lower() == "bearer" and any(hmac.compare_digest(cred.strip().encode(), t.encode()) for t in accepted)
+    if not ok:
+        raise StarletteHTTPException(403, "the bearer token is not valid for this server",
+                                     headers={"WWW-Authenticate": 'Bearer realm="trackkeeper", error="invalid_token"'})
+
+
+def require_token(request: Request, _cred: BearerDep) -> None:
     """Writes need ``Authorization: Bearer <token>`` when a token is configured (401 missing, 403 wrong)."""
     settings: Settings = request.app.state.settings
     token = settings.token_value()
-    if token is None:
-        return
-    auth = request.headers.get("authorization")
-    if not auth:
-        raise StarletteHTTPException(401, "a bearer token is required for writes (Authorization: Bearer <token>)",
-                                     headers={"WWW-Authenticate": 'Bearer realm="trackkeeper"'})
-    scheme, _, cred = auth.partition(" ")
-    if scheme.lower() != "bearer" or not hmac.compare_digest(cred.strip().encode(), token.encode()):
-        raise StarletteHTTPException(403, "the bearer token is not valid for this server",
-                                     headers={"WWW-Authenticate": 'Bearer realm="trackkeeper", error="invalid_token"'})
+    if token is not None:
+        _check_token(request, [token], "writes")
+
+
+def require_read_token(request: Request, _cred: BearerDep) -> None:
+    """With a token configured, reads need it too (or the read-only ``read_token``)."""
+    settings: Settings = request.app.state.settings
+    accepted = [t for t in (settings.token_value(), settings.read_token_value()) if t is not None]
+    if accepted:
+        _check_token(request, accepted, "reads")
 
 
 ServiceDep = Annotated[PlanService, Depends(get_service)]
@@ -208,10 +312,15 @@ IdempotencyKey = Annotated[
            description="repeat a POST safely: same key + same body returns the stored result"),
 ]
 _ERRORS: dict[int | str, dict[str, Any]] = {
-    401: {"model": ErrorResponse}, 403: {"model": ErrorResponse}, 413: {"model": ErrorResponse},
-    422: {"model": ErrorResponse}, 503: {"model": ErrorResponse},
+    401: {"model": ErrorResponse}, 403: {"model": ErrorResponse}, 408: {"model": ErrorResponse},
+    413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 429: {"model": ErrorResponse},
+    503: {"model": ErrorResponse}, 507: {"model": ErrorResponse},
 }
-_READ_ERRORS: dict[int | str, dict[str, Any]] = {404: {"model": ErrorResponse}, 422: {"model": ErrorResponse}}
+_READ_ERRORS: dict[int | str, dict[str, Any]] = {
+    401: {"model": ErrorResponse}, 403: {"model": ErrorResponse}, 404: {"model": ErrorResponse},
+    422: {"model": ErrorResponse},
+}
+_READ = [Depends(require_read_token)]
 
 
 # --------------------------------------------------------------------------------------------------
@@ -224,33 +333,56 @@ health = APIRouter(tags=["health"])
 
 @plans.post("", status_code=201, response_model=PlanResponse, responses=_ERRORS,
             dependencies=[Depends(require_token)], summary="Plan ground-track maintenance and store the plan")
-def create_plan(body: PlanRequest, response: Response, svc: ServiceDep,
-                idempotency_key: IdempotencyKey = None) -> PlanResponse:
-    plan, replayed = svc.create_plan(body, idempotency_key)
+async def create_plan(request: Request, body: PlanRequest, response: Response, svc: ServiceDep,
+                      idempotency_key: IdempotencyKey = None) -> PlanResponse:
+    gone = threading.Event()
+    outcome: list[Any] = []
+
+    async def watch_disconnect() -> None:
+        while True:
+            msg = await request.receive()
+            if msg["type"] == "http.disconnect":
+                gone.set()
+                return
+
+    async with anyio.create_task_group() as tg:
+        tg.start_soon(watch_disconnect)
+        try:
+            outcome.append(await anyio.to_thread.run_sync(svc.create_plan, body, idempotency_key, gone,
+                                                          limiter=request.app.state.plan_limiter))
+        except Exception as exc:  # re-raised outside the task group (not as an ExceptionGroup)
+            outcome.append(exc)
+        tg.cancel_scope.cancel()
+    if isinstance(outcome[0], Exception):
+        raise outcome[0]
+    plan: PlanResponse = outcome[0][0]
+    replayed: bool = outcome[0][1]
     response.headers["Location"] = plan.links.self
     if replayed:
         response.headers["Idempotent-Replayed"] = "true"
     return plan
 
 
-@plans.get("", response_model=PlanPage, responses=_READ_ERRORS, summary="Stored plans, newest first")
+@plans.get("", response_model=PlanPage, responses=_READ_ERRORS, dependencies=_READ,
+           summary="Stored plans, newest first")
 def list_plans(svc: ServiceDep, limit: Annotated[int, Query(ge=1, le=100)] = 20,
                offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0) -> PlanPage:
     return svc.list_plans(limit, offset)
 
 
-@plans.get("/{plan_id}", response_model=PlanResponse, responses=_READ_ERRORS, summary="One stored plan")
+@plans.get("/{plan_id}", response_model=PlanResponse, responses=_READ_ERRORS, dependencies=_READ,
+           summary="One stored plan")
 def get_plan(plan_id: str, svc: ServiceDep) -> PlanResponse:
     return svc.get_plan(plan_id)
 
 
-@plans.get("/{plan_id}/report", response_class=HTMLResponse, responses=_READ_ERRORS,
+@plans.get("/{plan_id}/report", response_class=HTMLResponse, responses=_READ_ERRORS, dependencies=_READ,
            summary="Self-contained HTML report of a plan")
 def plan_report(plan_id: str, svc: ServiceDep) -> HTMLResponse:
     return HTMLResponse(svc.plan_report(plan_id))
 
 
-@plans.get("/{plan_id}/opm", response_class=PlainTextResponse, responses=_READ_ERRORS,
+@plans.get("/{plan_id}/opm", response_class=PlainTextResponse, responses=_READ_ERRORS, dependencies=_READ,
            summary="The plan's maneuvers as a CCSDS OPM (KVN, CCSDS 502.0-B-3)")
 def plan_opm(plan_id: str, svc: ServiceDep) -> PlainTextResponse:
     return PlainTextResponse(svc.plan_opm(plan_id), media_type="text/plain; charset=utf-8",
@@ -279,14 +411,22 @@ def create_comparison(body: ComparisonRequest, response: Response, svc: ServiceD
     return job
 
 
-@jobs.get("/jobs/{job_id}", response_model=JobResponse, responses=_READ_ERRORS, summary="Job status and result")
+@jobs.get("/jobs/{job_id}", response_model=JobResponse, responses=_READ_ERRORS, dependencies=_READ,
+          summary="Job status and result")
 def get_job(job_id: str, svc: ServiceDep) -> JobResponse:
     return svc.get_job(job_id)
 
 
+@jobs.delete("/jobs/{job_id}", response_model=JobResponse,
+             responses={**_ERRORS, 404: {"model": ErrorResponse}, 409: {"model": ErrorResponse}},
+             dependencies=[Depends(require_token)], summary="Cancel a queued or running job")
+def cancel_job(job_id: str, svc: ServiceDep) -> JobResponse:
+    return svc.cancel_job(job_id)
+
+
 @health.get("/healthz", response_model=HealthResponse, summary="Liveness, registered strategies, limits")
-def healthz(svc: ServiceDep) -> HealthResponse:
-    return svc.health()
+async def healthz(svc: ServiceDep) -> HealthResponse:
+    return svc.health()  # on the event loop (one SQLite read): never queued behind plans or reads
 
 
 # --------------------------------------------------------------------------------------------------
@@ -320,11 +460,14 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        service.start()
+        app.state.plan_limiter = anyio.CapacityLimiter(cfg.max_queued_jobs + 8)
+        await anyio.to_thread.run_sync(service.start)
+        restore = _drain_on_signals(service)
         try:
             yield
         finally:
-            service.stop()
+            restore()
+            await anyio.to_thread.run_sync(service.stop)
 
     app = FastAPI(
         title="trackkeeper", version="1",
@@ -343,35 +486,130 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
     app.include_router(plans)
     app.include_router(jobs)
     app.include_router(health)
-    app.add_middleware(BodyLimitMiddleware, limit=cfg.body_limit_bytes)
+    app.add_middleware(BodyLimitMiddleware, limit=cfg.body_limit_bytes, timeout_s=cfg.body_timeout_s)
+    app.add_middleware(MethodsMiddleware, router=app.router)
     _json_error_bodies(app)
     return app
 
 
+def _drain_on_signals(service: PlanService) -> Callable[[], None]:
+    """On SIGTERM/SIGINT (main thread only): the service starts draining, then uvicorn's handler runs."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous: dict[int, Any] = {}
+
+    def handler(sig: int, frame: Any) -> None:
+        service.begin_drain()
+        prev = previous.get(sig)
+        if callable(prev):
+            prev(sig, frame)
+
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        previous[sig] = signal.signal(sig, handler)
+
+    def restore() -> None:
+        for sig, prev in previous.items():
+            if signal.getsignal(sig) is handler:
+                signal.signal(sig, prev)
+
+    return restore
+
+
+def _check_storage(cfg: Settings) -> None:
+    """The data directory usable before anything starts: otherwise one line naming the path, exit 2."""
+    try:
+        Storage(cfg.data_dir).close()
+    except StorageError as exc:
+        print(f"trackkeeper: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
 def app_from_env() -> FastAPI:
-    """Factory for ``uvicorn --factory api.server:app_from_env`` (settings from TRACKKEEPER_* variables)."""
-    return create_app(Settings())
+    """Factory for ``uvicorn --factory api.server:app_from_env`` (settings from TRACKKEEPER_* variables).
+    Prefer ``python -m api.server``: it also sets the header/body/keep-alive timeouts."""
+    cfg = Settings()
+    _check_storage(cfg)
+    return create_app(cfg)
+
+
+def _timed_h11() -> type:
+    """uvicorn's h11 protocol with a deadline for the request head (uvicorn has none: a client sending a
+    partial request would hold the connection for ever)."""
+    from uvicorn.protocols.http.h11_impl import H11Protocol
+
+    class TimedH11Protocol(H11Protocol):
+        header_timeout_s = 10.0
+
+        _head_timer: Any = None
+
+        def _arm(self) -> None:
+            self._head_cycle = self.cycle
+            self._head_timer = self.loop.call_later(self.header_timeout_s, self._head_expired)
+
+        def _disarm(self) -> None:
+            timer = getattr(self, "_head_timer", None)
+            if timer is not None:
+                timer.cancel()
+                self._head_timer = None
+
+        def _head_expired(self) -> None:
+            self._head_timer = None
+            if self.cycle is self._head_cycle and not self.transport.is_closing():
+                self.transport.close()  # the head did not arrive in time
+
+        def connection_made(self, transport: Any) -> None:
+            super().connection_made(transport)
+            self._arm()
+
+        def handle_events(self) -> None:
+            super().handle_events()
+            if getattr(self, "_head_timer", None) is not None and self.cycle is not self._head_cycle:
+                self._disarm()
+
+        def on_response_complete(self) -> None:
+            self._disarm()
+            self._arm()
+            super().on_response_complete()
+
+        def connection_lost(self, exc: Exception | None) -> None:
+            self._disarm()
+            super().connection_lost(exc)
+
+    return TimedH11Protocol
+
+
+def uvicorn_config(cfg: Settings, app: Any) -> Any:
+    """The uvicorn configuration of a served app: loopback default, one process, the service's timeouts."""
+    import uvicorn
+
+    proto = _timed_h11()
+    proto.header_timeout_s = cfg.header_timeout_s  # type: ignore[attr-defined]
+    return uvicorn.Config(app, host=cfg.host, port=cfg.port, log_level="info", workers=1, http=proto,
+                          timeout_keep_alive=cfg.keep_alive_s, h11_max_incomplete_event_size=64 * 1024,
+                          timeout_graceful_shutdown=int(cfg.shutdown_grace_s) + 5, limit_concurrency=2000)
 
 
 def serve(host: str = "127.0.0.1", port: int = 8000, data_dir: str | Path | None = None,
           settings: Settings | None = None) -> None:
-    """Run the service with uvicorn (one process; plans and jobs in its worker pool). Loopback by default."""
+    """Run the service with uvicorn (one process; plans and jobs on the Dask engine). Loopback by default."""
     import uvicorn
 
     overrides: dict[str, Any] = {"host": host, "port": port}
     if data_dir is not None:
         overrides["data_dir"] = Path(data_dir)
     cfg = settings.model_copy(update=overrides) if settings is not None else Settings(**overrides)
-    uvicorn.run(create_app(cfg), host=cfg.host, port=cfg.port, log_level="info", workers=1)
+    _check_storage(cfg)
+    uvicorn.Server(uvicorn_config(cfg, create_app(cfg))).run()
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m api.server", description="Run the trackkeeper HTTP API.")
-    parser.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1, loopback only)")
-    parser.add_argument("--port", type=int, default=8000)
+    parser.add_argument("--host", default=None, help="bind address (default TRACKKEEPER_HOST or 127.0.0.1)")
+    parser.add_argument("--port", type=int, default=None, help="port (default TRACKKEEPER_PORT or 8000)")
     parser.add_argument("--data-dir", default=None, help="directory of the SQLite database")
     args = parser.parse_args(argv)
-    serve(args.host, args.port, args.data_dir)
+    cfg = Settings()
+    serve(args.host or cfg.host, args.port or cfg.port, args.data_dir, settings=cfg)
 
 
 if __name__ == "__main__":

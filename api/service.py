@@ -32,16 +32,16 @@ reference (module and name), so the worker imports its module itself.
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import importlib
 import json
 import logging
 import math
 import platform
+import threading
 import uuid
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import TimeoutError as FutureTimeout
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime, timedelta
 from importlib import metadata
@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ValidationError
 
-from api.jobs import JobContext, JobFn, JobRunner
+from api.jobs import Conflict, JobContext, JobFn, JobRunner, PlanGate, QueueFull, WorkLost
 from api.schemas import (
     DAYS_PER_YEAR,
     STRATEGY_NAMES,
@@ -84,7 +84,7 @@ from api.schemas import (
     field_of_message,
 )
 from api.settings import Settings
-from api.storage import IdempotencyConflict, JobRow, PlanRow, Storage, utc_now
+from api.storage import ActiveLimit, IdempotencyConflict, JobRow, PlanRow, Storage, utc_now
 from models.constants import MU_EARTH, OMEGA_EARTH, R_EARTH, SECONDS_PER_DAY
 from models.drift import ReferenceTrack
 from models.elements import Keplerian, NonSingular, cartesian_from_keplerian, true_from_mean
@@ -1042,10 +1042,12 @@ class PlanService:
         self.registry.load_plugins(settings.plugins)
         self._storage: Storage | None = None
         self._runner: JobRunner | None = None
+        self._gate: PlanGate | None = None
         self.recovered: dict[str, int] = {"interrupted": 0, "requeued": 0}
 
     # --- lifecycle ---------------------------------------------------------------------------------
     def start(self) -> None:
+        """Open the database (recovery after a crash), start the engine; queued jobs run again."""
         storage = Storage(self.settings.data_dir)
         before = len(storage.jobs_with_status("running"))
         queued = storage.recover()
@@ -1053,19 +1055,58 @@ class PlanService:
         if before or queued:
             log.warning("start-up recovery: %d interrupted job(s) marked, %d queued job(s) submitted again",
                         before, len(queued))
+        try:
+            runner = JobRunner(storage, workers=self.settings.workers, scheduler=self.settings.scheduler,
+                               task_retries=self.settings.task_retries, job_slots=self.settings.job_slots,
+                               resolve=self._resolve)
+        except BaseException:
+            storage.close()
+            raise
         self._storage = storage
-        self._runner = JobRunner(storage, self.settings.workers)
-        for job in queued:
-            self._dispatch(job)
+        self._runner = runner
+        self._gate = PlanGate(runner, storage, self.settings.max_queued_jobs, self.settings.retry_after_s)
+        runner.wake()
+        atexit.register(self._hand_back_at_exit)
+
+    def begin_drain(self) -> None:
+        """Graceful shutdown has begun (SIGTERM): refuse new work (503), let work in flight finish within
+        ``shutdown_grace_s``; queued jobs stay queued for the next start."""
+        if self._gate is not None:
+            self._gate.drain(self.settings.shutdown_grace_s)
+        if self._runner is not None:
+            self._runner.drain()
 
     def stop(self) -> None:
+        """Stop: running jobs get what is left of the grace period, then are handed back (``queued``)."""
+        grace = self.settings.shutdown_grace_s
+        if self._gate is not None:
+            grace = self._gate.grace_left(grace)
+            self._gate.stopping.set()
         if self._runner is not None:
-            self._runner.shutdown()
+            handed = self._runner.shutdown(grace)
+            if handed:
+                log.warning("stop: %d running job(s) handed back, queued for the next start", len(handed))
             self._runner = None
         if self._storage is not None:
-            self._storage.recover()  # whatever still shows 'running' was interrupted by this stop
+            self._storage.requeue_running("handed back at a server stop; runs again at the next start")
             self._storage.close()
             self._storage = None
+        atexit.unregister(self._hand_back_at_exit)
+
+    def _hand_back_at_exit(self) -> None:
+        """A forced exit (a second signal skips the lifespan shutdown): never leave ``running`` rows."""
+        if self._storage is not None:
+            try:
+                self._storage.requeue_running("handed back at a forced server exit; runs again at the next start")
+                self._storage.close()
+            except Exception:  # pragma: no cover - best effort at interpreter exit
+                pass
+
+    def _resolve(self, row: JobRow) -> tuple[JobFn, dict[str, Any]] | None:
+        jk = self.registry.job_kinds.get(row.kind)
+        if jk is None:
+            return None
+        return jk.fn, {"strategies": dict(self.registry.strategies), "verifier": self.registry.verifier}
 
     @property
     def storage(self) -> Storage:
@@ -1078,6 +1119,12 @@ class PlanService:
         if self._runner is None:
             raise Unavailable("the service is not started")
         return self._runner
+
+    @property
+    def gate(self) -> PlanGate:
+        if self._gate is None:
+            raise Unavailable("the service is not started")
+        return self._gate
 
     # --- checks ------------------------------------------------------------------------------------
     def _strategy(self, name: str, loc: Sequence[str | int]) -> StrategyFn:
@@ -1098,36 +1145,52 @@ class PlanService:
                             "limit_exceeded")
 
     # --- plans -------------------------------------------------------------------------------------
-    def create_plan(self, req: PlanRequest, idempotency_key: str | None) -> tuple[PlanResponse, bool]:
-        """Plan (in a worker), store and return ``(plan, replayed)``; nothing is stored if rejected."""
+    def create_plan(self, req: PlanRequest, idempotency_key: str | None,
+                    gone: threading.Event | None = None) -> tuple[PlanResponse, bool]:
+        """Plan (on the engine), store and return ``(plan, replayed)``; nothing is stored if rejected.
+
+        Admission before work: limits, strategy, a plan slot (429 beyond ``max_queued_jobs``) and the
+        Idempotency-Key claim (422 at once for a different body; a request with the key of a plan in
+        progress waits for that one). The computation is stopped on ``plan_timeout_s`` (503) or when
+        ``gone`` is set (the client disconnected)."""
         self._check_plan_limits(req, ["body"])
         fn = self._strategy(req.strategy, ["body", "strategy"])
         h = request_hash(req)
-        if idempotency_key is not None:
-            replay = self._replay("plans", idempotency_key, h)
-            if replay is not None:
-                return self.get_plan(replay), True
-        fut = self.runner.pool.submit(execute_plan, fn, self.registry.verifier, req.model_dump_json())
-        try:
-            raw = fut.result(timeout=self.settings.plan_timeout_s)
-        except InputError as exc:
-            raise input_error_rejection(exc) from exc
-        except FutureTimeout as exc:
-            fut.cancel()
-            raise Unavailable(f"the plan did not finish within {self.settings.plan_timeout_s:g} s "
-                              "(plan_timeout_s); try a shorter horizon") from exc
-        except BrokenProcessPool as exc:
-            raise Unavailable("a worker process died while planning; retry") from exc
-        result = PlanResult.model_validate(raw)
+        gate = self.gate
         plan_id = f"pln_{uuid.uuid4().hex}"
-        created = utc_now()
+
+        def compute() -> str:
+            try:
+                raw = gate.run(execute_plan, (fn, self.registry.verifier, req.model_dump_json()),
+                               self.settings.plan_timeout_s, gone)
+            except InputError as exc:
+                raise input_error_rejection(exc) from exc
+            result = PlanResult.model_validate(raw)
+            return self.storage.insert_plan(plan_id, utc_now(), req.strategy, result.status,
+                                            req.model_dump(mode="json"), result.model_dump(mode="json"),
+                                            result.provenance, h, idempotency_key)
+
+        if idempotency_key is not None:  # a stored plan is replayed without taking a slot
+            try:
+                rec = self.storage.idempotency_lookup("plans", idempotency_key)
+            except IdempotencyConflict as exc:  # pragma: no cover - lookup never raises it
+                raise self._conflict(exc) from exc
+            if rec is not None:
+                if rec.body_hash != h:
+                    raise self._conflict(IdempotencyConflict(idempotency_key, rec.resource_id))
+                if self.storage.get_plan(rec.resource_id) is not None:
+                    return self.get_plan(rec.resource_id), True
+        gate.admit()
         try:
-            stored = self.storage.insert_plan(plan_id, created, req.strategy, result.status,
-                                              req.model_dump(mode="json"), result.model_dump(mode="json"),
-                                              result.provenance, h, idempotency_key)
+            if idempotency_key is None:
+                stored, replayed = compute(), False
+            else:
+                stored, replayed = gate.once("plans", idempotency_key, h, plan_id, compute, (Rejected,))
         except IdempotencyConflict as exc:
             raise self._conflict(exc) from exc
-        return self.get_plan(stored), stored != plan_id
+        finally:
+            gate.release()
+        return self.get_plan(stored), replayed
 
     def _replay(self, scope: str, key: str, body_hash: str) -> str | None:
         rec = self.storage.idempotency_lookup(scope, key)
@@ -1195,6 +1258,7 @@ class PlanService:
         return self._submit_job("comparison", req, idempotency_key)
 
     def _submit_job(self, kind: str, req: BaseModel, idempotency_key: str | None) -> tuple[JobResponse, bool]:
+        """Queue a job (202): the key and the row in one transaction, at most ``max_queued_jobs`` per kind."""
         jk = self.registry.job_kinds.get(kind)
         if jk is None:
             raise _rejected("kind", ["path"], kind, sorted(self.registry.job_kinds),
@@ -1204,32 +1268,39 @@ class PlanService:
             replay = self._replay(f"jobs:{kind}", idempotency_key, h)
             if replay is not None:
                 return self.get_job(replay), True
+        if self.gate.draining:
+            raise WorkLost("the server is shutting down; retry shortly", self.settings.retry_after_s)
         job_id = f"job_{uuid.uuid4().hex}"
+        limit = self.settings.max_queued_jobs
         try:
             stored, created = self.storage.insert_job(job_id, kind, {"request": req.model_dump(mode="json")}, h,
-                                                      idempotency_key)
+                                                      idempotency_key, max_active=limit)
         except IdempotencyConflict as exc:
             raise self._conflict(exc) from exc
+        except ActiveLimit as exc:
+            raise QueueFull(f"{exc.active} {kind} jobs are queued or running, the limit of this server "
+                            f"(max_queued_jobs = {limit}); retry later or cancel one (DELETE /v1/jobs/{{id}})",
+                            self.settings.retry_after_s) from exc
         if created:
-            row = self.storage.get_job(stored)
-            if row is not None:
-                self._dispatch(row)
+            self.runner.wake()
         return self.get_job(stored), not created
-
-    def _dispatch(self, job: JobRow) -> None:
-        jk = self.registry.job_kinds.get(job.kind)
-        if jk is None:
-            self.storage.finish_job(job.id, "failed", None, {"type": "job_kind_unavailable",
-                                                             "message": f"job kind {job.kind} is not in this build"},
-                                    "failed")
-            return
-        self.runner.submit(job.id, jk.fn, job.inputs, self.registry.strategies, self.registry.verifier)
 
     def get_job(self, job_id: str) -> JobResponse:
         row = self.storage.get_job(job_id)
         if row is None:
             raise NotFound(f"job {job_id} not found")
         return _job_response(row)
+
+    def cancel_job(self, job_id: str) -> JobResponse:
+        """``DELETE /v1/jobs/{id}``: a queued job never runs, a running one is stopped (its worker restarted)."""
+        row = self.storage.get_job(job_id)
+        if row is None:
+            raise NotFound(f"job {job_id} not found")
+        if not self.runner.cancel(job_id):
+            done = self.storage.get_job(job_id)
+            raise Conflict(f"job {job_id} is already {done.status if done else row.status}; only queued or "
+                           "running jobs can be cancelled")
+        return self.get_job(job_id)
 
     # --- health ------------------------------------------------------------------------------------
     def health(self) -> HealthResponse:

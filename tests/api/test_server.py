@@ -304,8 +304,11 @@ def test_comparison_job(client: TestClient) -> None:
 # ---------------------------------------------------------------------------------------------------
 # bearer token
 # ---------------------------------------------------------------------------------------------------
-def test_bearer_token_guards_every_write(tmp_path: Path) -> None:
-    app = create_app(Settings(data_dir=tmp_path, workers=1, token=TOKEN))  # type: ignore[arg-type]
+def test_bearer_token_guards_every_write_and_read(tmp_path: Path) -> None:
+    """Issue 19 finding 9: with a token set every read was open (plan ids, plans, reports, OPMs, job results)
+    and the token was not in the OpenAPI securitySchemes. Now reads need the token or the read token."""
+    app = create_app(Settings(data_dir=tmp_path, workers=1, token=TOKEN,  # type: ignore[arg-type]
+                              read_token="read-only-token"))  # type: ignore[arg-type]
     with TestClient(app) as c:
         writes = [("/v1/plans", {"horizon_days": 2.0}), ("/v1/budgets", {"years": 0.01}),
                   ("/v1/comparisons", {"scenario": {"horizon_days": 2.0}})]
@@ -319,9 +322,23 @@ def test_bearer_token_guards_every_write(tmp_path: Path) -> None:
         assert c.post("/v1/plans", json={"horizon_days": -1.0}).status_code == 401  # auth before validation
         r = c.post("/v1/budgets", json={"years": 0.01}, headers={"Authorization": f"Bearer {TOKEN}"})
         assert r.status_code == 202
-        assert c.get("/healthz").json()["auth_required_for_writes"] is True
-        assert c.get("/v1/plans").status_code == 200  # reads are open
-        assert c.get(r.json()["links"]["self"]).status_code == 200
+        assert c.get("/healthz").json()["auth_required_for_writes"] is True  # liveness stays open
+        job_url = r.json()["links"]["self"]
+        for url in ("/v1/plans", "/v1/plans/pln_x", "/v1/plans/pln_x/report", "/v1/plans/pln_x/opm", job_url):
+            assert c.get(url).status_code == 401, url
+            assert c.get(url, headers={"Authorization": "Bearer wrong"}).status_code == 403, url
+        for tok in (TOKEN, "read-only-token"):
+            assert c.get("/v1/plans", headers={"Authorization": f"Bearer {tok}"}).status_code == 200
+            assert c.get(job_url, headers={"Authorization": f"Bearer {tok}"}).status_code == 200
+        ro = c.post("/v1/budgets", json={"years": 0.01}, headers={"Authorization": "Bearer read-only-token"})
+        assert ro.status_code == 403  # the read token never writes
+        spec = c.get("/openapi.json").json()
+        assert spec["components"]["securitySchemes"]["bearer"] == {
+            "type": "http", "scheme": "bearer", "description": spec["components"]["securitySchemes"]["bearer"][
+                "description"]}
+        ops = [(path, m, op) for path, item in spec["paths"].items() for m, op in item.items()]
+        guarded = {(path, m) for path, m, op in ops if op.get("security") == [{"bearer": []}]}
+        assert {(path, m) for path, m, _ in ops if path.startswith("/v1/")} == guarded
 
 
 # ---------------------------------------------------------------------------------------------------
