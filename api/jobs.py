@@ -205,7 +205,7 @@ class Engine:
         if addr is None:
             try:
                 proc = self.client.processing()
-                addr = next((w for w, keys in proc.items() if key in keys), None)
+                addr = next((w for w, keys in proc.items() if list(keys) == [key]), None)  # alone: computing it
             except Exception:  # the scheduler is gone: nothing is computing
                 addr = None
         try:

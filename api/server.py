@@ -31,6 +31,7 @@ import argparse
 import hmac
 import json
 import logging
+import re
 import signal
 import sys
 import threading
@@ -46,7 +47,6 @@ from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel
 from starlette.exceptions import HTTPException as StarletteHTTPException
-from starlette.routing import Match
 
 from api.jobs import EngineError
 from api.schemas import (
@@ -217,15 +217,21 @@ class BodyLimitMiddleware:
 
 
 def _allowed_methods(app: Any, scope: Scope) -> list[str]:
-    """Every method some route serves on this path (plus HEAD for GET and OPTIONS)."""
+    """Every method some route serves on this path (plus HEAD for GET, and OPTIONS), from the OpenAPI paths."""
+    table: list[tuple[re.Pattern[str], set[str]]] | None = getattr(app.state, "method_table", None)
+    if table is None:
+        table = []
+        for template, item in app.openapi().get("paths", {}).items():
+            rx = re.compile("^" + re.sub(r"\\{[^}]+\\}", "[^/]+", re.escape(template)) + "$")
+            table.append((rx, {m.upper() for m in item}))
+        for extra in ("/openapi.json", "/docs", "/redoc"):
+            table.append((re.compile("^" + re.escape(extra) + "$"), {"GET"}))
+        app.state.method_table = table
+    path = str(scope.get("path", ""))
     methods: set[str] = set()
-    for route in getattr(app, "routes", []):
-        match, _ = route.matches({**scope, "method": "GET"})
-        if match == Match.NONE:
-            match, _ = route.matches({**scope, "method": "POST"})
-        route_methods = getattr(route, "methods", None)
-        if match != Match.NONE and route_methods:
-            methods |= set(route_methods)
+    for rx, ms in table:
+        if rx.match(path):
+            methods |= ms
     if not methods:
         return []
     if "GET" in methods:
@@ -237,16 +243,16 @@ def _allowed_methods(app: Any, scope: Scope) -> list[str]:
 class MethodsMiddleware:
     """``OPTIONS`` answered 204 with the path's ``Allow`` list; ``HEAD`` served by the GET route, no body."""
 
-    def __init__(self, app: ASGIApp, router: Any) -> None:
+    def __init__(self, app: ASGIApp, api: Any) -> None:
         self.app = app
-        self.router = router
+        self.api = api  # the FastAPI app (its OpenAPI paths)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http" or scope["method"] not in ("OPTIONS", "HEAD"):
             await self.app(scope, receive, send)
             return
         if scope["method"] == "OPTIONS":
-            allowed = _allowed_methods(self.router, scope)
+            allowed = _allowed_methods(self.api, scope)
             if not allowed:
                 await self.app(scope, receive, send)  # the 404
                 return
@@ -487,7 +493,7 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
     app.include_router(jobs)
     app.include_router(health)
     app.add_middleware(BodyLimitMiddleware, limit=cfg.body_limit_bytes, timeout_s=cfg.body_timeout_s)
-    app.add_middleware(MethodsMiddleware, router=app.router)
+    app.add_middleware(MethodsMiddleware, api=app)
     _json_error_bodies(app)
     return app
 

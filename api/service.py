@@ -53,6 +53,7 @@ from pydantic import BaseModel, ValidationError
 from api.jobs import Conflict, JobContext, JobFn, JobRunner, PlanGate, QueueFull, WorkLost
 from api.schemas import (
     DAYS_PER_YEAR,
+    MIN_HORIZON_DAYS,
     STRATEGY_NAMES,
     BudgetRequest,
     CartesianState,
@@ -1155,6 +1156,7 @@ class PlanService:
         ``gone`` is set (the client disconnected)."""
         self._check_plan_limits(req, ["body"])
         fn = self._strategy(req.strategy, ["body", "strategy"])
+        self._admit(req, req.horizon_days, ["body"])
         h = request_hash(req)
         gate = self.gate
         plan_id = f"pln_{uuid.uuid4().hex}"
@@ -1268,6 +1270,16 @@ class PlanService:
             replay = self._replay(f"jobs:{kind}", idempotency_key, h)
             if replay is not None:
                 return self.get_job(replay), True
+        if isinstance(req, BudgetRequest):
+            total_days = req.years * DAYS_PER_YEAR
+            if not total_days >= MIN_HORIZON_DAYS:
+                lo = MIN_HORIZON_DAYS / DAYS_PER_YEAR
+                raise _rejected("years", ["body", "years"], req.years, f"[{lo:.3g}, {self.settings.max_budget_years}] "
+                                f"years", f"years = {req.years:g} is shorter than one planning step "
+                                f"({MIN_HORIZON_DAYS:g} days = {lo:.3g} years)", "limit_exceeded")
+            self._admit(req.scenario, total_days, ["body", "scenario"])
+        elif isinstance(req, ComparisonRequest):
+            self._admit(req.scenario, req.scenario.horizon_days, ["body", "scenario"])
         if self.gate.draining:
             raise WorkLost("the server is shutting down; retry shortly", self.settings.retry_after_s)
         job_id = f"job_{uuid.uuid4().hex}"
@@ -1284,6 +1296,17 @@ class PlanService:
         if created:
             self.runner.wake()
         return self.get_job(stored), not created
+
+    @staticmethod
+    def _admit(spec: PlanRequest, span_days: float, loc: Sequence[str | int]) -> None:
+        """The checks the worker would make on the case (profile data cover the span, initial state near
+        the reference node...), made here so a bad request is a 422 before any work or stored job."""
+        try:
+            build_scenario(spec, with_profile=False)
+            if not isinstance(spec.solar_profile, PresetProfile):  # data that may end before the span does
+                build_profile(spec, span_days)
+        except InputError as exc:
+            raise input_error_rejection(exc, loc) from exc
 
     def get_job(self, job_id: str) -> JobResponse:
         row = self.storage.get_job(job_id)

@@ -80,8 +80,7 @@ class Server:
         env.update({"TRACKKEEPER_DATA_DIR": str(self.data_dir), "TRACKKEEPER_WORKERS": "1",
                     "PYTHONPATH": os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)})
         env.pop("TRACKKEEPER_TOKEN", None)
-        cmd = [sys.executable, "-m", "uvicorn", "--factory", "api.server:app_from_env", "--host", "127.0.0.1",
-               "--port", str(self.port), "--log-level", "warning"]
+        cmd = [sys.executable, "-m", "api.server", "--host", "127.0.0.1", "--port", str(self.port)]
         with self.log.open("ab") as fh:
             self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=fh, stderr=subprocess.STDOUT,
                                          start_new_session=True)
