@@ -28,7 +28,9 @@ from __future__ import annotations
 import importlib
 import logging
 import math
+import os
 import queue
+import signal
 import sqlite3
 import threading
 import time
@@ -110,7 +112,7 @@ def _emit(kind: str, task: str, job_id: str | None, progress: float = 0.0, messa
     except (ImportError, ValueError):  # not on a Dask worker (in-process use): nothing to report to
         return
     w.log_event(EVENT_TOPIC, {"kind": kind, "task": task, "job_id": job_id, "progress": float(progress),
-                              "message": str(message)[:500], "worker": w.address})
+                              "message": str(message)[:500], "worker": w.address, "pid": os.getpid()})
 
 
 class WarmUp(WorkerPlugin):
@@ -162,7 +164,7 @@ class Engine:
         dask: Any = importlib.import_module("dask")
         distributed: Any = importlib.import_module("distributed")
         self._on_event = on_event
-        self.where: dict[str, str] = {}  # task key -> worker address (from the workers' 'started' events)
+        self.where: dict[str, tuple[str, int]] = {}  # task key -> (worker address, pid), from 'started' events
         self.cluster: Any = None
         self.client: Any = None
         cfg = {"distributed.scheduler.allowed-failures": int(task_retries),
@@ -187,7 +189,7 @@ class Engine:
         try:
             _, msg = event
             if msg.get("kind") == "started":
-                self.where[str(msg["task"])] = str(msg["worker"])
+                self.where[str(msg["task"])] = (str(msg["worker"]), int(msg.get("pid", 0)))
             self._on_event(msg)
         except Exception:  # never let one bad event stop the event stream
             log.exception("engine event %r could not be handled", event)
@@ -200,8 +202,13 @@ class Engine:
         return self.client.submit(fn, *args, key=key, priority=priority, pure=False)
 
     def stop_task(self, fut: Any, key: str) -> None:
-        """Cancel a task; if a worker is computing it, restart that worker (in the background)."""
-        addr = self.where.pop(key, None)
+        """Cancel a task; if a worker is computing it, end that worker (its nanny starts a new one).
+
+        A worker of the embedded cluster is SIGKILLed (a graceful worker close waits for its running
+        task, which is what must stop); a worker of an external cluster is restarted through its nanny."""
+        where = self.where.pop(key, None)
+        addr = None if where is None else where[0]
+        pid = 0 if where is None else where[1]
         if addr is None:
             try:
                 proc = self.client.processing()
@@ -212,6 +219,12 @@ class Engine:
             fut.cancel(force=True)
         except Exception:
             pass
+        if pid and self.cluster is not None and _is_descendant(pid):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            return
         if addr is not None:
             threading.Thread(target=self._restart, args=(addr,), name="restart-worker", daemon=True).start()
 
@@ -227,6 +240,22 @@ class Engine:
         finally:
             if self.cluster is not None:
                 self.cluster.close(timeout=20)
+
+
+def _is_descendant(pid: int) -> bool:
+    """``pid`` is a process this server started (a worker of its embedded cluster)?"""
+    me = os.getpid()
+    for _ in range(8):
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                pid = int(fh.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            return False
+        if pid == me:
+            return True
+        if pid <= 1:
+            return False
+    return False
 
 
 def _killed_worker(exc: BaseException) -> bool:

@@ -282,14 +282,15 @@ def test_full_disk_fails_the_job_with_its_reason_and_a_plan_is_507(tmp_path: Pat
     job whose final write failed stayed `running` for ever and a full disk answered 500."""
     with TestClient(_app(tmp_path / "data")) as c:
         svc: PlanService = c.app.state.service  # type: ignore[attr-defined]
-        job = c.post("/v1/budgets", json={"years": 0.05, "scenario": {"horizon_days": 10.0}}).json()
+        body = {"years": 0.1, "scenario": {"horizon_days": 2.0}}  # 19 periods: a result larger than a page
+        job = c.post("/v1/budgets", json=body).json()
         _until(lambda: _count(gate, "started-") == 1, 60.0, "the budget started")
         _fill_database(svc.storage)
         (gate / "release").touch()
         r = c.post("/v1/plans", json={"horizon_days": 3.0})
         assert r.status_code == 507 and r.json()["error"] == "insufficient_storage", r.text
         assert "full" in r.json()["message"]
-        _until(lambda: _count(gate, "done-") >= 3, 60.0, "the budget's two periods and the plan ended")
+        _until(lambda: _count(gate, "done-") >= 20, 90.0, "the budget's 19 periods and the plan ended")
         time.sleep(1.0)  # the final write is refused now; the outcome waits in memory
         _unfill_database(svc.storage)
         done = _job(c, job["links"]["self"])
@@ -387,7 +388,7 @@ def test_health_and_reads_answer_with_plans_in_flight(tmp_path: Path, gate: Path
 def test_plan_timeout_stops_the_computation(tmp_path: Path, gate: Path) -> None:
     """Issue 19 finding 6: TRACKKEEPER_PLAN_TIMEOUT_S answered 503 but the worker computed on, so the next
     request timed out too."""
-    with TestClient(_app(tmp_path / "data", plan_timeout_s=2.0)) as c:
+    with TestClient(_app(tmp_path / "data", plan_timeout_s=8.0)) as c:
         r = c.post("/v1/plans", json={"horizon_days": 3.0})
         assert r.status_code == 503 and "plan_timeout_s" in r.json()["message"]
         time.sleep(3.0)  # the worker restart (in the background) has ended the computation
