@@ -192,17 +192,15 @@ def _rows(db: Path) -> dict[str, tuple[str, int]]:
         con.close()
 
 
-def _worker_pid(server_pid: int, address: str) -> int:
-    """The pid of the Dask worker listening on ``address`` (tcp://127.0.0.1:PORT), a child of the server."""
-    port = int(address.rsplit(":", 1)[1])
-    for child in psutil.Process(server_pid).children(recursive=True):
-        try:
-            if any(c.laddr and c.laddr.port == port and c.status == psutil.CONN_LISTEN
-                   for c in child.net_connections(kind="tcp")):
-                return child.pid
-        except psutil.Error:
-            continue
-    raise AssertionError(f"no child of {server_pid} listens on {address}")
+def _busy_worker_pid(server_pid: int) -> int:
+    """The Dask worker process (a spawned child of the server) using the most CPU over one second."""
+    kids = [p for p in psutil.Process(server_pid).children(recursive=True)
+            if "spawn_main" in " ".join(p.cmdline()) and "resource_tracker" not in " ".join(p.cmdline())]
+    assert len(kids) >= 2, kids
+    before = {p.pid: sum(p.cpu_times()[:2]) for p in kids}
+    time.sleep(1.0)
+    delta = {p.pid: sum(p.cpu_times()[:2]) - before[p.pid] for p in kids}
+    return max(delta, key=lambda pid: delta[pid])
 
 
 # --------------------------------------------------------------------------------------------------
@@ -227,11 +225,12 @@ def test_worker_sigkill_mid_job_loses_nothing(live: Callable[..., Live]) -> None
             break
         assert time.monotonic() - t0 < 120.0, j
         time.sleep(0.1)
+    assert srv.proc is not None
+    victim = _busy_worker_pid(srv.proc.pid)  # the one computing the first budget (the other is idle)
     with ThreadPoolExecutor(3) as ex:
         plans = [ex.submit(httpx.post, srv.url("/v1/plans"), json={"horizon_days": 20.0 + k}, timeout=300.0)
                  for k in range(3)]
-        assert srv.proc is not None
-        victim = _worker_pid(srv.proc.pid, j["message"].rsplit(" ", 1)[-1])  # "running on tcp://..."
+        time.sleep(0.5)
         os.kill(victim, signal.SIGKILL)
         answers = [p.result() for p in plans]
     assert [a.status_code for a in answers] == [201, 201, 201], [a.text[:300] for a in answers]
