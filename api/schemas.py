@@ -115,8 +115,9 @@ def _iso_text_only(v: Any) -> Any:
     if isinstance(v, datetime):  # constructed in Python (defaults, the command line)
         return v
     if not isinstance(v, str) or not _ISO_WITH_OFFSET.match(v.strip()):
-        raise PydanticCustomError("datetime_parsing", "epoch = {value} is not {allowed}",
-                                  {"value": json_safe(v), "allowed": ISO_EPOCH_ALLOWED})
+        raise PydanticCustomError("datetime_parsing", "{shown} is not {allowed}",
+                                  {"value": json_safe(v), "shown": json.dumps(json_safe(v)),
+                                   "allowed": ISO_EPOCH_ALLOWED})
     return v
 
 

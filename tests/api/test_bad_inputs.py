@@ -352,7 +352,8 @@ def test_bad_input_is_rejected_naming_field_value_and_range(servers: dict[str, S
         url, body, headers = bad.setup
         first = c.post(url, json=body, headers=headers)
         assert first.status_code in (201, 202), first.text
-    plans_before = c.get("/v1/plans?limit=1").json()["total"]
+    reads = {"Authorization": f"Bearer {TOKEN}"} if bad.app == "token" else {}  # reads need it too (issue 19)
+    plans_before = c.get("/v1/plans?limit=1", headers=reads).json()["total"]
     rows_before = _rows(srv.data_dir)
 
     r = _post(c, bad.target, bad.body, bad.headers)
@@ -376,7 +377,7 @@ def test_bad_input_is_rejected_naming_field_value_and_range(servers: dict[str, S
             assert item["value"] == bad.contains[0] and item["type"] == "finite_number", item
     for want in bad.contains:  # the value as given and the allowed range
         assert want in text, (bad.name, want, text)
-    assert c.get("/v1/plans?limit=1").json()["total"] == plans_before  # nothing stored ...
+    assert c.get("/v1/plans?limit=1", headers=reads).json()["total"] == plans_before  # nothing stored ...
     assert _rows(srv.data_dir) == rows_before  # ... in any table (plans, jobs, idempotency keys)
 
 
