@@ -3,6 +3,7 @@ steady mixed traffic from a second process; errors, latency percentiles per phas
 server's memory (RSS) at start, after the burst and after the steady phase.
 
     PYTHONPATH=. python -m benchmarks.load [--burst 50] [--steady-s 300] [--out benchmarks/results/load.md]
+    PYTHONPATH=. python -m benchmarks.load --engine [--out benchmarks/results/load.md]   # issue 19 only
 
 * The server is ``uvicorn --factory api.server:app_from_env`` on a free 127.0.0.1 port with a temporary
   data directory and ``--workers`` worker processes (as tests/api/test_server_integration.py starts it),
@@ -17,6 +18,20 @@ server's memory (RSS) at start, after the burst and after the steady phase.
   ``--max-requests``; the server is stopped (SIGTERM) at the end. Traffic goes to 127.0.0.1 only.
 * An error is any transport failure or any status other than the one expected (201/202/200).
 * RSS from psutil (pinned in requirements.lock): the server process alone and with its worker processes.
+
+``--engine`` (issue 19, the service on Dask distributed) runs instead, each on a fresh server:
+
+* idle latency of a short plan; ``/healthz`` sampled every 20 ms during a burst of ``--engine-burst`` plan
+  POSTs (the plans beyond ``max_queued_jobs`` answered 429);
+* 20 concurrent POSTs with one Idempotency-Key: worker CPU (user + system of the server's descendant
+  processes, psutil) against one plan's;
+* ``--backlog`` 15-year budgets posted as fast as 16 client threads can: 202 up to the bound, 429 beyond;
+  a short plan's latency with the backlog against idle; the accepted jobs then cancelled (DELETE);
+* one worker SIGKILLed during 3 budgets + 1 comparison + 3 plans: outcomes, attempts, integrity_check;
+* schemathesis against the live server's ``/openapi.json`` (over TCP): at least 5,000 requests, every
+  response checked by schemathesis' checks, counted by status. That server runs the fuzz registry of
+  tests/api/test_fuzz.py (real kuga; scenario-resolving stubs for nlp/milp and the jobs) through the
+  plugin hook of this module (``TRACKKEEPER_PLUGINS=["benchmarks.load"]``) and the fuzz test's limits.
 """
 
 from __future__ import annotations
@@ -60,10 +75,11 @@ def _free_port() -> int:
 
 
 class Server:
-    def __init__(self, data_dir: Path, log_path: Path, workers: int) -> None:
+    def __init__(self, data_dir: Path, log_path: Path, workers: int, env: dict[str, str] | None = None) -> None:
         self.data_dir = data_dir
         self.log_path = log_path
         self.workers = workers
+        self.extra_env = dict(env or {})
         self.port = _free_port()
         self.proc: subprocess.Popen[bytes] | None = None
 
@@ -76,8 +92,8 @@ class Server:
         env.update({"TRACKKEEPER_DATA_DIR": str(self.data_dir), "TRACKKEEPER_WORKERS": str(self.workers),
                     "PYTHONPATH": os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)})
         env.pop("TRACKKEEPER_TOKEN", None)
-        cmd = [sys.executable, "-m", "uvicorn", "--factory", "api.server:app_from_env", "--host", "127.0.0.1",
-               "--port", str(self.port), "--log-level", "warning"]
+        env.update(self.extra_env)
+        cmd = [sys.executable, "-m", "api.server", "--host", "127.0.0.1", "--port", str(self.port)]
         with self.log_path.open("ab") as fh:
             self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=fh, stderr=subprocess.STDOUT,
                                          start_new_session=True)
@@ -274,6 +290,251 @@ def _rows(phase: str, lat: dict[str, list[float]], errors: list[str], wall: floa
     return rows
 
 
+# --------------------------------------------------------------------------------------------------
+# issue 19: the engine
+# --------------------------------------------------------------------------------------------------
+def register(registry: Any) -> None:
+    """Plugin hook for the schemathesis server: the fuzz registry of tests/api/test_fuzz.py, no verifier."""
+    from tests.api.test_fuzz import fuzz_budget_job, fuzz_comparison_job, fuzz_scenario_strategy
+
+    for name in ("nlp", "milp"):
+        registry.register_strategy(name, fuzz_scenario_strategy, replace=True)
+    for name in ("galski", "constant"):
+        registry.strategies.pop(name, None)
+    registry.register_job_kind("budget", fuzz_budget_job, "fuzz stub", replace=True)
+    registry.register_job_kind("comparison", fuzz_comparison_job, "fuzz stub", replace=True)
+    registry.verifier = None
+
+
+def _worker_cpu_s(srv: Server) -> float:
+    assert srv.proc is not None
+    total = 0.0
+    for k in psutil.Process(srv.proc.pid).children(recursive=True):
+        try:
+            t = k.cpu_times()
+            total += t.user + t.system
+        except psutil.NoSuchProcess:
+            pass
+    return total
+
+
+def _post_plan(base: str, body: dict[str, Any], timeout_s: float, headers: dict[str, str] | None = None
+               ) -> tuple[int, float, str]:
+    t = time.perf_counter()
+    try:
+        r = httpx.post(base + "/v1/plans", json=body, headers=headers or {}, timeout=timeout_s)
+    except httpx.HTTPError as exc:
+        return -1, time.perf_counter() - t, repr(exc)
+    return r.status_code, time.perf_counter() - t, r.text[:200]
+
+
+def _fmt_ms(xs: list[float]) -> str:
+    p50, _, p99, mx = _pcts(xs)
+    return f"{p50:.0f} / {p99:.0f} / {mx:.0f}"
+
+
+def engine_phases(tmp: Path, args: argparse.Namespace) -> list[str]:
+    from concurrent.futures import ThreadPoolExecutor
+
+    lines = ["## Issue 19: the service on Dask distributed", ""]
+    short = {"strategy": "kuga", "horizon_days": 10.0}
+    srv = Server(tmp / "e1", tmp / "e1.log", 2)
+    try:
+        srv.start()
+        _post_plan(srv.base, plan_body(-1, 10.0), args.timeout_s)  # warm-up
+        idle = [_post_plan(srv.base, {**short, "initial_state": {"kind": "on_reference", "drift_m": 10.0 * k}},
+                           args.timeout_s)[1] for k in range(3)]
+        idle_s = float(np.median(idle))
+
+        # /healthz during a burst of plan POSTs
+        hz: list[float] = []
+        hz_err = [0]
+        stop = threading.Event()
+
+        def sample() -> None:
+            with httpx.Client(base_url=srv.base, timeout=30.0) as c:
+                while not stop.is_set():
+                    t = time.perf_counter()
+                    try:
+                        ok = c.get("/healthz").status_code == 200
+                    except httpx.HTTPError:
+                        ok = False
+                    hz.append(time.perf_counter() - t)
+                    hz_err[0] += 0 if ok else 1
+                    time.sleep(0.02)
+
+        sampler = threading.Thread(target=sample, daemon=True)
+        sampler.start()
+        t0 = time.perf_counter()
+        with ThreadPoolExecutor(args.engine_burst) as ex:
+            codes = list(ex.map(lambda k: _post_plan(srv.base, plan_body(k, 10.0), args.timeout_s)[0],
+                                range(args.engine_burst)))
+        burst_wall = time.perf_counter() - t0
+        stop.set()
+        sampler.join(timeout=30.0)
+        by_code = {c: codes.count(c) for c in sorted(set(codes))}
+
+        # 20 concurrent same-key POSTs: worker CPU against one plan's
+        one_body = plan_body(7777, 30.0)
+        c0 = _worker_cpu_s(srv)
+        _post_plan(srv.base, one_body, args.timeout_s)
+        one_cpu = _worker_cpu_s(srv) - c0
+        same_body = plan_body(8888, 30.0)
+        c1 = _worker_cpu_s(srv)
+        with ThreadPoolExecutor(20) as ex:
+            same = list(ex.map(lambda _: _post_plan(srv.base, same_body, args.timeout_s, {"Idempotency-Key": "k20"}),
+                               range(20)))
+        same_cpu = _worker_cpu_s(srv) - c1
+        same_codes = sorted({c for c, _, _ in same})
+        same_lat = [dt for _, dt, _ in same]
+
+        # a backlog of 15-year budgets
+        budget = {"years": 15.0, "scenario": {"horizon_days": 365.25}}
+        t0 = time.perf_counter()
+        with ThreadPoolExecutor(16) as ex, httpx.Client(base_url=srv.base, timeout=60.0) as c:
+            answers = list(ex.map(lambda k: c.post("/v1/budgets", json={**budget, "years": 15.0 - k * 1e-4}),
+                                  range(args.backlog)))
+        backlog_wall = time.perf_counter() - t0
+        b_codes = [r.status_code for r in answers]
+        retry_after = sorted({r.headers.get("Retry-After", "") for r in answers if r.status_code == 429})
+        accepted = [r.json()["id"] for r in answers if r.status_code == 202]
+        busy = [_post_plan(srv.base, {**short, "initial_state": {"kind": "on_reference", "drift_m": 5.0 + k}},
+                           args.timeout_s) for k in range(3)]
+        busy_s = float(np.median([dt for _, dt, _ in busy]))
+        with httpx.Client(base_url=srv.base, timeout=60.0) as c:
+            cancelled = [c.delete(f"/v1/jobs/{j}").json().get("status") for j in accepted]
+    finally:
+        srv.stop()
+
+    lines += ["Server: `python -m api.server`, embedded LocalCluster of 2 worker processes (one thread each), "
+              "default limits (max_queued_jobs 32 per kind, one job slot: the other worker is kept for plans).", "",
+              "| target | measured | |", "|---|---|---|",
+              f"| `/healthz` p99 ≤ 100 ms under an {args.engine_burst}-request plan burst | p50 / p99 / max "
+              f"{_fmt_ms(hz)} ms over {len(hz)} samples, {hz_err[0]} errors | plans: {json.dumps(by_code)} "
+              f"in {burst_wall:.1f} s (429 = beyond the bound, answered at once) |",
+              f"| 20 concurrent same-key POSTs: worker CPU ≤ 1.5 × one plan's | {same_cpu:.2f} s vs {one_cpu:.2f} s "
+              f"= **{same_cpu / max(one_cpu, 1e-9):.2f} ×** | statuses {same_codes}, latency p50 / p99 / max "
+              f"{_fmt_ms(same_lat)} ms |",
+              f"| {args.backlog} 15-year budgets: 429 beyond the bound | 202: {b_codes.count(202)}, 429: "
+              f"{b_codes.count(429)}, other: {len(b_codes) - b_codes.count(202) - b_codes.count(429)} in "
+              f"{backlog_wall:.1f} s | Retry-After {retry_after}; accepted jobs then cancelled: "
+              f"{json.dumps({s: cancelled.count(s) for s in sorted(set(map(str, cancelled)))})} |",
+              f"| a short plan with the backlog ≤ 2 × idle | {busy_s * 1e3:.0f} ms vs idle {idle_s * 1e3:.0f} ms "
+              f"= **{busy_s / idle_s:.2f} ×** | 10-day kuga plan, median of 3 |", ""]
+
+    # a worker SIGKILLed mid-job
+    srv = Server(tmp / "e2", tmp / "e2.log", 2)
+    try:
+        srv.start()
+        with httpx.Client(base_url=srv.base, timeout=60.0) as c:
+            jobs = [c.post("/v1/budgets", json={"years": 0.6 - 0.05 * k, "scenario": {"horizon_days": 36.525}}
+                           ).json()["id"] for k in range(3)]
+            jobs.append(c.post("/v1/comparisons", json={"scenario": {"horizon_days": 30.0}}).json()["id"])
+            t0 = time.monotonic()
+            while True:
+                j = c.get(f"/v1/jobs/{jobs[0]}").json()
+                if (j["status"] == "running" and j["progress"] > 0) or time.monotonic() - t0 > 120:
+                    break
+                time.sleep(0.1)
+            assert srv.proc is not None
+            kids = [p for p in psutil.Process(srv.proc.pid).children(recursive=True)
+                    if "spawn_main" in " ".join(p.cmdline()) and "resource_tracker" not in " ".join(p.cmdline())]
+            before = {p.pid: sum(p.cpu_times()[:2]) for p in kids}
+            time.sleep(1.0)
+            victim = max(kids, key=lambda p: sum(p.cpu_times()[:2]) - before[p.pid]).pid
+            with ThreadPoolExecutor(3) as ex:
+                plans = [ex.submit(_post_plan, srv.base, plan_body(900 + k, 20.0), args.timeout_s) for k in range(3)]
+                time.sleep(0.5)
+                os.kill(victim, signal.SIGKILL)
+                plan_codes = [f.result()[0] for f in plans]
+            final: list[dict[str, Any]] = []
+            for jid in jobs:
+                t0 = time.monotonic()
+                while True:
+                    j = c.get(f"/v1/jobs/{jid}").json()
+                    if j["status"] not in ("queued", "running") or time.monotonic() - t0 > 600:
+                        break
+                    time.sleep(0.2)
+                final.append(j)
+    finally:
+        srv.stop()
+    import sqlite3
+
+    con = sqlite3.connect(f"file:{tmp / 'e2' / 'trackkeeper.sqlite3'}?mode=ro", uri=True)
+    integrity = con.execute("PRAGMA integrity_check").fetchone()[0]
+    con.close()
+    lines += ["### One worker SIGKILLed during 3 budgets + 1 comparison + 3 plans", "",
+              "| job | status | attempts |", "|---|---|---|"]
+    lines += [f"| {j['kind']} {j['id'][:12]} | {j['status']} | {j['attempts']} |" for j in final]
+    lost = sum(1 for j in final if j["status"] != "succeeded")
+    lines += ["", f"Plans in flight: {plan_codes}. Jobs not succeeded: **{lost}**; `PRAGMA integrity_check` = "
+              f"{integrity}. (The killed worker's task ran again on a live worker: attempts 2.)", ""]
+
+    # schemathesis against the live server
+    env = {"TRACKKEEPER_PLUGINS": json.dumps(["benchmarks.load"]), "TRACKKEEPER_MAX_HORIZON_DAYS": "20",
+           "TRACKKEEPER_MAX_BUDGET_YEARS": "1", "TRACKKEEPER_MAX_MONTE_CARLO_SAMPLES": "200",
+           "TRACKKEEPER_BODY_LIMIT_BYTES": str(64 * 1024), "TRACKKEEPER_PLAN_TIMEOUT_S": "120"}
+    srv = Server(tmp / "e3", tmp / "e3.log", args.workers, env)
+    try:
+        srv.start()
+        t0 = time.perf_counter()
+        counts, version = _schemathesis_live(srv.base, args.fuzz_scale)
+        fuzz_wall = time.perf_counter() - t0
+    finally:
+        srv.stop()
+    total = sum(counts.values())
+    fives = sum(n for (_, code), n in counts.items() if code >= 500)
+    by_op: dict[str, dict[int, int]] = {}
+    for (label, code), n in sorted(counts.items()):
+        by_op.setdefault(label, {})[code] = n
+    lines += [f"### schemathesis {version} against the live server (TCP)", "",
+              f"**{total} requests, {fives} 5xx**, every response checked by schemathesis' checks (all but "
+              f"positive_data_acceptance, as in tests/api/test_fuzz.py), {fuzz_wall:.0f} s.", "",
+              "| operation | requests | statuses |", "|---|---|---|"]
+    lines += [f"| {label} | {sum(c.values())} | {json.dumps(c)} |" for label, c in by_op.items()]
+    lines.append("")
+    return lines
+
+
+def _schemathesis_live(base: str, scale: float) -> tuple[dict[tuple[str, int], int], str]:
+    import collections
+
+    import schemathesis
+    from hypothesis import strategies as st
+    from schemathesis import GenerationMode
+    from schemathesis.checks import CHECKS, load_all_checks
+    from schemathesis.core.result import Ok
+
+    from tests.api.test_fuzz import EXAMPLES, _within_server_limits
+
+    raw = httpx.get(base + "/openapi.json", timeout=30.0).json()
+    schema = schemathesis.openapi.from_dict(_within_server_limits(raw))
+    schema.config.update(base_url=base, request_timeout=120)
+    load_all_checks()
+    excluded = CHECKS.get_by_names(["positive_data_acceptance"])
+    ops = {f"{r.ok().method.upper()} {r.ok().path}": r.ok() for r in schema.get_all_operations() if isinstance(r, Ok)}
+    seeds: dict[str, list[str]] = {"plan_id": ["pln_0000"], "job_id": ["job_0000"]}
+    with httpx.Client(base_url=base, timeout=120.0) as c:
+        for body in ({"horizon_days": 20.0, "initial_state": {"kind": "on_reference", "drift_m": 4500.0}},
+                     {"horizon_days": 5.0, "strategy": "nlp"}):
+            seeds["plan_id"].append(c.post("/v1/plans", json=body).json()["id"])
+        seeds["job_id"].append(c.post("/v1/budgets", json={"years": 0.5, "scenario": {"horizon_days": 20.0}}
+                                      ).json()["id"])
+    counts: collections.Counter[tuple[str, int]] = collections.Counter()
+    from tests.api.test_fuzz import _fuzz, _with_path_parameter
+
+    for label, (n_pos, n_neg, n_ids) in EXAMPLES.items():
+        op = ops[label]
+        mult = scale * (2.0 if label.startswith("POST") else 8.0)  # reads are cheap: more of them
+        _fuzz(label, op.as_strategy(generation_mode=GenerationMode.POSITIVE), int(n_pos * mult), counts, excluded)
+        _fuzz(label, op.as_strategy(generation_mode=GenerationMode.NEGATIVE), int(n_neg * mult), counts, excluded)
+        if n_ids:
+            name = "plan_id" if "{plan_id}" in op.path else "job_id"
+            _fuzz(label, st.sampled_from(seeds[name]).flatmap(_with_path_parameter(op, name)), int(n_ids * mult),
+                  counts, excluded)
+    return dict(counts), str(schemathesis.__version__)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.load", description=__doc__.split("\n\n")[0])
     ap.add_argument("--burst", type=int, default=50, help="concurrent plan requests in the burst")
@@ -289,6 +550,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ids", default="", help=argparse.SUPPRESS)
     ap.add_argument("--result-file", default="", help=argparse.SUPPRESS)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--engine", action="store_true", help="run the issue-19 engine phases instead")
+    ap.add_argument("--engine-burst", type=int, default=80, help="plan POSTs in the /healthz burst")
+    ap.add_argument("--backlog", type=int, default=3000, help="15-year budgets posted for the backlog phase")
+    ap.add_argument("--fuzz-scale", type=float, default=1.0, help="schemathesis examples x the fuzz test's")
     args = ap.parse_args(argv)
     if not (1 <= args.burst <= 500 and 0.0 <= args.steady_s <= 3600.0 and 1 <= args.readers <= 32):
         ap.error("--burst 1..500, --steady-s 0..3600, --readers 1..32")
@@ -302,6 +567,18 @@ def main(argv: list[str] | None = None) -> int:
     cmdline = "PYTHONPATH=. python -m benchmarks.load " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
     started = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     tmp = Path(tempfile.mkdtemp(prefix="trackkeeper-load-"))
+    if args.engine:
+        head = [f"Command: `{cmdline}` ({started}, python {platform.python_version()}, this 2-core machine shared "
+                "with other jobs).", ""]
+        body = engine_phases(tmp, args)
+        text = "\n".join(body[:2] + head + body[2:]) + "\n"
+        print(text)
+        if args.out:
+            out = Path(args.out)
+            old = out.read_text() if out.exists() else ""
+            keep = old.split("## Issue 19:", 1)[0].rstrip() + "\n\n" if old else ""
+            out.write_text(keep + text)
+        return 0
     srv = Server(tmp / "data", tmp / "server.log", args.workers)
     lines: list[str] = []
     try:

@@ -71,6 +71,7 @@ EXAMPLES: dict[str, tuple[int, int, int]] = {
     "GET /v1/plans/{plan_id}/report": (30, 0, 4),
     "GET /v1/plans/{plan_id}/opm": (30, 0, 4),
     "GET /v1/jobs/{job_id}": (40, 0, 3),
+    "DELETE /v1/jobs/{job_id}": (20, 0, 3),  # issue 19: cancel (404 unknown, 409 already finished)
     "GET /healthz": (5, 0, 0),
 }
 
