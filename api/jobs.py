@@ -606,13 +606,13 @@ class PlanGate:
         engine = self.runner.engine
         fut = engine.submit(run_plan, key, execute, *args, key=key, priority=PLAN_PRIORITY)
         deadline = time.monotonic() + timeout_s
+        finished = threading.Event()
+        fut.add_done_callback(lambda _: finished.set())
         try:
-            while True:
-                try:
-                    result: dict[str, Any] = fut.result(timeout=POLL_S)
+            while True:  # (Future.result(timeout=...) can fail inside distributed's sync on a timeout race)
+                if finished.wait(timeout=POLL_S) or fut.done():
+                    result: dict[str, Any] = fut.result()
                     return result
-                except TimeoutError:
-                    pass
                 if gone is not None and gone.is_set():
                     engine.stop_task(fut, key)
                     raise ClientGone("the client closed the connection; the plan was stopped")

@@ -438,6 +438,24 @@ async def healthz(svc: ServiceDep) -> HealthResponse:
 # --------------------------------------------------------------------------------------------------
 # app factory and runner
 # --------------------------------------------------------------------------------------------------
+def _security_as_configured(app: FastAPI, token_set: bool) -> None:
+    """The OpenAPI document describes this server: operations list the bearer requirement only when a token
+    is configured (the scheme itself stays declared, so a client knows what a token would be)."""
+    build = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is not None:
+            return app.openapi_schema
+        schema = build()
+        if not token_set:
+            for item in schema.get("paths", {}).values():
+                for op in item.values():
+                    op.pop("security", None)
+        return schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
+
+
 def _json_error_bodies(app: FastAPI) -> None:
     """Error answers are JSON everywhere, also on the HTML/text routes (report, OPM): FastAPI documents an
     extra response under the route's own media type, so the schema would promise ``text/html`` 404s."""
@@ -495,6 +513,7 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
     app.add_middleware(BodyLimitMiddleware, limit=cfg.body_limit_bytes, timeout_s=cfg.body_timeout_s)
     app.add_middleware(MethodsMiddleware, api=app)
     _json_error_bodies(app)
+    _security_as_configured(app, cfg.token is not None or cfg.read_token is not None)
     return app
 
 
@@ -605,7 +624,13 @@ def serve(host: str = "127.0.0.1", port: int = 8000, data_dir: str | Path | None
         overrides["data_dir"] = Path(data_dir)
     cfg = settings.model_copy(update=overrides) if settings is not None else Settings(**overrides)
     _check_storage(cfg)
-    uvicorn.Server(uvicorn_config(cfg, create_app(cfg))).run()
+    config = uvicorn_config(cfg, create_app(cfg))
+    try:
+        sock = config.bind_socket()  # bound before the start-up, where the engine takes ports of its own
+    except SystemExit:
+        print(f"trackkeeper: cannot listen on {cfg.host}:{cfg.port} (in use or not allowed)", file=sys.stderr)
+        raise SystemExit(2) from None
+    uvicorn.Server(config).run(sockets=[sock])
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -525,7 +525,7 @@ def _schemathesis_live(base: str, scale: float) -> tuple[dict[tuple[str, int], i
 
     for label, (n_pos, n_neg, n_ids) in EXAMPLES.items():
         op = ops[label]
-        mult = scale * (2.0 if label.startswith("POST") else 8.0)  # reads are cheap: more of them
+        mult = scale * (1.5 if label.startswith("POST") else 12.0)  # reads are cheap: more of them
         _fuzz(label, op.as_strategy(generation_mode=GenerationMode.POSITIVE), int(n_pos * mult), counts, excluded)
         _fuzz(label, op.as_strategy(generation_mode=GenerationMode.NEGATIVE), int(n_neg * mult), counts, excluded)
         if n_ids:
@@ -553,7 +553,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--engine", action="store_true", help="run the issue-19 engine phases instead")
     ap.add_argument("--engine-burst", type=int, default=80, help="plan POSTs in the /healthz burst")
     ap.add_argument("--backlog", type=int, default=3000, help="15-year budgets posted for the backlog phase")
-    ap.add_argument("--fuzz-scale", type=float, default=1.0, help="schemathesis examples x the fuzz test's")
+    ap.add_argument("--fuzz-scale", type=float, default=1.1, help="schemathesis examples x the fuzz test's")
     args = ap.parse_args(argv)
     if not (1 <= args.burst <= 500 and 0.0 <= args.steady_s <= 3600.0 and 1 <= args.readers <= 32):
         ap.error("--burst 1..500, --steady-s 0..3600, --readers 1..32")
