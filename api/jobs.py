@@ -168,8 +168,7 @@ class Engine:
         self.cluster: Any = None
         self.client: Any = None
         cfg = {"distributed.scheduler.allowed-failures": int(task_retries),
-               "distributed.scheduler.worker-saturation": 1.0,  # one task per worker thread, the rest wait
-               "distributed.worker.daemon": False}
+               "distributed.scheduler.worker-saturation": 1.0}  # one task per worker thread, the rest wait
         with dask.config.set(cfg):
             if scheduler:
                 try:
@@ -372,8 +371,20 @@ class JobRunner:
             del self._dispatched[job_id]
             self.engine.where.pop(key, None)
             self._lock.notify_all()
-        if fut.status == "cancelled":
-            return  # cancelled by us: the row was booked (cancelled, handed back) before the cancel
+        try:
+            self._outcome(job_id, fut)
+        except Exception as exc:  # an outcome that cannot even be read (e.g. not deserialisable)
+            log.exception("job %s: outcome unreadable", job_id)
+            self._book(job_id, "failed", None, {"type": type(exc).__name__, "message": str(exc)[:2000]}, "failed")
+
+    def _outcome(self, job_id: str, fut: Any) -> None:
+        if fut.status == "cancelled":  # not by us (we forget the task first): the scheduler lost it
+            with self._lock:
+                closed = self._closed
+            if not closed:
+                self.storage.requeue_job(job_id, "its task was lost by the scheduler; queued again")
+                self.wake()
+            return
         exc = fut.exception()
         if exc is None:
             self._book(job_id, "succeeded", fut.result(), None, "succeeded")

@@ -575,3 +575,24 @@ def test_storage_migrates_a_version_1_database(tmp_path: Path) -> None:
     row = s.get_job("job_old")
     assert row is not None and row.status == "cancelled"
     s.close()
+
+
+# --------------------------------------------------------------------------------------------------
+# an existing Dask cluster (TRACKKEEPER_SCHEDULER)
+# --------------------------------------------------------------------------------------------------
+def test_service_on_an_existing_scheduler(tmp_path: Path) -> None:
+    """``scheduler = tcp://...``: plans and jobs run on that cluster's workers; the service leaves it running."""
+    import distributed
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
+                                  host="127.0.0.1") as cluster:
+        app = create_app(Settings(data_dir=tmp_path / "data", scheduler=cluster.scheduler_address))
+        with TestClient(app) as c:
+            assert c.post("/v1/plans", json={"horizon_days": 5.0}).status_code == 201
+            job = c.post("/v1/budgets", json={"years": 0.03, "scenario": {"horizon_days": 5.0}}).json()
+            done = _job(c, job["links"]["self"])
+            assert done["status"] == "succeeded" and done["attempts"] == 1, done
+        with distributed.Client(cluster) as client:  # still serving after the service stopped
+            assert client.submit(sum, [1, 2], pure=False).result() == 3
+    with pytest.raises(Exception, match="scheduler"):
+        Settings(data_dir=tmp_path, scheduler="http://nowhere:1")
