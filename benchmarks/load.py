@@ -685,7 +685,10 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:
-        Path(args.out).write_text(text)
+        out = Path(args.out)
+        old = out.read_text() if out.exists() else ""
+        engine = "## Issue 19:" + old.split("## Issue 19:", 1)[1] if "## Issue 19:" in old else ""
+        out.write_text(text + ("\n" + engine if engine else ""))  # the --engine section is kept
     return 0 if not errors else 1
 
 
