@@ -68,6 +68,7 @@ from api.settings import Settings
 from api.storage import Storage, StorageError, StorageWriteError
 
 log = logging.getLogger("trackkeeper.server")
+SWITCH_INTERVAL_S = 0.001  # s: the event loop (health, reads) gets the GIL back sooner from request threads
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]
@@ -339,8 +340,8 @@ health = APIRouter(tags=["health"])
 
 @plans.post("", status_code=201, response_model=PlanResponse, responses=_ERRORS,
             dependencies=[Depends(require_token)], summary="Plan ground-track maintenance and store the plan")
-async def create_plan(request: Request, body: PlanRequest, response: Response, svc: ServiceDep,
-                      idempotency_key: IdempotencyKey = None) -> PlanResponse:
+async def create_plan(request: Request, body: PlanRequest, svc: ServiceDep,
+                      idempotency_key: IdempotencyKey = None) -> Response:
     gone = threading.Event()
     outcome: list[Any] = []
 
@@ -351,22 +352,22 @@ async def create_plan(request: Request, body: PlanRequest, response: Response, s
                 gone.set()
                 return
 
+    def plan_json() -> tuple[bytes, str, bool]:  # serialised in the thread: a large plan never holds the loop
+        plan, replayed = svc.create_plan(body, idempotency_key, gone)
+        return plan.model_dump_json().encode(), plan.links.self, replayed
+
     async with anyio.create_task_group() as tg:
         tg.start_soon(watch_disconnect)
         try:
-            outcome.append(await anyio.to_thread.run_sync(svc.create_plan, body, idempotency_key, gone,
-                                                          limiter=request.app.state.plan_limiter))
+            outcome.append(await anyio.to_thread.run_sync(plan_json, limiter=request.app.state.plan_limiter))
         except Exception as exc:  # re-raised outside the task group (not as an ExceptionGroup)
             outcome.append(exc)
         tg.cancel_scope.cancel()
     if isinstance(outcome[0], Exception):
         raise outcome[0]
-    plan: PlanResponse = outcome[0][0]
-    replayed: bool = outcome[0][1]
-    response.headers["Location"] = plan.links.self
-    if replayed:
-        response.headers["Idempotent-Replayed"] = "true"
-    return plan
+    content, location, replayed = outcome[0]
+    headers = {"Location": location, **({"Idempotent-Replayed": "true"} if replayed else {})}
+    return Response(content, status_code=201, media_type="application/json", headers=headers)
 
 
 @plans.get("", response_model=PlanPage, responses=_READ_ERRORS, dependencies=_READ,
@@ -630,6 +631,7 @@ def serve(host: str = "127.0.0.1", port: int = 8000, data_dir: str | Path | None
     except SystemExit:
         print(f"trackkeeper: cannot listen on {cfg.host}:{cfg.port} (in use or not allowed)", file=sys.stderr)
         raise SystemExit(2) from None
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     uvicorn.Server(config).run(sockets=[sock])
 
 

@@ -1156,7 +1156,6 @@ class PlanService:
         ``gone`` is set (the client disconnected)."""
         self._check_plan_limits(req, ["body"])
         fn = self._strategy(req.strategy, ["body", "strategy"])
-        self._admit(req, req.horizon_days, ["body"])
         h = request_hash(req)
         gate = self.gate
         plan_id = f"pln_{uuid.uuid4().hex}"
@@ -1182,8 +1181,9 @@ class PlanService:
                     raise self._conflict(IdempotencyConflict(idempotency_key, rec.resource_id))
                 if self.storage.get_plan(rec.resource_id) is not None:
                     return self.get_plan(rec.resource_id), True
-        gate.admit()
+        gate.admit()  # a slot first (429 at once when full), then the case checks that cost
         try:
+            self._admit(req, req.horizon_days, ["body"])
             if idempotency_key is None:
                 stored, replayed = compute(), False
             else:

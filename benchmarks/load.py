@@ -346,32 +346,23 @@ def engine_phases(tmp: Path, args: argparse.Namespace) -> list[str]:
                            args.timeout_s)[1] for k in range(3)]
         idle_s = float(np.median(idle))
 
-        # /healthz during a burst of plan POSTs
-        hz: list[float] = []
-        hz_err = [0]
-        stop = threading.Event()
-
-        def sample() -> None:
-            with httpx.Client(base_url=srv.base, timeout=30.0) as c:
-                while not stop.is_set():
-                    t = time.perf_counter()
-                    try:
-                        ok = c.get("/healthz").status_code == 200
-                    except httpx.HTTPError:
-                        ok = False
-                    hz.append(time.perf_counter() - t)
-                    hz_err[0] += 0 if ok else 1
-                    time.sleep(0.02)
-
-        sampler = threading.Thread(target=sample, daemon=True)
-        sampler.start()
+        # /healthz during a burst of plan POSTs, sampled from a second process (the burst's 80 client threads
+        # reading large plan bodies would otherwise delay the sampler in this one: measured, 0.5 s at p99)
+        stop_file, hz_file = tmp / "hz.stop", tmp / "hz.json"
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+        sampler = subprocess.Popen([sys.executable, "-m", "benchmarks.load", "--health-sampler", srv.base,
+                                    "--result-file", str(hz_file), "--stop-file", str(stop_file)], cwd=ROOT, env=env)
+        time.sleep(2.0)
         t0 = time.perf_counter()
         with ThreadPoolExecutor(args.engine_burst) as ex:
             codes = list(ex.map(lambda k: _post_plan(srv.base, plan_body(k, 10.0), args.timeout_s)[0],
                                 range(args.engine_burst)))
         burst_wall = time.perf_counter() - t0
-        stop.set()
-        sampler.join(timeout=30.0)
+        stop_file.touch()
+        sampler.wait(timeout=60.0)
+        sampled = json.loads(hz_file.read_text())
+        hz, hz_err = sampled["latencies"], [sampled["errors"]]
         by_code = {c: codes.count(c) for c in sorted(set(codes))}
 
         # 20 concurrent same-key POSTs: worker CPU against one plan's
@@ -535,6 +526,24 @@ def _schemathesis_live(base: str, scale: float) -> tuple[dict[tuple[str, int], i
     return dict(counts), str(schemathesis.__version__)
 
 
+def health_sampler(base: str, result_file: str, stop_file: str) -> None:
+    """``GET /healthz`` every 20 ms until ``stop_file`` exists (at most 10 minutes); latencies to JSON."""
+    lat: list[float] = []
+    errors = 0
+    t_end = time.monotonic() + 600.0
+    with httpx.Client(base_url=base, timeout=30.0) as c:
+        while not Path(stop_file).exists() and time.monotonic() < t_end:
+            t = time.perf_counter()
+            try:
+                ok = c.get("/healthz").status_code == 200
+            except httpx.HTTPError:
+                ok = False
+            lat.append(time.perf_counter() - t)
+            errors += 0 if ok else 1
+            time.sleep(0.02)
+    Path(result_file).write_text(json.dumps({"latencies": lat, "errors": errors}))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.load", description=__doc__.split("\n\n")[0])
     ap.add_argument("--burst", type=int, default=50, help="concurrent plan requests in the burst")
@@ -553,11 +562,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--engine", action="store_true", help="run the issue-19 engine phases instead")
     ap.add_argument("--engine-burst", type=int, default=80, help="plan POSTs in the /healthz burst")
     ap.add_argument("--backlog", type=int, default=3000, help="15-year budgets posted for the backlog phase")
+    ap.add_argument("--health-sampler", default=None, help=argparse.SUPPRESS)  # internal: the 2nd process
+    ap.add_argument("--stop-file", default="", help=argparse.SUPPRESS)
     ap.add_argument("--fuzz-scale", type=float, default=1.1, help="schemathesis examples x the fuzz test's")
     args = ap.parse_args(argv)
     if not (1 <= args.burst <= 500 and 0.0 <= args.steady_s <= 3600.0 and 1 <= args.readers <= 32):
         ap.error("--burst 1..500, --steady-s 0..3600, --readers 1..32")
 
+    if args.health_sampler:
+        health_sampler(args.health_sampler, args.result_file, args.stop_file)
+        return 0
     if args.steady_client:  # the second process: run, write JSON to --result-file (never a pipe: it can fill)
         res = steady_client(args.steady_client, args.steady_s, args.readers, args.think_s, args.horizon_days,
                             args.timeout_s, args.max_requests, [i for i in args.ids.split(",") if i], args.seed)
