@@ -338,6 +338,15 @@ jobs = APIRouter(prefix="/v1", tags=["jobs"])
 health = APIRouter(tags=["health"])
 
 
+def _plan_limiter(request: Request) -> anyio.CapacityLimiter:
+    """The plans' own thread pool (reads and health never wait for a thread a plan holds)."""
+    limiter: anyio.CapacityLimiter | None = getattr(request.app.state, "plan_limiter", None)
+    if limiter is None:  # an app served without its lifespan (tests driving the service themselves)
+        settings: Settings = request.app.state.settings
+        limiter = request.app.state.plan_limiter = anyio.CapacityLimiter(settings.max_queued_jobs + 8)
+    return limiter
+
+
 @plans.post("", status_code=201, response_model=PlanResponse, responses=_ERRORS,
             dependencies=[Depends(require_token)], summary="Plan ground-track maintenance and store the plan")
 async def create_plan(request: Request, body: PlanRequest, svc: ServiceDep,
@@ -359,7 +368,7 @@ async def create_plan(request: Request, body: PlanRequest, svc: ServiceDep,
     async with anyio.create_task_group() as tg:
         tg.start_soon(watch_disconnect)
         try:
-            outcome.append(await anyio.to_thread.run_sync(plan_json, limiter=request.app.state.plan_limiter))
+            outcome.append(await anyio.to_thread.run_sync(plan_json, limiter=_plan_limiter(request)))
         except Exception as exc:  # re-raised outside the task group (not as an ExceptionGroup)
             outcome.append(exc)
         tg.cancel_scope.cancel()
