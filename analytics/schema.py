@@ -19,12 +19,14 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from datetime import UTC, date, datetime, timedelta
 from typing import Annotated, Any, Literal, Union, get_args
 
 from pydantic import (
     AwareDatetime,
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
     ValidationInfo,
@@ -52,7 +54,7 @@ StrategyName = Literal["nlp", "milp", "kuga", "galski", "constant"]
 STRATEGY_NAMES: tuple[str, ...] = get_args(StrategyName)
 PresetProfileName = Literal["moderate", "critical", "critical_360", "quiet"]
 PlanStatusName = Literal["optimal", "degraded", "infeasible", "limit", "numerical", "invalid-input", "unverified"]
-JobStatusName = Literal["queued", "running", "succeeded", "failed", "interrupted"]
+JobStatusName = Literal["queued", "running", "succeeded", "failed", "cancelled", "interrupted"]
 
 
 def phys(
@@ -105,6 +107,25 @@ class _Tagged(_Request):
 
 class _Response(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+_ISO_WITH_OFFSET = re.compile(
+    r"^\d{4}-\d{2}-\d{2}[Tt ]\d{2}:\d{2}(:\d{2}(\.\d{1,9})?)?([Zz]|[+-]\d{2}:?\d{2})$")
+ISO_EPOCH_ALLOWED = "an ISO-8601 date-time with a UTC offset, e.g. 2001-01-01T00:00:00Z"
+
+
+def _iso_text_only(v: Any) -> Any:
+    """Epochs only as ISO-8601 text with an offset: never a number read as Unix time (0, "1000000000")."""
+    if isinstance(v, datetime):  # constructed in Python (defaults, the command line)
+        return v
+    if not isinstance(v, str) or not _ISO_WITH_OFFSET.match(v.strip()):
+        shown = v if isinstance(v, str | int | float | bool) or v is None else str(v)
+        raise PydanticCustomError("datetime_parsing", "{shown} is not {allowed}",
+                                  {"value": shown, "shown": json.dumps(shown), "allowed": ISO_EPOCH_ALLOWED})
+    return v
+
+
+IsoEpoch = Annotated[AwareDatetime, BeforeValidator(_iso_text_only)]
 
 
 def _utc_epoch(v: datetime, field: str) -> datetime:
@@ -218,7 +239,7 @@ class OnReferenceState(_Tagged):
     """The satellite on the reference orbit at ``epoch`` (numerically averaged osculating state)."""
 
     kind: Literal["on_reference"] = "on_reference"
-    epoch: AwareDatetime = Field(default=DEFAULT_EPOCH, description="ISO-8601 with offset; converted to UTC")
+    epoch: IsoEpoch = Field(default=DEFAULT_EPOCH, description="ISO-8601 with offset; converted to UTC")
     argument_of_latitude_deg: float = phys(0.0, 0.0, 360.0, "deg", "mean argument of latitude", hi_open=True)
     drift_m: float = _drift_field()
 
@@ -232,7 +253,7 @@ class ElementsState(_Tagged):
     """Osculating Keplerian elements in EME2000 at ``epoch`` (mean elements by numerical averaging)."""
 
     kind: Literal["elements"] = "elements"
-    epoch: AwareDatetime
+    epoch: IsoEpoch
     semi_major_axis_m: float = phys(..., LEO_MIN_M, LEO_MAX_M, "m", "osculating semi-major axis")
     eccentricity: float = phys(..., 0.0, 0.1, "-", "osculating eccentricity", hi_open=True)
     inclination_deg: float = phys(..., 1.0, 179.0, "deg", "inclination (a defined node)")
@@ -266,7 +287,7 @@ class TleState(_Tagged):
 
     kind: Literal["tle"] = "tle"
     tle: str = Field(min_length=138, max_length=240, description="the two (or three, with a name) TLE lines")
-    epoch: AwareDatetime = Field(description="plan epoch (default: the element set's epoch)")
+    epoch: IsoEpoch = Field(description="plan epoch (default: the element set's epoch)")
     drift_m: float = _drift_field()
 
     @model_validator(mode="before")
@@ -288,7 +309,7 @@ class OpmState(_Tagged):
 
     kind: Literal["opm"] = "opm"
     opm: str = Field(min_length=40, max_length=100_000, pattern=r"\n", description="the OPM text (KVN), not a path")
-    epoch: AwareDatetime = Field(description="the OPM's EPOCH (filled from the text)")
+    epoch: IsoEpoch = Field(description="the OPM's EPOCH (filled from the text)")
     drift_m: float = _drift_field()
 
     @model_validator(mode="before")
@@ -312,7 +333,7 @@ class CartesianState(_Tagged):
     """Osculating Cartesian state in EME2000 (m, m/s) at ``epoch``."""
 
     kind: Literal["cartesian"] = "cartesian"
-    epoch: AwareDatetime
+    epoch: IsoEpoch
     frame: Literal["EME2000"] = "EME2000"
     position_m: tuple[Annotated[float, _POS], Annotated[float, _POS], Annotated[float, _POS]]
     velocity_mps: tuple[Annotated[float, _VEL], Annotated[float, _VEL], Annotated[float, _VEL]]
@@ -404,8 +425,8 @@ class KugaOptions(_Request):
 class BurnInterval(_Request):
     """An interval of time, UTC (ISO-8601 with offset), inside the horizon."""
 
-    start: AwareDatetime
-    end: AwareDatetime
+    start: IsoEpoch
+    end: IsoEpoch
 
     @field_validator("end")
     @classmethod
