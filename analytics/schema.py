@@ -48,6 +48,7 @@ EPOCH_MIN = datetime(1958, 1, 1, tzinfo=UTC)  # CelesTrak space weather starts 1
 EPOCH_MAX = datetime(2100, 1, 1, tzinfo=UTC)
 MAX_PROFILE_DAYS = 40_000  # days (~110 years), inline series length bound
 DAYS_PER_YEAR = 365.25
+MIN_CLOSED_LOOP_DAYS = 0.1  # days: analytics.closed_loop.SimulationConfig's shortest run (galski, constant)
 MIN_HORIZON_DAYS = 0.01  # days (14.4 min): shortest planning horizon; shorter plans nothing
 
 StrategyName = Literal["nlp", "milp", "kuga", "galski", "constant"]
@@ -636,7 +637,7 @@ class PlanRequest(_Request):
     eccentricity_tolerance: float = phys(
         2e-4, 0.0, 0.01, "-", "allowed |e - e_frozen| of the mean eccentricity vector", lo_open=True
     )
-    fuel_budget_kg: float | None = phys(None, 0.0, 1e5, "kg", "propellant available for the horizon")
+    fuel_budget_kg: float | None = phys(None, 0.0, 1e5, "kg", "propellant available for the horizon", lo_open=True)
     strategy: StrategyName = "kuga"
     kuga: KugaOptions = Field(default_factory=KugaOptions)
     constraints: PlanConstraints = Field(default_factory=PlanConstraints)
@@ -679,6 +680,18 @@ class PlanRequest(_Request):
         if st is not None and isinstance(horizon, float):
             check_profile_covers(prof, st.epoch, horizon, "plan horizon")
         return prof
+
+    @field_validator("strategy")
+    @classmethod
+    def _closed_loop_horizon(cls, strategy: str, info: ValidationInfo) -> str:
+        horizon = info.data.get("horizon_days")
+        if strategy in ("galski", "constant") and isinstance(horizon, float) and horizon < MIN_CLOSED_LOOP_DAYS:
+            raise PydanticCustomError(
+                "closed_loop_horizon",
+                "horizon_days = {value} days is too short for the closed-loop law {law}; allowed {allowed}",
+                {"value": horizon, "law": strategy, "allowed": f"[{MIN_CLOSED_LOOP_DAYS:g}, ...] days"},
+            )
+        return strategy
 
     @property
     def epoch(self) -> datetime:

@@ -68,7 +68,7 @@ import numpy as np
 from analytics.case import Case, build_case
 from analytics.outcome import DriftPrediction, PlanOutcome
 from analytics.plan_result import MAX_SERIES_POINTS, iso_epoch
-from analytics.schema import OnReferenceState, PlanRequest, PresetProfile
+from analytics.schema import MIN_CLOSED_LOOP_DAYS, OnReferenceState, PlanRequest, PresetProfile
 from models.constants import MU_EARTH, SECONDS_PER_DAY
 from models.errors import InputError
 from models.reference import frozen_eccentricity
@@ -99,7 +99,6 @@ DDOT_STEP_S = 6 * 3600.0
 PREDICTION_STEP_S = 3600.0  # s, finest grid of the optimal plans' drift prediction
 PREDICTION_MAX_POINTS = 4000  # the grid is coarsened beyond this (the presentation keeps 2000)
 CLOSED_LOOP_LAWS = ("galski", "constant")
-MIN_CLOSED_LOOP_DAYS = 0.1  # analytics.closed_loop.SimulationConfig's shortest run
 GALSKI_DDOT_MODE = "arc"
 TARGET_MARGIN_FRACTION = 0.01  # second targeting round: margin 1 % of the half band ...
 TARGET_MARGIN_MIN_M = 7.0  # ... and at least this (benchmarks/results/planner_truth.md)

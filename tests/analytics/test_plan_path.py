@@ -117,3 +117,14 @@ def test_bad_constraint_is_rejected_naming_the_field(field: str, value: float) -
     with pytest.raises(ValidationError) as exc:
         _request(constraints={field: value})
     assert field in str(exc.value)
+
+
+@pytest.mark.parametrize("extra, field", [({"strategy": "galski", "horizon_days": 0.05}, "strategy"),
+                                          ({"fuel_budget_kg": 0.0}, "fuel_budget_kg")])
+def test_requests_that_failed_in_the_worker_are_rejected_at_admission(extra: dict[str, object], field: str) -> None:
+    """Issue 19 finding 7: these were accepted (202) and failed in the worker after the work."""
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError) as exc:
+        _request(**extra)
+    assert field in str(exc.value)
