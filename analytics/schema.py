@@ -505,11 +505,6 @@ class CelestrakProfile(_Tagged):
                 "date_range", "{field} = {value} is outside the CelesTrak data's range {allowed}",
                 {"field": info.field_name, "value": d.isoformat(), "allowed": f"[{first}, {last}]"},
             )
-        if not (EPOCH_MIN.date() - timedelta(days=200) <= d <= EPOCH_MAX.date()):
-            raise PydanticCustomError(
-                "date_range", "{field} = {value} is outside the allowed range {allowed}",
-                {"field": info.field_name, "value": d.isoformat(), "allowed": "[1957-06-15, 2100-01-01]"},
-            )
         return d
 
     @field_validator("end")

@@ -168,7 +168,7 @@ def _fuel_bound(req: PlanRequest, sc: Case, prof: DdotProfile, gain: float, x0: 
 
 def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
     """nlp / milp from the caller's state, targeted in the truth (see the module docstring)."""
-    from analytics.targeting import execute, identify, scaled, target_in_truth
+    from analytics.targeting import centre_free_pairs, execute, identify, scaled, target_in_truth
     from models.truth import InitialState
 
     sc = build_case(req, with_profile=True)
@@ -185,9 +185,10 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
     lo, hi = sc.band_m
 
     def solve(ddot: DdotProfile, gain_per_s: float, x: DriftState, margin_m: float) -> Plan:
-        return plan_optimal(sc.ref, ddot.t_s, ddot.ddot_mps2, x.d_m, x.d_dot_mps, sc.band_m, sc.horizon_s,
-                            satellite=sc.satellite, options=plan_options(req, strategy, margin_m), ex0=x.ex,
-                            ey0=x.ey, gain_per_s=gain_per_s)
+        p = plan_optimal(sc.ref, ddot.t_s, ddot.ddot_mps2, x.d_m, x.d_dot_mps, sc.band_m, sc.horizon_s,
+                         satellite=sc.satellite, options=plan_options(req, strategy, margin_m), ex0=x.ex,
+                         ey0=x.ey, gain_per_s=gain_per_s)
+        return replace(p, maneuvers=centre_free_pairs(p.maneuvers, float(sc.mean0.u_rad), sc.ref.u_dot))
 
     t_solve = time.perf_counter()
     plan = solve(prof, gain, x0, 0.0)

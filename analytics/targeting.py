@@ -58,6 +58,21 @@ def burn_times(m: Maneuver, u0_rad: float, u_rate: float) -> tuple[float, float]
     return t1, t1 + sep
 
 
+def centre_free_pairs(maneuvers: Sequence[Maneuver], u0_rad: float, u_rate: float) -> tuple[Maneuver, ...]:
+    """Pairs with Δe = 0 (equal halves, u2 = u1 + π) may sit at any phase (Kuga Eqs 46-48, the degenerate
+    direction): put their first burn a quarter orbit before the epoch, so the pair is centred exactly on the
+    model's jump time instead of at the nearest pass of the solver's u1 (up to half an orbit away)."""
+    out = []
+    for m in maneuvers:
+        free = (m.delta_ex == 0.0 and m.delta_ey == 0.0 and m.dv1_mps == m.dv2_mps and m.dv1_mps != 0.0
+                and abs(((m.u2_rad - m.u1_rad) % TWO_PI) - math.pi) < 1e-9)
+        if free:
+            u1 = (u0_rad + u_rate * (m.epoch_s - 0.5 * math.pi / u_rate)) % TWO_PI
+            m = replace(m, u1_rad=u1, u2_rad=(u1 + math.pi) % TWO_PI)
+        out.append(m)
+    return tuple(out)
+
+
 def maneuver_burns(m: Maneuver, u0_rad: float, u_rate: float, scale: float = 1.0) -> list[Burn]:
     """The maneuver's tangential burns (RTN ΔV), sizes scaled by ``scale`` (a targeting correction)."""
     t1, t2 = burn_times(m, u0_rad, u_rate)

@@ -214,6 +214,11 @@ def speed_section(quick: bool) -> tuple[str, dict[tuple[str, float], Plan]]:
 # --------------------------------------------------------------------------------------------------
 # open-loop truth verification
 # --------------------------------------------------------------------------------------------------
+def centred(sc: Scenario, plan: Plan) -> Plan:
+    """The plan with its Δe-free pairs centred on their epochs, as the plan path executes them."""
+    return replace(plan, maneuvers=targeting.centre_free_pairs(plan.maneuvers, float(sc.ini.mean.u_rad), sc.ref.u_dot))
+
+
 def execute(sc: Scenario, plan: Plan, scales: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The plan's maneuvers in the truth through the one executor (analytics.targeting.execute); orbit-averaged D."""
     run = targeting.execute(sc.prop, sc.ini.y0, sc.ini.track, float(sc.ini.mean.u_rad), plan.maneuvers,
@@ -242,7 +247,8 @@ def truth_section(quick: bool) -> str:
         model = forecast_model(sc)
         x0 = DriftState(0.0, 0.0, sc.v0, sc.ref.ex, sc.ref.ey)
         # ---- the plan as it is, executed open loop ----
-        plan = solve_problem(ControlProblem(model, x0, -half, half, 365 * DAY), PlanOptions(), satellite=sat)
+        plan = centred(sc, solve_problem(ControlProblem(model, x0, -half, half, 365 * DAY), PlanOptions(),
+                                         satellite=sat))
         ep = np.array([m.epoch_s for m in plan.maneuvers])
         da = np.array([m.delta_a_m for m in plan.maneuvers])
         wall = time.perf_counter()
@@ -257,7 +263,7 @@ def truth_section(quick: bool) -> str:
         model_pk, x0_pk = model, x0
         for rnd in range(2):
             pbm = ControlProblem(model_pk, x0_pk, -half, half, 365 * DAY, margins=Margins(sigma_d_m=margin / 3.0))
-            plan = solve_problem(pbm, PlanOptions(), satellite=sat)
+            plan = centred(sc, solve_problem(pbm, PlanOptions(), satellite=sat))
             lb_nominal = count_lower_bound(ControlProblem(model_pk, x0_pk, -half, half, 365 * DAY)).count
             ep = np.array([m.epoch_s for m in plan.maneuvers])
             da = np.array([m.delta_a_m for m in plan.maneuvers])

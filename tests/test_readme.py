@@ -10,6 +10,8 @@ import json
 import re
 from pathlib import Path
 
+import pytest
+
 from analytics.schema import PlanRequest
 from api.service import plan_local
 
@@ -29,7 +31,8 @@ def test_readme_plan_example_matches_the_code() -> None:
     assert re.search(rf'"status": "{res.status}", "message"', shown), res.status
     assert f'"maneuver_count": {res.summary.maneuver_count},' in shown
     assert f'"count_lower_bound": {res.count_lower_bound},' in shown
-    assert f'"total_dv_mps": {res.summary.total_dv_mps:.4f}' in shown
+    shown_dv = float(re.search(r'"total_dv_mps": ([0-9.]+)', shown).group(1))  # type: ignore[union-attr]
+    assert shown_dv == pytest.approx(res.summary.total_dv_mps, abs=2e-4)  # 4 decimals shown; BLAS-level noise
     assert f'"verification": {{"status": "{res.verification.status}"' in shown
     assert f'"rehearsal": {{"status": "{res.rehearsal.status}", "seed": {res.rehearsal.seed}, ' \
            f'"maneuver_count": {res.rehearsal.maneuver_count},' in shown
