@@ -213,7 +213,7 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
             out = float(np.sum((run.drift_m < lo) | (run.drift_m > hi))) * float(run.t_s[1] - run.t_s[0])
             ep = np.array([m.epoch_s for m in ms])
             da = np.array([m.delta_a_m * s for m, s in zip(ms, scales, strict=True)])
-            prof_id, d0_id, v0_id, gam_id, rms = identify(run.t_s, run.drift_m, ep, da, sc.horizon_s + DDOT_STEP_S)
+            prof_id, _, v0_id, gam_id, rms = identify(run.t_s, run.drift_m, ep, da, sc.horizon_s + DDOT_STEP_S)
             bias = {"ddot_scale": float(np.mean(prof_id.ddot(grid[grid <= sc.horizon_s])) /
                                         np.mean(prof.ddot(grid[grid <= sc.horizon_s]))),
                     "gain_ratio": gam_id / model.gain_per_s, "fit_rms_m": rms}
@@ -227,7 +227,7 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
                 break
             # second round: the model identified from this truth run, a margin for the in-arc model error
             model = replace(model, ddot=prof_id, gain_per_s=gam_id)
-            x_plan = DriftState(0.0, d0_id, v0_id, x0.ex, x0.ey)
+            x_plan = DriftState(0.0, x0.d_m, v0_id, x0.ex, x0.ey)  # D0 is known; the fit's intercept is noise
             margin = max(TARGET_MARGIN_MIN_M, TARGET_MARGIN_FRACTION * 0.5 * (hi - lo))
             grid_id = np.asarray(prof_id.t_s, dtype=float)
             replanned = solve(DdotProfile(grid_id, prof_id.ddot_mps2, source=prof_id.source), gam_id, x_plan, margin)

@@ -29,9 +29,13 @@ import psutil
 import pytest
 from fastapi.testclient import TestClient
 
+from analytics.outcome import PlanOutcome
+from analytics.plan_path import Registry
+from analytics.registry import default_registry
+from analytics.strategies import kuga_strategy
 from api.schemas import PlanRequest
 from api.server import create_app
-from api.service import PlanOutcome, PlanService, Registry, default_registry, kuga_strategy
+from api.service import PlanService
 from api.settings import Settings
 from api.storage import Storage, StorageError
 
