@@ -64,8 +64,6 @@ class Case:
         return np.asarray(self.mean0.as_array(), dtype=float)
 
 
-Scenario = Case  # the name the strategies and tests used before the case moved here
-
 
 # ==================================================================================================
 # building the case (shared by every strategy)
@@ -240,6 +238,3 @@ def _anchor(track: ReferenceTrack, mean0: NonSingular) -> ReferenceTrack:
     raan0 = track.raan0_rad + two_pi * round((mean0.raan_rad - track.raan0_rad) / two_pi)
     u0 = track.u0_rad + two_pi * round((mean0.u_rad - track.u0_rad) / two_pi)
     return ReferenceTrack(track.ref, raan0, u0)
-
-
-build_scenario = build_case

@@ -333,7 +333,7 @@ def closed_loop_law_strategy(req: PlanRequest, law: str) -> PlanOutcome:
                        navigation=False, epoch=sc.epoch, ddot_mode=GALSKI_DDOT_MODE)
     ddot = ddot_model(lsc.ddot, sc.profile, sc.satellite, ref, sc.epoch, lsc.days)
     controller = build_controller(lsc, ref, ddot, limits_m=limits)
-    u0 = math.radians(st.argument_of_latitude_deg) + d0 * ref.revs_per_day / R_EARTH  # as build_scenario's state
+    u0 = math.radians(st.argument_of_latitude_deg) + d0 * ref.revs_per_day / R_EARTH  # as build_case's state
     u0 = (u0 + math.pi) % (2.0 * math.pi) - math.pi
     cfg = SimulationConfig(days=req.horizon_days, deadband_m=max(abs(limits[0]), abs(limits[1])),
                            navigation=False, seed=0, u0_rad=u0)

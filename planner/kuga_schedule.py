@@ -100,7 +100,7 @@ def eccentricity_correction(dev: tuple[float, float], delta_a: float, a: float,
 
 def drift_along(track: ReferenceTrack, t: np.ndarray, xs: np.ndarray) -> np.ndarray:
     """Galski Eq 1 on the continuous mean RAAN and u of the mean-element model, *without* wrapping: the
-    track is anchored within half a turn of the initial state (:func:`build_scenario`), so a slow node
+    track is anchored within half a turn of the initial state (``analytics.case.build_case``), so a slow node
     drift (luni-solar inclination change) that the phase compensates never shows as a 2πR/(N+P/Q) jump."""
     ref = track.ref
     d_raan = xs[:, 4] - (track.raan0_rad + ref.raan_dot * t)

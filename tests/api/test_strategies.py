@@ -1,4 +1,4 @@
-"""The plan-level strategies of api/strategies.py through the HTTP API and the command line.
+"""The plan-level strategies of analytics/strategies.py through the HTTP API and the command line.
 
 * ``galski`` / ``constant``: a plan is what the law commands in the closed loop; the maneuvers must be
   those of the same law run directly through analytics (``analytics.scenario.run_scenario``, an
