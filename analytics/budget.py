@@ -99,6 +99,7 @@ from models.satellite import Satellite, propellant_for_dv
 from models.satellite import preset as satellite_preset
 from models.spaceweather import SolarProfile, ValueFlag
 from models.truth import ALT_GRID_M, U_GRID, default_truth, initial_state_on_reference, radius_profile
+from models.versions import package_versions
 from planner import kuga
 from planner.galski import galski_delta_a_m, window_samples
 
@@ -1014,21 +1015,7 @@ class BudgetResult:
 
 
 def _versions() -> dict[str, str]:
-    import platform
-
-    import numba
-    import scipy
-
-    out = {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
-           "numba": numba.__version__}
-    from importlib.metadata import PackageNotFoundError, version
-
-    for pkg in ("dask", "distributed"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:  # pragma: no cover - dask is a dependency
-            pass
-    return out
+    return package_versions("numpy", "scipy", "numba", "dask", "distributed")
 
 
 def run_budget(spec: BudgetSpec, client: Any = None, progress: ProgressHook | None = None) -> BudgetResult:

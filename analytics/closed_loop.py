@@ -45,7 +45,6 @@ Simplifications (see the module's tests and the report of benchmarks):
 from __future__ import annotations
 
 import math
-import platform
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -67,6 +66,7 @@ from models.reference import ReferenceOrbit
 from models.satellite import Satellite, burn_duration_s
 from models.spaceweather import SolarProfile
 from models.truth import default_truth, initial_state_on_reference
+from models.versions import package_versions
 from planner.controller import Controller, ManeuverCommand, Observation
 from planner.two_burn import single_tangential, two_burn
 
@@ -335,11 +335,7 @@ def _validate_inputs(config: SimulationConfig, controller: Controller, truth_pro
 
 
 def _versions() -> dict[str, str]:
-    import numba
-    import scipy
-
-    return {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
-            "numba": numba.__version__}
+    return package_versions("numpy", "scipy", "numba")
 
 
 def _continuous_drift(track: ReferenceTrack, t: np.ndarray, raan: np.ndarray, u: np.ndarray) -> np.ndarray:

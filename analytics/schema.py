@@ -832,7 +832,7 @@ class InitialStateOut(_Response):
 
 class PlanSummaryOut(_Response):
     """Fuel figures; ``propellant_lower_bound_kg`` is the proven minimum for the planned problem's forecast
-    (nlp/milp only, planner.fuel_bound) and ``propellant_gap_to_bound`` the plan's excess over it (fraction)."""
+    (nlp/milp only, planner.fuel_bound) and ``propellant_gap_to_bound_fraction`` the plan's excess over it."""
 
     maneuver_count: int
     total_dv_mps: Finite
@@ -844,7 +844,7 @@ class PlanSummaryOut(_Response):
     total_delta_a_m: Finite
     horizon_days: Finite
     propellant_lower_bound_kg: Finite | None = None
-    propellant_gap_to_bound: Finite | None = None
+    propellant_gap_to_bound_fraction: Finite | None = None
 
 
 class SatelliteOut(_Response):

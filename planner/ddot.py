@@ -32,14 +32,12 @@ import bisect
 import json
 import math
 import os
-import platform
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from importlib import metadata
 from pathlib import Path
 from typing import Any, Literal, Protocol, runtime_checkable
 
@@ -52,6 +50,7 @@ from models.reference import ReferenceOrbit, design_reference
 from models.satellite import Satellite
 from models.satellite import preset as satellite_preset
 from models.spaceweather import SolarProfile, kp_from_ap
+from models.versions import package_versions
 from planner.prediction import ddot_along_flow
 
 FloatArray = npt.NDArray[np.float64]
@@ -550,13 +549,7 @@ def fit_rows(f107_sfu: Sequence[float], ddot_rows: Sequence[Sequence[float]], de
 
 
 def _versions() -> dict[str, str]:
-    out = {"python": platform.python_version()}
-    for pkg in ("numpy", "scipy", "numba", "pymsis"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = "unknown"
-    return out
+    return package_versions("numpy", "scipy", "numba", "pymsis")
 
 
 def fit_ddot_table(satellite: Satellite | str = "cbers", ref: ReferenceOrbit | None = None,

@@ -68,7 +68,6 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from importlib import metadata
 from typing import Any, Literal
 
 import cvxpy as _cvxpy
@@ -78,6 +77,7 @@ import numpy.typing as npt
 from models.errors import InputError
 from models.reference import ReferenceOrbit
 from models.satellite import Satellite, propellant_for_dv
+from models.versions import package_versions
 from planner.plan import Maneuver, PlanStatus
 from planner.prediction import DdotProfile, DriftState, NumpyOps, PredictionModel, excess
 from planner.two_burn import two_burn
@@ -332,13 +332,7 @@ def _propellant(satellite: Satellite | None, dv_mps: float | None) -> float | No
 
 
 def _versions() -> dict[str, str]:
-    out = {}
-    for pkg in ("cvxpy", "clarabel", "osqp", "numpy"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = "unknown"
-    return out
+    return package_versions("cvxpy", "clarabel", "osqp", "numpy")
 
 
 def propellant_bounds(ref: ReferenceOrbit, t_grid_s: npt.ArrayLike, ddot_mps2: npt.ArrayLike, d0_m: float,

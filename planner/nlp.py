@@ -47,13 +47,11 @@ points bound D as well and the count lower bound is flagged unproven.
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from importlib import metadata
 from typing import Any, Literal
 
 import casadi as ca
@@ -64,6 +62,7 @@ from models.constants import G0
 from models.errors import InputError
 from models.reference import ReferenceOrbit
 from models.satellite import Satellite, propellant_for_dv
+from models.versions import package_versions
 from planner.bounds import LowerBound, count_lower_bound
 from planner.greedy import GreedyResult, greedy_plan
 from planner.milp import milp_plan
@@ -1132,20 +1131,13 @@ def _maneuvers(problem: ControlProblem, ep: Vec, da: Vec, dex: Vec, dey: Vec, sa
 
 
 def _versions() -> dict[str, str]:
-    """Package versions for the provenance (a copy: looked up once per process)."""
-    return dict(_versions_once())
-
-
-@functools.cache
-def _versions_once() -> dict[str, str]:
-    out = {}
-    for pkg in ("casadi", "highspy", "numpy", "scipy"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = "unknown"
+    """Package versions for the provenance (looked up once per process)."""
+    out = package_versions("casadi", "highspy", "numpy", "scipy")
     out["ipopt"] = "3.14 (bundled with casadi), linear solver MUMPS"
     return out
+
+
+
 
 
 def _finish(problem: ControlProblem, opts: PlanOptions, strategy: str, status: PlanStatus,
