@@ -98,7 +98,7 @@ from models.reference import ReferenceOrbit, design_reference
 from models.satellite import Satellite, propellant_for_dv
 from models.satellite import preset as satellite_preset
 from models.spaceweather import SolarProfile, ValueFlag
-from models.truth import ALT_GRID_M, U_GRID, default_truth, initial_state_on_reference, radius_profile
+from models.truth import U_GRID, alt_grid_m, default_truth, initial_state_on_reference, radius_profile
 from models.versions import package_versions
 from planner import kuga
 from planner.galski import galski_delta_a_m, window_samples
@@ -550,7 +550,8 @@ def reduced_truth(sat: Satellite, epoch: datetime, profile: SolarProfile, ref: R
     if step * N_AVG != U_GRID.size:  # pragma: no cover - guards a change of either grid
         raise RuntimeError("the mean-element model's u samples are not nodes of the truth's density grid")
     u = U_GRID[::step]
-    alt = ALT_GRID_M[ALT_GRID_M >= REDUCED_ALT_FLOOR_M]
+    alt = alt_grid_m(ref)
+    alt = alt[alt >= REDUCED_ALT_FLOOR_M]
     table = build_density_table(profile, ref.i_rad, ref.ltan_h, u, alt, version=2.1)
     density = DensitySource(logrho=np.ascontiguousarray(table.log_rho, dtype=float), expo=vallado_exponential_table(),
                             table_t0_s=(epoch - profile.start).total_seconds(), du=float(u[1] - u[0]),

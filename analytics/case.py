@@ -24,7 +24,9 @@ from analytics.schema import (
     OpmState,
     PlanRequest,
     PresetProfile,
+    ReferenceSpec,
     SatellitePreset,
+    SatelliteSpec,
     TleState,
 )
 from models.constants import OMEGA_EARTH, R_EARTH, SECONDS_PER_DAY
@@ -91,7 +93,11 @@ class ExplicitReference(ReferenceOrbit):
 
 
 def build_satellite(spec: PlanRequest) -> tuple[Satellite, str]:
-    s = spec.satellite
+    return satellite_from_spec(spec.satellite)
+
+
+def satellite_from_spec(s: SatelliteSpec) -> tuple[Satellite, str]:
+    """The satellite and its object id from the request's ``satellite`` member."""
     if isinstance(s, SatellitePreset):
         sat = satellite_preset(s.name)
         if s.mass_kg is not None:
@@ -102,7 +108,11 @@ def build_satellite(spec: PlanRequest) -> tuple[Satellite, str]:
 
 
 def build_reference(spec: PlanRequest) -> ReferenceOrbit:
-    r = spec.reference
+    return reference_from_spec(spec.reference)
+
+
+def reference_from_spec(r: ReferenceSpec) -> ReferenceOrbit:
+    """The reference orbit of the request's ``reference`` member."""
     if isinstance(r, MeanElementsReference):
         a, i = r.semi_major_axis_m, math.radians(r.inclination_deg)
         rates = secular_rates(a, math.hypot(r.eccentricity_x, r.eccentricity_y), i)

@@ -23,6 +23,7 @@ from typing import Any
 from analytics import budget as budget_mod
 from analytics import compare as compare_mod
 from models.errors import InputError
+from models.satellite import DEFAULT_PRESET
 
 __all__ = ["dask_client", "machine_workers", "run_budget", "run_compare", "validate_scheduler"]
 
@@ -104,10 +105,12 @@ def _progress_hook(enabled: bool | None, label: str) -> Iterator[Callable[[int, 
 
 def run_compare(profiles: Sequence[str], deadbands_m: Sequence[float], strategies: Sequence[str] | None = None,
                 days: float = 365.0, seed: int = 1, scheduler: str | None = None,
-                progress: bool | None = None, n_workers: int | None = None) -> list[dict[str, Any]]:
-    """Rows of the profiles x dead-bands x strategies sweep (see ``analytics.compare``); one closed-loop
-    run per Dask task. Validation (InputError) happens before any cluster is started."""
-    cells = compare_mod.sweep_cells(profiles, deadbands_m, strategies, days, seed)
+                progress: bool | None = None, n_workers: int | None = None, satellite: Any = DEFAULT_PRESET,
+                reference: Any = DEFAULT_PRESET) -> list[dict[str, Any]]:
+    """Rows of the profiles x dead-bands x strategies sweep (see ``analytics.compare``) for a satellite and
+    reference orbit (objects or preset names); one closed-loop run per Dask task. Validation (InputError)
+    happens before any cluster is started."""
+    cells = compare_mod.sweep_cells(profiles, deadbands_m, strategies, days, seed, satellite, reference)
     validate_scheduler(scheduler)
     with _progress_hook(progress, "compare") as hook, dask_client(scheduler, n_workers) as client:
         result = compare_mod.run_sweep(cells, client=client, progress=hook)

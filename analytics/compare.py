@@ -33,14 +33,15 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from analytics.scenario import DEFAULT_EPOCH, Scenario, load_profile, run_scenario
+from analytics.scenario import Scenario, load_profile, run_scenario, scenario_inputs
 from models.errors import InputError
+from models.reference import ReferenceOrbit
+from models.satellite import DEFAULT_PRESET, Satellite
 from planner.controller import ManeuverCommand, Observation
 
 __all__ = [
@@ -80,17 +81,13 @@ class Cell:
     strategy: str
     days: float
     seed: int
-
-    @property
-    def epoch(self) -> datetime:
-        base = self.profile.partition("@")[0]
-        if base.isdigit() and len(base) == 4:
-            return datetime(int(base), 1, 1, tzinfo=UTC)
-        return DEFAULT_EPOCH
+    satellite: Satellite | str = DEFAULT_PRESET  # a Satellite or a preset name
+    reference: ReferenceOrbit | str = DEFAULT_PRESET  # a ReferenceOrbit or a preset name
 
     def scenario(self) -> Scenario:
+        """The cell's closed loop; its epoch is the profile's first day (a CelesTrak year's 1 January)."""
         return Scenario(law=LAW_OF.get(self.strategy, "galski"), profile=self.profile, deadband_m=self.deadband_m,
-                        days=self.days, seed=self.seed, epoch=self.epoch)
+                        days=self.days, seed=self.seed, satellite=self.satellite, reference=self.reference)
 
 
 def _strategy(name: object) -> str:
@@ -103,7 +100,8 @@ def _strategy(name: object) -> str:
 
 
 def sweep_cells(profiles: Sequence[str], deadbands_m: Sequence[float], strategies: Sequence[str] | None = None,
-                days: float = 365.0, seed: int = 1) -> list[Cell]:
+                days: float = 365.0, seed: int = 1, satellite: Satellite | str = DEFAULT_PRESET,
+                reference: ReferenceOrbit | str = DEFAULT_PRESET) -> list[Cell]:
     """The cells of a sweep, every input validated (profiles loaded) before any work."""
     if isinstance(profiles, str) or not profiles:
         raise InputError(f"profiles: {profiles!r} must be a non-empty list of profile names")
@@ -120,7 +118,8 @@ def sweep_cells(profiles: Sequence[str], deadbands_m: Sequence[float], strategie
         if not (ok and math.isfinite(float(b)) and 1.0 <= float(b) <= 100e3):
             raise InputError(f"deadbands_m: {b!r} is outside the allowed range [1, 100000] m")
         bands.append(float(b))
-    cells = [Cell(str(p), b, s, float(days), int(seed)) for p in profiles for b in bands for s in strats]
+    cells = [Cell(str(p), b, s, float(days), int(seed), satellite, reference)
+             for p in profiles for b in bands for s in strats]
     if len(cells) > MAX_CELLS:
         raise InputError(f"sweep: {len(cells)} cells is outside the allowed range 1..{MAX_CELLS}")
     seen: set[str] = set()
@@ -130,7 +129,7 @@ def sweep_cells(profiles: Sequence[str], deadbands_m: Sequence[float], strategie
             seen.add(c.profile)
             if not isinstance(c.profile, str) or not c.profile:
                 raise InputError(f"profiles: {c.profile!r} is not a profile name")
-            load_profile(c.profile, c.epoch, c.days)  # InputError for unknown names / coverage
+            load_profile(c.profile, None, c.days)  # InputError for unknown names / coverage
     return cells
 
 
@@ -210,16 +209,12 @@ class _Knowledge:
 
 
 def _knowledge(cell: Cell) -> _Knowledge:
-    from models import satellite as satellite_mod
-    from models.reference import design_reference
     from models.truth import default_truth, mean_element_model
     from planner.prediction import ddot_profile_from_mean_model, drift_rate_from_mean_model
 
     sc = cell.scenario()
-    sat = satellite_mod.preset(sc.satellite)
-    ref = design_reference(14, 9, 26, 10.5)
-    prof = load_profile(sc.profile, sc.epoch, sc.days)
-    mp, ini = mean_element_model(default_truth(sat, sc.epoch, prof, ref), ref)
+    sat, ref, epoch, prof, _ = scenario_inputs(sc)
+    mp, ini = mean_element_model(default_truth(sat, epoch, prof, ref), ref)
     horizon = sc.days * 86400.0
     grid = np.arange(0.0, horizon + 2 * 3600.0, 3600.0)
     ddot = ddot_profile_from_mean_model(mp, ini, grid, hold_reference_a=True)
@@ -247,19 +242,15 @@ def _closed_loop_row(cell: Cell, sc: Scenario, t0: float) -> tuple[dict[str, Any
 
 def _open_loop_row(cell: Cell, t0: float) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray] | None]:
     from analytics.closed_loop import SimulationConfig, simulate
-    from models import satellite as satellite_mod
-    from models.reference import design_reference
 
     nlp = importlib.import_module("planner.nlp")
     k = _knowledge(cell)
     plan = nlp.plan_optimal(k.ref, k.t_grid_s, k.ddot_mps2, 0.0, k.d_dot0_mps, (-cell.deadband_m, cell.deadband_m),
                             k.horizon_s, satellite=k.satellite, ex0=k.ex0, ey0=k.ey0)
     sc = cell.scenario()
-    sat = satellite_mod.preset(sc.satellite)
-    ref = design_reference(14, 9, 26, 10.5)
-    prof = load_profile(sc.profile, sc.epoch, sc.days)
+    sat, ref, epoch, prof, _ = scenario_inputs(sc)
     cfg = SimulationConfig(days=sc.days, deadband_m=sc.deadband_m, navigation=sc.navigation, seed=sc.seed)
-    res = simulate(cfg, PlanController(plan.maneuvers), prof, sat, ref, sc.epoch)
+    res = simulate(cfg, PlanController(plan.maneuvers), prof, sat, ref, epoch)
     s = res.summary
     lb = getattr(plan, "count_lower_bound", None)
     row = _row(cell, maneuver_count=int(s["maneuver_count"]), total_delta_a_m=float(s["total_delta_a_m"]),

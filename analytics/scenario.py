@@ -8,16 +8,17 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from datetime import UTC, datetime, timedelta
+from datetime import UTC, datetime
 
 import numpy as np
 
 from analytics.closed_loop import SimulationConfig, SimulationResult, simulate
 from models import satellite as satellite_mod
-from models import spaceweather
 from models.errors import InputError
 from models.propagator import ForceModel
-from models.reference import ReferenceOrbit, design_reference
+from models.reference import ReferenceOrbit, reference_preset
+from models.satellite import Satellite
+from models.solar_inputs import solar_profile_from_spec
 from models.spaceweather import SolarProfile
 from models.truth import default_truth, mean_element_model
 from planner.controller import Controller
@@ -49,8 +50,8 @@ def paper_smoothing_h(profile: str, deadband_m: float) -> tuple[float, float]:
 @dataclass(frozen=True)
 class Scenario:
     law: str = "galski"
-    profile: str = "moderate"
-    forecast: str | None = None  # None: the controller's forecast is the truth profile
+    profile: str | SolarProfile = "moderate"  # the one profile syntax (load_profile), or a profile
+    forecast: str | SolarProfile | None = None  # None: the controller's forecast is the truth profile
     deadband_m: float = 3900.0  # control limits +-deadband_m (Galski's D_max = -D_min)
     requirement_m: float | None = None  # evaluation band for time outside (default: +-deadband_m)
     control_margin_m: float = 0.0  # the law's control limits are +-(deadband_m - control_margin_m)
@@ -66,8 +67,9 @@ class Scenario:
     lag_compensation: bool = False  # smoothed D and D-dot moved to the current time (not in the paper)
     navigation: bool = True
     nav_every_fix: bool = False  # the navigator processes every 9 s GPS fix (else one per 180 s)
-    satellite: str = "cbers"
-    epoch: datetime = DEFAULT_EPOCH
+    satellite: Satellite | str = satellite_mod.DEFAULT_PRESET  # a Satellite or a preset name
+    reference: ReferenceOrbit | str = satellite_mod.DEFAULT_PRESET  # a ReferenceOrbit or a preset name
+    epoch: datetime | None = None  # None: the truth profile's first day (a CelesTrak year's 1 January)
     magnitude_error_pct: float = 0.0
     xi: float = 0.0
     epsilon_m: float = 0.0
@@ -88,13 +90,25 @@ class Scenario:
         if not (math.isfinite(self.step_m) and 0 < self.step_m <= 1000):
             raise InputError(f"step_m: {self.step_m} is outside (0, 1000] m")
 
+    @property
+    def profile_name(self) -> str:
+        return self.profile.name if isinstance(self.profile, SolarProfile) else self.profile
+
+    @property
+    def sat(self) -> Satellite:
+        return satellite_mod.preset(self.satellite) if isinstance(self.satellite, str) else self.satellite
+
+    @property
+    def ref(self) -> ReferenceOrbit:
+        return reference_preset(self.reference) if isinstance(self.reference, str) else self.reference
+
     def windows_s(self, orbit_period_s: float, dt_c_s: float = 180.0) -> tuple[float, float]:
         """Smoothing windows for D and D-dot: the paper's (or the user's), by default moved to the
         nearest whole number of orbits. Raw D from osculating elements carries a ~180 m ripple at once
         and twice the orbital frequency; the paper's 3 h / 6 h windows (3.6 orbits) pass enough of it
         to bias the smoothed D-dot by up to ~80 m/day, i.e. ~1.5 km of overshoot at +-3.9 km."""
         # the constant-amplitude law's windows are not published (ref [1]): 3 h / 6 h
-        d_h, dd_h = (3.0, 6.0) if self.law == "constant" else paper_smoothing_h(self.profile, self.deadband_m)
+        d_h, dd_h = (3.0, 6.0) if self.law == "constant" else paper_smoothing_h(self.profile_name, self.deadband_m)
         windows = ((self.smoothing_d_h or d_h) * 3600.0, (self.smoothing_ddot_h or dd_h) * 3600.0)
         if not self.match_ripple:
             return windows
@@ -102,42 +116,14 @@ class Scenario:
         return d_s, dd_s
 
 
-def load_profile(name: str, epoch: datetime, days: float) -> SolarProfile:
-    """A preset name, a CelesTrak year 'YYYY' or start 'celestrak:YYYY-MM-DD', optionally modified
-    for forecast-error experiments: '<profile>@shift=N' (the series N days ahead: the 27-day
-    oscillation phase-shifted) or '<profile>@scale=k' (F10.7 and F10.7a times k)."""
-    base, _, mod = name.partition("@")
-    n_days = int(math.ceil(days)) + 3
-    shift = 0
-    if mod.startswith("shift="):
-        shift = _int_field("profile shift", mod[6:], 0, 3650)
-    if base.isdigit() and len(base) == 4:
-        prof = spaceweather.from_celestrak(datetime(int(base), 1, 1).date(), n_days)
-    elif base.startswith("celestrak:"):
-        prof = spaceweather.from_celestrak(datetime.fromisoformat(base.split(":", 1)[1]).date(), n_days)
-    else:
-        prof = spaceweather.preset(base, start=epoch - timedelta(days=shift), days=n_days + shift)
-        if shift:
-            prof = prof.slice_days(shift, n_days)
-    if mod.startswith("scale="):
-        try:
-            k = float(mod[6:])
-        except ValueError as exc:
-            raise InputError(f"profile scale: '{mod[6:]}' is not a number") from exc
-        prof = prof.scaled(f107_factor=k, name=name)
-    elif mod and not mod.startswith("shift="):
-        raise InputError(f"profile: modifier '@{mod}' is not one of @shift=N, @scale=k")
-    return prof
-
-
-def _int_field(field_name: str, text: str, lo: int, hi: int) -> int:
-    try:
-        v = int(text)
-    except ValueError as exc:
-        raise InputError(f"{field_name}: '{text}' is not an integer") from exc
-    if not lo <= v <= hi:
-        raise InputError(f"{field_name}: {v} is outside {lo}..{hi}")
-    return v
+def load_profile(name: str | SolarProfile, epoch: datetime | None, days: float) -> SolarProfile:
+    """A profile in the one syntax of every command (``models.solar_inputs.solar_profile_from_spec``: a preset, a
+    CelesTrak year ``2003`` or range, a file, ``a+b`` splices, ``@shift=N`` / ``@scale=k`` modifiers) covering
+    ``days`` (+3 days of margin) from ``epoch``; with ``epoch=None`` the profile's own first day (a year's
+    1 January, a preset's 2001-01-01). A SolarProfile is returned as it is (the simulator checks its coverage)."""
+    if isinstance(name, SolarProfile):
+        return name
+    return solar_profile_from_spec(name, epoch=epoch, days=days + 3.0)
 
 
 def ddot_model(kind: str, forecast: SolarProfile, sat: satellite_mod.Satellite, ref: ReferenceOrbit,
@@ -146,8 +132,15 @@ def ddot_model(kind: str, forecast: SolarProfile, sat: satellite_mod.Satellite, 
     model's drag and luni-solar terms (``physics``), or the polynomial table's drag D-ddot plus the luni-solar
     terms of the drag-free mean-element model (``polynomial``)."""
     if kind == "polynomial":
+        table = load_cbers_table()
+        preset = satellite_mod.preset(table.satellite)
+        if (sat.drag_area_m2, sat.cd, sat.mass_kg) != (preset.drag_area_m2, preset.cd, preset.mass_kg) or \
+                abs(ref.a_m - reference_preset(table.satellite).a_m) > 1.0:
+            raise InputError(f"ddot: 'polynomial' is the D-ddot table fitted for the '{table.satellite}' preset "
+                             "(satellite and reference orbit); this case differs: use ddot 'physics', or fit a table "
+                             "with python -m planner.ddot")
         mp, ini = mean_element_model(default_truth(sat, epoch, None, ref, ForceModel(drag="none")), ref)
-        model: DdotModel = SumDdot(PolynomialDdot(load_cbers_table(), forecast, epoch),
+        model: DdotModel = SumDdot(PolynomialDdot(table, forecast, epoch),
                                    PhysicsDdot(mp, ref, np.array(ini.mean.as_array()), luni_solar=True))
     else:
         mp, ini = mean_element_model(default_truth(sat, epoch, forecast, ref), ref)
@@ -186,14 +179,20 @@ def build_controller(sc: Scenario, ref: ReferenceOrbit, ddot: DdotModel,
     return NlpMpcController(settings, ref, ddot)
 
 
-def run_scenario(sc: Scenario, progress: Callable[[float], None] | None = None) -> SimulationResult:
-    sat = satellite_mod.preset(sc.satellite)
-    ref = design_reference(14, 9, 26, 10.5)
+def scenario_inputs(sc: Scenario) -> tuple[Satellite, ReferenceOrbit, datetime, SolarProfile, SolarProfile]:
+    """The satellite, reference, epoch, truth profile and controller forecast of a scenario, resolved once."""
+    sat, ref = sc.sat, sc.ref
     truth_profile = load_profile(sc.profile, sc.epoch, sc.days)
-    forecast = load_profile(sc.forecast, sc.epoch, sc.days) if sc.forecast else truth_profile
-    ddot = ddot_model(sc.ddot, forecast, sat, ref, sc.epoch, sc.days)
+    epoch = sc.epoch or truth_profile.start
+    forecast = load_profile(sc.forecast, epoch, sc.days) if sc.forecast else truth_profile
+    return sat, ref, epoch, truth_profile, forecast
+
+
+def run_scenario(sc: Scenario, progress: Callable[[float], None] | None = None) -> SimulationResult:
+    sat, ref, epoch, truth_profile, forecast = scenario_inputs(sc)
+    ddot = ddot_model(sc.ddot, forecast, sat, ref, epoch, sc.days)
     controller = build_controller(sc, ref, ddot)
     cfg = SimulationConfig(days=sc.days, deadband_m=sc.requirement_m or sc.deadband_m, navigation=sc.navigation,
                            nav_every_fix=sc.nav_every_fix and sc.navigation, seed=sc.seed,
                            magnitude_error_pct=sc.magnitude_error_pct)
-    return simulate(cfg, controller, truth_profile, sat, ref, sc.epoch, progress, forecast_profile=forecast)
+    return simulate(cfg, controller, truth_profile, sat, ref, epoch, progress, forecast_profile=forecast)

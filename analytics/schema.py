@@ -36,6 +36,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError, PydanticUndefined
 
 from models.errors import InputError
+from models.satellite import preset as satellite_preset
 from models.spaceweather import celestrak_coverage
 
 ABSOLUTE_MAX_HORIZON_DAYS = 3660.0  # days: hard schema bound (10 years); settings may only lower it
@@ -391,11 +392,14 @@ InitialStateSpec = Annotated[
 # --------------------------------------------------------------------------------------------------
 # dead-band and strategy options
 # --------------------------------------------------------------------------------------------------
+DEFAULT_HALF_BAND_M = 3900.0  # m: Galski & Orlando's +-3.9 km CBERS band, the default of every command and endpoint
+
+
 class DeadBand(_Request):
     """Allowed ground-track positions ``min_m <= D <= max_m`` at the equator (Galski D_min, D_max)."""
 
-    min_m: float = phys(-5000.0, -MAX_DRIFT_M, MAX_DRIFT_M, "m", "west (lower) boundary D_min")
-    max_m: float = phys(5000.0, -MAX_DRIFT_M, MAX_DRIFT_M, "m", "east (upper) boundary D_max",
+    min_m: float = phys(-DEFAULT_HALF_BAND_M, -MAX_DRIFT_M, MAX_DRIFT_M, "m", "west (lower) boundary D_min")
+    max_m: float = phys(DEFAULT_HALF_BAND_M, -MAX_DRIFT_M, MAX_DRIFT_M, "m", "east (upper) boundary D_max",
                         validate_default=True)  # the order is checked against a given min_m too
 
     @field_validator("max_m")
@@ -658,7 +662,7 @@ class PlanRequest(_Request):
     @classmethod
     def _budget_below_mass(cls, v: float | None, info: ValidationInfo) -> float | None:
         sat = info.data.get("satellite")
-        mass = None if sat is None else (sat.mass_kg if sat.mass_kg is not None else 1450.0)
+        mass = None if sat is None else (sat.mass_kg if sat.mass_kg is not None else satellite_preset(sat.name).mass_kg)
         if v is not None and mass is not None and v > mass:
             raise PydanticCustomError(
                 "budget_above_mass", "fuel_budget_kg = {value} kg exceeds the satellite mass {mass} kg",

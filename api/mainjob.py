@@ -12,8 +12,10 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from analytics.case import build_profile, reference_from_spec, satellite_from_spec
 from analytics.registry import default_registry
 from analytics.scenario import Scenario, run_scenario
+from analytics.schema import RehearsalOptions
 from api.report import render_report
 from api.schemas import PlanRequest
 from api.service import plan_local
@@ -28,27 +30,33 @@ def _closed_loop(args: tuple[str, Scenario, str]) -> tuple[str, dict[str, Any], 
 
     law, sc, png = args
     res = run_scenario(sc)
-    plot_drift(res, png, title=f"closed loop: {law}, {sc.profile}, ±{sc.deadband_m:g} m",
+    plot_drift(res, png, title=f"closed loop: {law}, {sc.sat.name}, {sc.profile_name}, ±{sc.deadband_m:g} m",
                limits_m=(-sc.deadband_m, sc.deadband_m))
     return law, {k: res.summary[k] for k in SUMMARY_KEYS}, png
 
 
-def run_main_job(out_dir: str | Path, days: float = 365.0, deadband_m: float = 3900.0, profile: str = "moderate",
+def run_main_job(out_dir: str | Path, request: PlanRequest | None = None,
                  echo: Callable[[str], None] = print) -> Path:
+    """Plan ``request`` (default: a CBERS year on the moderate profile, ±3.9 km, strategy nlp), then run the
+    nlp-mpc and Galski closed loops on the same satellite, orbit, profile and band."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    strategy = "nlp" if "nlp" in default_registry().strategies else "kuga"
-    req = PlanRequest.model_validate({
-        "horizon_days": days, "strategy": strategy, "deadband": {"min_m": -deadband_m, "max_m": deadband_m},
-        "solar_profile": {"kind": "preset", "name": profile},
-        "rehearsal": {"enabled": False}})  # the main job runs the closed loops itself, below
-    echo(f"planning {days:g} days, {profile}, ±{deadband_m:g} m with strategy '{strategy}' ...")
+    base = request or PlanRequest.model_validate({"strategy": "nlp"})
+    strategy = base.strategy if base.strategy in default_registry().strategies else "kuga"
+    # the main job runs the closed loops itself, below
+    req = base.model_copy(update={"strategy": strategy, "rehearsal": RehearsalOptions(enabled=False)})
+    sat, ref = satellite_from_spec(req.satellite)[0], reference_from_spec(req.reference)
+    days, deadband_m = req.horizon_days, req.deadband.max_m
+    profile = build_profile(req, span_days=days + 3.0)
+    echo(f"planning {days:g} days, {sat.name}, {profile.name}, ±{deadband_m:g} m with strategy "
+         f"'{strategy}' ...")
     plan = plan_local(req)
     (out / "plan.json").write_text(plan.model_dump_json(indent=2))
     laws = ["nlp-mpc" if strategy == "nlp" else "kuga", "galski"]
-    jobs = [(law, Scenario(law=law, profile=profile, deadband_m=deadband_m, days=days, seed=1,
-                           ddot_mode="arc"), str(out / f"closed_loop_{law}.png")) for law in laws]
+    jobs = [(law, Scenario(law=law, profile=profile, deadband_m=deadband_m, days=days, seed=1, ddot_mode="arc",
+                           satellite=sat, reference=ref, epoch=req.epoch),
+             str(out / f"closed_loop_{law}.png")) for law in laws]
     echo(f"closed-loop verification ({', '.join(laws)}; full truth model, GPS + navigator) ...")
     with ProcessPoolExecutor(max_workers=2) as pool:
         loops = list(pool.map(_closed_loop, jobs))

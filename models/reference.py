@@ -190,3 +190,15 @@ def design_reference(N: int, P: int, Q: int, ltdn_h: float, second_order: bool =
         raise InputError(f"N, P, Q: {N}, {P}/{Q} give a = {a:.0f} m, outside LEO 150-2000 km altitude")
     rates = secular_rates(a, e, i, second_order)
     return ReferenceOrbit(N, P, Q, ltdn_h, a, i, 0.0, e, rates.raan_dot, rates.u_dot, nodal_day)
+
+
+# Reference-orbit presets: name -> (N, P, Q, LTDN h). CBERS-1/2: 14 + 9/26 revolutions per nodal day,
+# descending node at 10:30 (Kuga, Lopes & Rao 1996, sec. 5; Galski & Orlando, sec. 3).
+REFERENCE_PRESETS: dict[str, tuple[int, int, int, float]] = {"cbers": (14, 9, 26, 10.5)}
+
+
+def reference_preset(name: str) -> ReferenceOrbit:
+    """The phased reference orbit of a named mission (:data:`REFERENCE_PRESETS`)."""
+    if name not in REFERENCE_PRESETS:
+        raise InputError(f"reference: unknown preset '{name}'; known: {', '.join(REFERENCE_PRESETS)}")
+    return design_reference(*REFERENCE_PRESETS[name])

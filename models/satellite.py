@@ -68,6 +68,10 @@ CBERS_CALIBRATION = (
 )
 
 
+DEFAULT_PRESET = "cbers"  # the reference case of the seed papers: the default satellite and reference orbit
+PRESETS = ("cbers",)
+
+
 def preset(name: str) -> Satellite:
     if name == "cbers":
         return Satellite(

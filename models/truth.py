@@ -27,11 +27,26 @@ from models.propagator import (
 from models.reference import ReferenceOrbit
 from models.satellite import Satellite
 
+# The zonal-only propagators below (no drag, no Sun/Moon, no SRP) never read the satellite's parameters.
+GRAVITY_ONLY = Satellite(name="gravity field only", mass_kg=1000.0, drag_area_m2=1.0, cd=2.2, srp_area_m2=0.0,
+                         cr=1.3, isp_s=200.0, thrust_n=1.0, calibration="placeholder: no force reads it")
+
 if TYPE_CHECKING:
     from models.spaceweather import SolarProfile
 
 U_GRID = np.linspace(0.0, 2 * math.pi, 72, endpoint=False)  # 72: table within 0.35 % of direct NRLMSIS
-ALT_GRID_M = np.arange(500e3, 800e3 + 1.0, 25e3)
+ALT_STEP_M = 25e3  # altitude nodes of the NRLMSIS table: multiples of 25 km (log-density linear between them)
+
+
+def alt_grid_m(ref: ReferenceOrbit) -> np.ndarray:
+    """Altitude nodes of the density table for a reference orbit: from 270 km below its equatorial altitude
+    a - R_E (room for years of uncontrolled decay) to 35 km above it (the geodetic altitude over the poles is
+    ~21 km above a - R_E, and e ~ 1e-3 adds ~7 km), on the 25 km lattice so that any two references share
+    the nodes they both span."""
+    h = ref.a_m - R_EARTH
+    lo = max(ALT_STEP_M, math.floor((h - 270e3) / ALT_STEP_M) * ALT_STEP_M)
+    hi = math.ceil((h + 35e3) / ALT_STEP_M) * ALT_STEP_M
+    return np.arange(lo, hi + 1.0, ALT_STEP_M)
 
 
 def build_density_source(profile: SolarProfile, ref: ReferenceOrbit, epoch: datetime,
@@ -40,14 +55,15 @@ def build_density_source(profile: SolarProfile, ref: ReferenceOrbit, epoch: date
     from models.atmosphere import build_density_table
 
     version = 0 if drag == "msis00" else 2.1
-    table = build_density_table(profile, ref.i_rad, ref.ltan_h, U_GRID, ALT_GRID_M, version=version)
+    alt = alt_grid_m(ref)
+    table = build_density_table(profile, ref.i_rad, ref.ltan_h, U_GRID, alt, version=version)
     return DensitySource(
         logrho=np.ascontiguousarray(table.log_rho, dtype=float),
         expo=vallado_exponential_table(),
         table_t0_s=(epoch - profile.start).total_seconds(),
         du=float(U_GRID[1] - U_GRID[0]),
-        alt0_m=float(ALT_GRID_M[0]),
-        dalt_m=float(ALT_GRID_M[1] - ALT_GRID_M[0]),
+        alt0_m=float(alt[0]),
+        dalt_m=float(alt[1] - alt[0]),
         provenance=table.provenance(),
     )
 
@@ -103,10 +119,8 @@ def initial_state_on_reference(ref: ReferenceOrbit, epoch: datetime, u0_rad: flo
     never difference truth mean a against ref.a_m), and J3..J6 add small rate terms the design
     omits, so a and i are corrected until the measured one-day mean rates match ref.u_dot and
     ref.raan_dot (d u_dot/d a = -3n/2a, d raan_dot/d i = 3/2 n J2 (R/p)^2 sin i)."""
-    from models.satellite import preset
-
     cons = TruthPropagator(ForceModel(zonal_degree=zonal_degree, drag="none", third_body=False),
-                           preset("cbers"), epoch)
+                           GRAVITY_ONLY, epoch)
     raan0 = node_raan_for_local_time(ref, epoch)
     target = NonSingular(ref.a_m, ref.ex, ref.ey, ref.i_rad, raan0, u0_rad)
     guess = np.array(target.as_array())
@@ -182,9 +196,7 @@ def natural_run(prop: TruthPropagator, ref: ReferenceOrbit, days: float, sample_
 
 def radius_profile(ref: ReferenceOrbit, ini: InitialState, epoch: datetime, n_u: int = 24) -> RadiusProfile:
     """Mean radius minus mean a versus argument of latitude, from one orbit of the J2..J6 field."""
-    from models.satellite import preset
-
-    cons = TruthPropagator(ForceModel(drag="none", third_body=False), preset("cbers"), epoch)
+    cons = TruthPropagator(ForceModel(drag="none", third_body=False), GRAVITY_ONLY, epoch)
     period = 2 * math.pi / ref.u_dot
     t = np.linspace(0.0, period, 721)
     states, _ = cons.propagate(ini.y0, t)

@@ -46,8 +46,8 @@ import numpy.typing as npt
 
 from models.drift import ReferenceTrack, drift_acceleration_from_decay
 from models.errors import InputError
-from models.reference import ReferenceOrbit, design_reference
-from models.satellite import Satellite
+from models.reference import ReferenceOrbit, reference_preset
+from models.satellite import DEFAULT_PRESET, Satellite
 from models.satellite import preset as satellite_preset
 from models.spaceweather import SolarProfile, kp_from_ap
 from models.versions import package_versions
@@ -461,7 +461,7 @@ class DdotSimulator:
     The initial state on the reference and the drag-free series are computed once; each
     :meth:`ddot_m_per_day2` call then costs one ``days``-long drag run (~0.2 s for 3 days)."""
 
-    def __init__(self, satellite: Satellite | str = "cbers", ref: ReferenceOrbit | None = None,
+    def __init__(self, satellite: Satellite | str = DEFAULT_PRESET, ref: ReferenceOrbit | None = None,
                  epoch: datetime = DEFAULT_EPOCH, days: float = DEFAULT_ARC_DAYS,
                  sample_s: float = DEFAULT_SAMPLE_S, drag: str = "msis") -> None:
         from models.propagator import ForceModel
@@ -476,7 +476,9 @@ class DdotSimulator:
         if drag not in ("msis", "msis00"):
             raise InputError(f"drag: {drag!r} is not one of msis, msis00")
         self.satellite = satellite_preset(satellite) if isinstance(satellite, str) else satellite
-        self.ref = ref if ref is not None else design_reference(14, 9, 26, 10.5)
+        if ref is None and not isinstance(satellite, str):
+            raise InputError("ref: a satellite given by its parameters needs its reference orbit")
+        self.ref = ref if ref is not None else reference_preset(str(satellite))
         self.epoch = epoch
         self.days = float(days)
         self.sample_s = float(sample_s)
@@ -552,7 +554,7 @@ def _versions() -> dict[str, str]:
     return package_versions("numpy", "scipy", "numba", "pymsis")
 
 
-def fit_ddot_table(satellite: Satellite | str = "cbers", ref: ReferenceOrbit | None = None,
+def fit_ddot_table(satellite: Satellite | str = DEFAULT_PRESET, ref: ReferenceOrbit | None = None,
                    f107_values: Sequence[float] = DEFAULT_F107_SFU, kp_values: Sequence[float] = DEFAULT_KP,
                    days: float = DEFAULT_ARC_DAYS, degree: int = DEFAULT_DEGREE, epoch: datetime = DEFAULT_EPOCH,
                    sample_s: float = DEFAULT_SAMPLE_S, workers: int = 2, relative: bool = True,
@@ -631,7 +633,7 @@ def fit_ddot_table(satellite: Satellite | str = "cbers", ref: ReferenceOrbit | N
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m planner.ddot",
                                  description="Fit the D-ddot(F10.7, Kp) polynomial table from the truth simulator.")
-    ap.add_argument("--satellite", default="cbers", help="satellite preset (default cbers)")
+    ap.add_argument("--satellite", default=DEFAULT_PRESET, help=f"satellite preset (default {DEFAULT_PRESET})")
     ap.add_argument("--out", type=Path, default=CBERS_TABLE_PATH, help="output JSON path")
     ap.add_argument("--days", type=float, default=DEFAULT_ARC_DAYS, help="arc per run, days (default 3)")
     ap.add_argument("--degree", type=int, default=DEFAULT_DEGREE, help="polynomial degree (default 4)")

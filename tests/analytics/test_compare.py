@@ -89,7 +89,7 @@ def test_sweep_on_one_and_two_workers(tmp_path: Path) -> None:
     ({"deadbands_m": [0.0]}, "deadbands_m"),
     ({"deadbands_m": [math.inf]}, "deadbands_m"),
     ({"profiles": []}, "profiles"),
-    ({"profiles": ["nonsense"]}, "preset name"),
+    ({"profiles": ["nonsense"]}, "a preset (moderate"),
     ({"profiles": ["1900"]}, "CelesTrak"),
     ({"days": 0.0}, "days"),
     ({"seed": -2}, "seed"),

@@ -149,9 +149,9 @@ CATALOGUE: list[Bad] = [
     Bad("zero dead-band", P, {"deadband": {"min_m": 100.0, "max_m": 100.0}}, "deadband.max_m",
         ("100.0", "[110, 100000] m")),
     Bad("dead-band min above the default max", P, {"deadband": {"min_m": 6000.0}}, "deadband.max_m",
-        ("5000.0", "[6010, 100000] m")),
+        ("3900.0", "[6010, 100000] m")),
     Bad("drift outside the band", P, {"initial_state": {"kind": "on_reference", "drift_m": 7000.0}}, "deadband",
-        ("7000.0", "[-5000, 5000] m")),
+        ("7000.0", "[-3900, 3900] m")),
     Bad("dead-band beyond 100 km", P, {"deadband": {"min_m": -2e5, "max_m": 5000.0}}, "deadband.min_m",
         ("-200000.0", "[-100000, 100000] m")),
     # --- options, fuel, reference, state -------------------------------------------------------------

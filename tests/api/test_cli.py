@@ -27,8 +27,9 @@ def test_reference_json_contract() -> None:
 
 
 def test_kuga_law_example() -> None:
-    # Kuga Eqs 11-12 by hand: da0 = sqrt(4/3 a |a_dot| dL / (Omega R)), dt = 2 da0 / |a_dot|
-    d = _json(["law", "kuga", "--decay-rate-m-per-day", "-5.7", "--deadband-m", "7800", "--json"])
+    # Kuga Eqs 11-12 by hand: da0 = sqrt(4/3 a |a_dot| dL / (Omega R)), dt = 2 da0 / |a_dot|; --deadband-m is the
+    # half-width as on every command, so +-3900 m is Kuga's full width dL = 7800 m
+    d = _json(["law", "kuga", "--decay-rate-m-per-day", "-5.7", "--deadband-m", "3900", "--json"])
     omega_rel = 7.292115e-5 - 2 * math.pi / (365.2421897 * 86400)
     da0 = math.sqrt(4 / 3 * 7148865.0 * (5.7 / 86400) * 7800 / (omega_rel * 6378137.0))
     assert float(d["offset_m"]) == pytest.approx(da0, rel=1e-9)
@@ -46,7 +47,7 @@ def test_bad_input_is_a_clear_error_not_a_trace() -> None:
     res = runner.invoke(app, ["law", "kuga", "--decay-rate-m-per-day", "5.7", "--deadband-m", "7800"])
     assert res.exit_code == 2 and "decay_rate" in res.output and "Traceback" not in res.output
     res = runner.invoke(app, ["propagate", "--satellite", "hubble", "--days", "1"])
-    assert res.exit_code == 2 and "unknown preset" in res.output
+    assert res.exit_code == 2 and "'hubble' is neither a preset" in res.output
 
 
 def test_propagate_json_contract() -> None:
