@@ -61,6 +61,11 @@ class Case:
     drift0_m: float
 
     @property
+    def e0_dev(self) -> tuple[float, float]:
+        """The initial mean e vector minus the reference's frozen point (the truth runs' e starts there)."""
+        return float(self.mean0.ex - self.ref.ex), float(self.mean0.ey - self.ref.ey)
+
+    @property
     def x0(self) -> np.ndarray:
         """Mean state for models.mean_elements: a, e_x, e_y, i, RAAN, u."""
         return np.asarray(self.mean0.as_array(), dtype=float)

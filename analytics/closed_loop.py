@@ -563,20 +563,26 @@ class _Loop:
 def simulate(config: SimulationConfig, controller: Controller, truth_profile: SolarProfile | None,
              satellite: Satellite, ref: ReferenceOrbit, epoch: datetime,
              progress: ProgressCallback | None = None, *,
-             forecast_profile: SolarProfile | None = None) -> SimulationResult:
+             forecast_profile: SolarProfile | None = None,
+             initial: tuple[np.ndarray, ReferenceTrack] | None = None) -> SimulationResult:
     """Run Galski & Orlando's Figure 1 loop for ``config.days`` from ``epoch``; see the module docstring.
 
     ``truth_profile`` drives the truth atmosphere (may be None for the exponential / no-drag models).
     ``forecast_profile`` (and any SolarProfile the controller, or its ``ddot`` model, holds as
     ``forecast``, ``forecast_profile`` or ``profile``) is checked to cover the run.
     ``progress(fraction)`` is called about once a simulated day. All validation happens before the
-    first propagation step.
+    first propagation step. ``initial = (y0, track)``: start from that osculating EME2000 state, D measured
+    on that reference track (default: on the reference at ``config.u0_rad``, D = 0).
     """
     _validate_inputs(config, controller, truth_profile, satellite, ref, epoch, forecast_profile)
     wall0 = time.perf_counter()
     truth = default_truth(satellite, epoch, truth_profile, ref, config.force_model)
-    ini = initial_state_on_reference(ref, epoch, u0_rad=config.u0_rad)
-    loop = _Loop(config, controller, truth, satellite, ref, ini.y0, ini.track)
+    if initial is None:
+        ini = initial_state_on_reference(ref, epoch, u0_rad=config.u0_rad)
+        y0, track = ini.y0, ini.track
+    else:  # the caller's osculating state and the reference track its D is measured against
+        y0, track = np.asarray(initial[0], dtype=float), initial[1]
+    loop = _Loop(config, controller, truth, satellite, ref, y0, track)
 
     dt = float(config.dt_c_s)
     n = int(round(config.days * 86400.0 / dt))
@@ -687,7 +693,7 @@ def simulate(config: SimulationConfig, controller: Controller, truth_profile: So
 
     # ---- evaluation from the truth ---------------------------------------------------------------
     el = nonsingular_arrays(truth_y)
-    raw_true = _continuous_drift(ini.track, t_all, el["raan"], el["u"])
+    raw_true = _continuous_drift(track, t_all, el["raan"], el["u"])
     true_d_all = _window_average(t_all, raw_true, period, t_all)
     intervals = [(log.t_first, log.t_last) for log in loop.logs if not math.isnan(log.t_first)]
     mean = {key: _segment_average(t_all, el[key], period, intervals) for key in ("a", "ex", "ey")}
@@ -711,7 +717,7 @@ def simulate(config: SimulationConfig, controller: Controller, truth_profile: So
     unexecuted = sum(1 for log in loop.logs if not log.done)
 
     settled = ts >= min(0.5 * 86400.0, 0.5 * ts[-1])
-    raw_wrapped = ini.track.drift_m(ts, el["raan"][: n + 1], el["u"][: n + 1])  # as the controller's D
+    raw_wrapped = track.drift_m(ts, el["raan"][: n + 1], el["u"][: n + 1])  # as the controller's D
     nav_err = np.linalg.norm(est_y[:, :3] - truth_y[: n + 1, :3], axis=1)
     das = [m.delta_a_cmd_m for m in maneuvers]
     outside = np.abs(true_d) > config.deadband_m

@@ -46,6 +46,9 @@ class PlanOutcome:
     scenario: Case | None = None
     prediction: DriftPrediction | None = None
     provenance: dict[str, Any] = field(default_factory=dict)
+    # the strategy's own open-loop truth run of exactly ``plan.maneuvers`` (analytics.targeting.TruthRun); the
+    # verifier reuses it only when its burns are bit for bit the ones it would execute
+    truth_run: Any = None
 
 
 StrategyFn = Callable[[PlanRequest], PlanOutcome]

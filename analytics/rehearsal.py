@@ -8,21 +8,19 @@ error (F10.7 scale, phase shift). The seed is the request's: the rehearsal is de
 are the process's, not the uploaded plan's: they say how the band is held when the forecast, the
 navigation and the burns are not perfect.
 
-The simulator starts on the reference orbit at the request's D (``initial_state.kind = on_reference``);
-for element or Cartesian states the rehearsal is reported as not run (the closed loop has no
-other-state start yet).
+The simulator starts from the case's own osculating state with D measured on the case's reference track
+(``analytics.case.build_case``: D(0) is the request's or the state's D), for every kind of initial state.
 """
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
 
 from analytics.case import Case
-from analytics.schema import OnReferenceState, PlanRequest, RehearsalOut
-from models.constants import R_EARTH, SECONDS_PER_DAY
+from analytics.schema import PlanRequest, RehearsalOut
+from models.constants import SECONDS_PER_DAY
 
 MIN_DAYS = 0.1
 
@@ -38,15 +36,11 @@ def rehearse(req: PlanRequest, case: Case) -> RehearsalOut:
     from analytics.scenario import build_controller, ddot_model
 
     opts = req.rehearsal
-    st = req.initial_state
-    if not isinstance(st, OnReferenceState):
-        return _not_run(f"initial_state.kind = {st.kind}: the closed-loop simulator starts on the reference orbit")
     if req.horizon_days < MIN_DAYS or case.profile is None:
         return _not_run(f"horizon {req.horizon_days:g} days is shorter than the closed loop's {MIN_DAYS:g} days")
     t0 = time.perf_counter()
-    ref, d0 = case.ref, case.drift0_m
+    ref = case.ref
     lo, hi = case.band_m
-    limits = (lo - d0, hi - d0)  # the simulator's track starts at D = 0 on the request's state
     forecast = case.profile
     shift = int(round(opts.forecast_shift_days))
     if shift:  # day j of the forecast is the truth's day j + shift (rolled: the same days are covered)
@@ -59,13 +53,12 @@ def rehearse(req: PlanRequest, case: Case) -> RehearsalOut:
                        navigation=True, epoch=case.epoch, seed=opts.seed,
                        magnitude_error_pct=opts.magnitude_error_pct)
     ddot = ddot_model(lsc.ddot, forecast, case.satellite, ref, case.epoch, lsc.days)
-    controller = build_controller(lsc, ref, ddot, limits_m=limits)
-    u0 = math.radians(st.argument_of_latitude_deg) + d0 * ref.revs_per_day / R_EARTH
-    u0 = (u0 + math.pi) % (2.0 * math.pi) - math.pi
-    cfg = SimulationConfig(days=req.horizon_days, deadband_m=max(abs(limits[0]), abs(limits[1])), navigation=True,
-                           seed=opts.seed, u0_rad=u0, magnitude_error_pct=opts.magnitude_error_pct)
-    res = simulate(cfg, controller, case.profile, case.satellite, ref, case.epoch, forecast_profile=forecast)
-    d = np.asarray(res.samples.true_drift_m, dtype=float) + d0
+    controller = build_controller(lsc, ref, ddot, limits_m=(lo, hi))
+    cfg = SimulationConfig(days=req.horizon_days, deadband_m=max(abs(lo), abs(hi)), navigation=True,
+                           seed=opts.seed, magnitude_error_pct=opts.magnitude_error_pct)
+    res = simulate(cfg, controller, case.profile, case.satellite, ref, case.epoch, forecast_profile=forecast,
+                   initial=(case.y0, case.track))
+    d = np.asarray(res.samples.true_drift_m, dtype=float)
     outside_s = float(np.count_nonzero((d < lo) | (d > hi))) * cfg.dt_c_s
     s = res.summary
     passed = outside_s == 0.0

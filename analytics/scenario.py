@@ -14,6 +14,7 @@ import numpy as np
 
 from analytics.closed_loop import SimulationConfig, SimulationResult, simulate
 from models import satellite as satellite_mod
+from models.drift import ReferenceTrack
 from models.errors import InputError
 from models.propagator import ForceModel
 from models.reference import ReferenceOrbit, reference_preset
@@ -70,6 +71,7 @@ class Scenario:
     satellite: Satellite | str = satellite_mod.DEFAULT_PRESET  # a Satellite or a preset name
     reference: ReferenceOrbit | str = satellite_mod.DEFAULT_PRESET  # a ReferenceOrbit or a preset name
     epoch: datetime | None = None  # None: the truth profile's first day (a CelesTrak year's 1 January)
+    initial: tuple[np.ndarray, ReferenceTrack] | None = None  # (osculating state, track); None: on the reference
     magnitude_error_pct: float = 0.0
     xi: float = 0.0
     epsilon_m: float = 0.0
@@ -195,4 +197,5 @@ def run_scenario(sc: Scenario, progress: Callable[[float], None] | None = None) 
     cfg = SimulationConfig(days=sc.days, deadband_m=sc.requirement_m or sc.deadband_m, navigation=sc.navigation,
                            nav_every_fix=sc.nav_every_fix and sc.navigation, seed=sc.seed,
                            magnitude_error_pct=sc.magnitude_error_pct)
-    return simulate(cfg, controller, truth_profile, sat, ref, epoch, progress, forecast_profile=forecast)
+    return simulate(cfg, controller, truth_profile, sat, ref, epoch, progress, forecast_profile=forecast,
+                    initial=sc.initial)

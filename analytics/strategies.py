@@ -68,7 +68,7 @@ import numpy as np
 from analytics.case import Case, build_case
 from analytics.outcome import DriftPrediction, PlanOutcome
 from analytics.plan_result import MAX_SERIES_POINTS, iso_epoch
-from analytics.schema import MIN_CLOSED_LOOP_DAYS, OnReferenceState, PlanRequest, PresetProfile
+from analytics.schema import MIN_CLOSED_LOOP_DAYS, PlanRequest, PresetProfile
 from models.constants import MU_EARTH, SECONDS_PER_DAY
 from models.errors import InputError
 from models.reference import frozen_eccentricity
@@ -197,6 +197,7 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
     model = replace(PredictionModel.from_reference(sc.ref, prof), gain_per_s=gain)
     x_plan = x0
     targeting: dict[str, Any] = {"enabled": bool(req.truth_targeting and plan.maneuvers)}
+    final_run = None  # the truth run of the returned maneuvers (the verifier reuses it)
     finite = all(math.isfinite(m.epoch_s) and math.isfinite(m.delta_a_m) for m in plan.maneuvers)
     u0 = float(sc.mean0.u_rad)
     if targeting["enabled"] and finite and plan.status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED):
@@ -209,7 +210,7 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
             tg = target_in_truth(prop, sc.y0, sc.track, u0, ms, d_next, sc.horizon_s, sc.band_m, model.gain_per_s,
                                  0.5 * margin)
             scales = list(tg.scales) + [1.0] * (len(ms) - len(tg.scales))
-            run = execute(prop, sc.y0, sc.track, u0, ms, sc.horizon_s, scales)
+            run = execute(prop, sc.y0, sc.track, u0, ms, sc.horizon_s, scales, e0_dev=sc.e0_dev)
             out = float(np.sum((run.drift_m < lo) | (run.drift_m > hi))) * float(run.t_s[1] - run.t_s[0])
             ep = np.array([m.epoch_s for m in ms])
             da = np.array([m.delta_a_m * s for m, s in zip(ms, scales, strict=True)])
@@ -223,6 +224,7 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
                            "truth_time_outside_band_s": out, "identified_bias": bias})
             solved = plan  # the model's own solution, before the truth corrections
             plan = replace(plan, maneuvers=scaled(ms, scales))
+            final_run = run
             if out == 0.0 or rnd == 1:
                 break
             # second round: the model identified from this truth run, a margin for the in-arc model error
@@ -246,7 +248,7 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
                                          "ex": x0.ex, "ey": x0.ey, "gain_per_s": gain,
                                          "source": "the caller's state through the mean-element model"},
                   "truth_targeting": targeting}
-    return PlanOutcome(plan=plan, scenario=sc, prediction=prediction, provenance=provenance)
+    return PlanOutcome(plan=plan, scenario=sc, prediction=prediction, provenance=provenance, truth_run=final_run)
 
 
 def nlp_strategy(req: PlanRequest) -> PlanOutcome:
@@ -311,37 +313,30 @@ def closed_loop_law_strategy(req: PlanRequest, law: str) -> PlanOutcome:
     from analytics.closed_loop import SimulationConfig, simulate
     from analytics.scenario import Scenario as LoopScenario
     from analytics.scenario import build_controller, ddot_model
-    from models.constants import R_EARTH
 
     if law not in CLOSED_LOOP_LAWS:
         raise InputError(f"strategy: '{law}' is not one of {', '.join(CLOSED_LOOP_LAWS)}")
-    st = req.initial_state
-    if not isinstance(st, OnReferenceState):
-        raise InputError(f"initial_state.kind: '{st.kind}' is not accepted by the {law} strategy; allowed: "
-                         "on_reference (the closed-loop simulator starts on the reference orbit)")
     if req.horizon_days < MIN_CLOSED_LOOP_DAYS:
         raise InputError(f"horizon_days: {req.horizon_days:g} days is outside the allowed range "
                          f"[{MIN_CLOSED_LOOP_DAYS:g}, ...] days for the closed-loop laws")
     sc = build_case(req, with_profile=True)
     if sc.profile is None:  # pragma: no cover - build_case(with_profile=True)
         raise InputError("solar_profile: the closed-loop laws need a solar profile")
-    ref, d0 = sc.ref, sc.drift0_m
+    ref = sc.ref
     lo, hi = sc.band_m
-    limits = (lo - d0, hi - d0)  # the simulator's track starts at D = 0 on the request's state
     profile_name = req.solar_profile.name if isinstance(req.solar_profile, PresetProfile) else "request"
     lsc = LoopScenario(law=law, profile=profile_name, deadband_m=0.5 * (hi - lo), days=req.horizon_days,
                        navigation=False, epoch=sc.epoch, ddot_mode=GALSKI_DDOT_MODE)
     ddot = ddot_model(lsc.ddot, sc.profile, sc.satellite, ref, sc.epoch, lsc.days)
-    controller = build_controller(lsc, ref, ddot, limits_m=limits)
-    u0 = math.radians(st.argument_of_latitude_deg) + d0 * ref.revs_per_day / R_EARTH  # as build_case's state
-    u0 = (u0 + math.pi) % (2.0 * math.pi) - math.pi
-    cfg = SimulationConfig(days=req.horizon_days, deadband_m=max(abs(limits[0]), abs(limits[1])),
-                           navigation=False, seed=0, u0_rad=u0)
-    res = simulate(cfg, controller, sc.profile, sc.satellite, ref, sc.epoch, forecast_profile=sc.profile)
+    controller = build_controller(lsc, ref, ddot, limits_m=(lo, hi))
+    cfg = SimulationConfig(days=req.horizon_days, deadband_m=max(abs(lo), abs(hi)), navigation=False, seed=0)
+    # from the caller's state, D on the case's reference track (D(0) = the request's or the state's D)
+    res = simulate(cfg, controller, sc.profile, sc.satellite, ref, sc.epoch, forecast_profile=sc.profile,
+                   initial=(sc.y0, sc.track))
 
     maneuvers = _executed_to_maneuvers(sc, res.maneuvers)
     t = np.asarray(res.samples.t_s, dtype=float)
-    d = np.asarray(res.samples.true_drift_m, dtype=float) + d0
+    d = np.asarray(res.samples.true_drift_m, dtype=float)
     outside = (d < lo) | (d > hi)
     days_out = float(np.count_nonzero(outside)) * cfg.dt_c_s / SECONDS_PER_DAY
     s = res.summary
@@ -381,7 +376,7 @@ def closed_loop_law_strategy(req: PlanRequest, law: str) -> PlanOutcome:
     a_series = np.asarray(rec.mean_a_m, dtype=float)
     a_off = a_series - a_series[0] + (sc.mean0.a_m - ref.a_m)  # the truth's ~20 m averaging bias removed
     prediction = DriftPrediction(model_name, np.asarray(rec.t_s, dtype=float),
-                                 np.asarray(rec.true_drift_m, dtype=float) + d0, a_off)
+                                 np.asarray(rec.true_drift_m, dtype=float), a_off)
     return PlanOutcome(plan=plan, scenario=sc, prediction=prediction)
 
 

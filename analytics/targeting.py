@@ -40,6 +40,8 @@ from planner.prediction import DdotProfile
 
 DAY = 86400.0
 SAMPLE_S = 120.0  # s, truth sampling of D (orbit-averaged)
+IDENTIFY_STEP_S = 7200.0  # s, the samples of D the identification fits (daily D'' nodes)
+TARGET_TOL_M = 1.0  # m: a size correction that moves D by less than this at the arc's end is not re-run
 TWO_PI = 2.0 * math.pi
 
 
@@ -198,6 +200,8 @@ def target_in_truth(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack
             j_end = int(np.argmin(np.abs(ts - t_e)))
             x_end = scale + (float(d_next_m[k]) - float(d[j_end])) / float(sens[j_end]) if sens[j_end] else scale
             if clearance(x_end) >= min_clear_m:
+                if abs((x_end - scale) * float(sens[j_end])) < TARGET_TOL_M and clearance(scale) >= min_clear_m:
+                    break  # the run just made is within a metre of the aim: keep it, no further truth run
                 scale = x_end
                 continue
             a, b = scale - 0.3 * abs(scale) - 0.05, scale + 0.3 * abs(scale) + 0.05
@@ -233,7 +237,8 @@ def identify(t: np.ndarray, d: np.ndarray, epochs: np.ndarray, da: np.ndarray, t
     piecewise-linear D'' nodes c_j (second differences regularised, weight ``lam``) and one dḊ/dΔa γ for
     all burns (a free jump per burn is nearly collinear with the D'' nodes). Returns (D'' profile, d0, v0,
     γ, rms of the fit)."""
-    sel = slice(None, None, 15)
+    step = float(t[1] - t[0]) if t.size > 1 else IDENTIFY_STEP_S
+    sel = slice(None, None, max(1, int(round(IDENTIFY_STEP_S / step))))  # D is orbit-averaged: smooth at 2 h
     tt, dd = t[sel], d[sel]
     grid = np.arange(0.0, t_end + DAY, DAY)
     cols = [np.ones_like(tt), tt / DAY]

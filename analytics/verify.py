@@ -8,6 +8,7 @@ summary carries the truth D(t) itself, thinned to at most ``MAX_CURVE_POINTS`` s
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from datetime import timedelta
 
 import numpy as np
@@ -15,7 +16,9 @@ import numpy as np
 from analytics.case import build_case
 from analytics.outcome import PlanOutcome
 from analytics.schema import PlanRequest, VerificationOut
+from models.propagator import Burn
 from models.truth import default_truth
+from planner.plan import Maneuver
 
 SERIES_KEY = "drift_series"  # verification.summary[SERIES_KEY] = {"t_days": [...], "drift_m": [...]}
 MAX_CURVE_POINTS = 1000
@@ -28,6 +31,15 @@ def _curve(t_s: np.ndarray, d_m: np.ndarray) -> dict[str, list[float]]:
     return {"t_days": [float(t_s[k]) / 86400.0 for k in ok], "drift_m": [float(d_m[k]) for k in ok]}
 
 
+def _same_burns(done: Sequence[Burn], maneuvers: Sequence[Maneuver], u0_rad: float, u_rate: float) -> bool:
+    """Whether a truth run executed exactly the burns ``maneuvers`` make (times and RTN ΔV, bit for bit)."""
+    from analytics.targeting import maneuver_burns
+
+    want = sorted((b for m in maneuvers for b in maneuver_burns(m, u0_rad, u_rate)), key=lambda b: b.t_s)
+    return len(want) == len(done) and all(
+        a.t_s == b.t_s and np.array_equal(a.dv_rtn_mps, b.dv_rtn_mps) for a, b in zip(want, done, strict=True))
+
+
 def open_loop_truth_verifier(req: PlanRequest, outcome: PlanOutcome) -> VerificationOut:
     """The plan's burns executed open loop in the truth (``analytics.targeting.execute``, the one executor):
     D against the band and the mean e against the tolerance around the frozen point."""
@@ -37,9 +49,11 @@ def open_loop_truth_verifier(req: PlanRequest, outcome: PlanOutcome) -> Verifica
     if sc.profile is None:
         return VerificationOut(status="not-available", method="open-loop truth",
                                message="no solar profile: the truth atmosphere cannot be driven")
-    prop = default_truth(sc.satellite, sc.epoch, sc.profile, sc.ref)
-    e0_dev = (float(sc.mean0.ex - sc.ref.ex), float(sc.mean0.ey - sc.ref.ey))
-    run = execute(prop, sc.y0, sc.track, float(sc.mean0.u_rad), outcome.plan.maneuvers, sc.horizon_s, e0_dev=e0_dev)
+    u0 = float(sc.mean0.u_rad)
+    run = outcome.truth_run
+    if run is None or not _same_burns(run.burns, outcome.plan.maneuvers, u0, sc.ref.u_dot):
+        prop = default_truth(sc.satellite, sc.epoch, sc.profile, sc.ref)
+        run = execute(prop, sc.y0, sc.track, u0, outcome.plan.maneuvers, sc.horizon_s, e0_dev=sc.e0_dev)
     lo, hi = sc.band_m
     d, t = run.drift_m, run.t_s
     dt = float(t[1] - t[0]) if t.size > 1 else 0.0

@@ -301,6 +301,8 @@ def simulate(
     lag_compensation: bool = typer.Option(False, help="move smoothed D, D-dot to the current time (not in paper)"),
     noise_free: bool = typer.Option(False, help="controller sees the truth (no GPS/navigator)"),
     epoch: str | None = typer.Option(None, help=EPOCH_HELP),
+    state: str | None = typer.Option(None, help="initial state file (.tle/.txt, .opm/.kvn, .json as for plan); "
+                                     "default: on the reference"),
     json_out: str | None = typer.Option(None, "--json", help="write the full result as JSON to this file"),
     plot: str | None = typer.Option(None, help="write the D(t) / maneuver plot (PNG) to this file"),
     report: str | None = typer.Option(None, help="write an HTML report (D(t), maneuvers, fuel) to this file"),
@@ -308,19 +310,27 @@ def simulate(
     """Closed-loop run: truth orbit, GPS, navigator, controller, maneuver execution, for any satellite and orbit."""
     from analytics.scenario import Scenario, run_scenario
 
-    req = case_request(case, profile=profile, epoch=epoch, days=days, deadband_m=deadband_m)
+    req = case_request(case, profile=profile, epoch=epoch, days=days, deadband_m=deadband_m, state=state)
     sat, ref = case_objects(req)
     truth: Any = profile
-    start = _epoch(epoch) if epoch else None
+    start, initial = (_epoch(epoch) if epoch else None), None
     if case.request:  # the file's profile, epoch, band and horizon
         truth, start, days, deadband_m = _request_loop_case(req)
+    if case.request or state:  # from the given state, D on the reference track (D(0) the state's)
+        from analytics.case import build_case
+
+        try:
+            built = build_case(req, with_profile=False)
+        except InputError as exc:
+            _fail(exc)
+        start, initial = built.epoch, (built.y0, built.track)
     try:
         sc = Scenario(law=law, profile=truth, forecast=forecast, deadband_m=deadband_m,
                       requirement_m=requirement_m, control_margin_m=control_margin_m,
                       mission_end_known=mission_end_known, days=days, seed=seed, step_m=step_m,
                       smoothing_d_h=smoothing_d_h, smoothing_ddot_h=smoothing_ddot_h, ddot=ddot,
                       ddot_mode=ddot_mode, match_ripple=match_ripple, lag_compensation=lag_compensation,
-                      navigation=not noise_free, satellite=sat, reference=ref, epoch=start)
+                      navigation=not noise_free, satellite=sat, reference=ref, epoch=start, initial=initial)
         label = f"{law}, {sat.name}, {getattr(truth, 'name', truth)}, ±{deadband_m:g} m"
         ctx, cb = _progress_bar(label)
         with ctx:
@@ -342,16 +352,12 @@ def simulate(
 
 
 def _request_loop_case(req: Any) -> tuple[Any, datetime, float, float]:
-    """(truth profile, epoch, days, half band) of a request file for the closed loop (symmetric band, on the
-    reference: the simulator starts there)."""
+    """(truth profile, epoch, days, half band) of a request file for the closed loop (a symmetric band)."""
     from analytics.case import build_profile
 
     lo, hi = req.deadband.min_m, req.deadband.max_m
     if lo != -hi:
         _fail(InputError(f"deadband: [{lo:g}, {hi:g}] m: the closed loop takes a symmetric band [-x, +x]"))
-    if req.initial_state.kind != "on_reference" or req.initial_state.drift_m != 0.0:
-        _fail(InputError(f"initial_state.kind = {req.initial_state.kind!r}: the closed loop starts on the reference "
-                         "(on_reference, drift_m 0); plan from a measured state with `trackkeeper plan --state`"))
     try:
         prof = build_profile(req, span_days=req.horizon_days + 3.0)
     except InputError as exc:

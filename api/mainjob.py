@@ -12,7 +12,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from analytics.case import build_profile, reference_from_spec, satellite_from_spec
+from analytics.case import build_case, build_profile, reference_from_spec, satellite_from_spec
 from analytics.registry import default_registry
 from analytics.scenario import Scenario, run_scenario
 from analytics.schema import RehearsalOptions
@@ -54,8 +54,12 @@ def run_main_job(out_dir: str | Path, request: PlanRequest | None = None,
     plan = plan_local(req)
     (out / "plan.json").write_text(plan.model_dump_json(indent=2))
     laws = ["nlp-mpc" if strategy == "nlp" else "kuga", "galski"]
+    initial = None  # the closed loops start where the plan does (the request's state; default on the reference)
+    if req.initial_state.kind != "on_reference" or req.initial_state.drift_m:
+        built = build_case(req, with_profile=False)
+        initial = (built.y0, built.track)
     jobs = [(law, Scenario(law=law, profile=profile, deadband_m=deadband_m, days=days, seed=1, ddot_mode="arc",
-                           satellite=sat, reference=ref, epoch=req.epoch),
+                           satellite=sat, reference=ref, epoch=req.epoch, initial=initial),
              str(out / f"closed_loop_{law}.png")) for law in laws]
     echo(f"closed-loop verification ({', '.join(laws)}; full truth model, GPS + navigator) ...")
     with ProcessPoolExecutor(max_workers=2) as pool:

@@ -113,23 +113,25 @@ def test_constant_plan_is_the_law_run_directly_through_analytics(client: TestCli
     assert p["provenance"]["law"]["parameters"]["step_m"] == 3.0
 
 
-def test_galski_plan_with_a_drift_offset_shifts_the_band_into_the_simulator_frame(client: TestClient) -> None:
-    # starting 600 m east of the reference leaves 400 m to D_max: the first maneuver comes sooner
+def test_galski_plan_with_a_drift_offset_starts_600_m_east(client: TestClient) -> None:
+    # starting 600 m east of the reference leaves 600 m less to D_max: the first maneuver comes sooner; the closed
+    # loop measures D on the case's track (D(0) = 600 m), so the law's limits are the request's band
     p0 = _post(client, _body("galski", 8.0))
     p1 = _post(client, _body("galski", 8.0, initial_state={"kind": "on_reference", "drift_m": 600.0}))
     assert p1["prediction"]["drift_m"][0] == pytest.approx(600.0, abs=1.0)
     assert p1["maneuvers"] and (not p0["maneuvers"] or p1["maneuvers"][0]["reference_epoch_s"]
                                                 < p0["maneuvers"][0]["reference_epoch_s"])
-    assert p1["provenance"]["law"]["parameters"]["d_max_m"] == pytest.approx(BAND_M - 600.0)
+    assert p1["provenance"]["law"]["parameters"]["d_max_m"] == pytest.approx(BAND_M)
 
 
-def test_closed_loop_laws_reject_states_off_the_reference(client: TestClient, nlp_plan: dict[str, Any]) -> None:
+def test_closed_loop_laws_start_from_a_cartesian_state(client: TestClient, nlp_plan: dict[str, Any]) -> None:
+    # the on-reference state given as an EME2000 vector: the closed loop starts from it, D(0) ~ 0 (Galski Eq 1)
     st = nlp_plan["initial_state"]
     body = _body("galski", 5.0, initial_state={"kind": "cartesian", "epoch": st["epoch"],
                                                "position_m": st["position_m"], "velocity_mps": st["velocity_mps"]})
     r = client.post("/v1/plans", json=body)
-    assert r.status_code == 422, r.text
-    assert r.json()["detail"][0]["field"] == "initial_state.kind"
+    assert r.status_code == 201, r.text
+    assert abs(r.json()["prediction"]["drift_m"][0]) < 30.0
 
 
 def test_report_of_a_galski_plan_has_the_drift_figure_and_every_maneuver(client: TestClient,
