@@ -47,7 +47,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, is_dataclass
 from datetime import datetime
 from typing import Any
 
@@ -287,6 +287,14 @@ def _forecasts(controller: object, explicit: SolarProfile | None) -> list[tuple[
             if isinstance(p, SolarProfile):
                 found.append((f"{label}.{attr}", p))
     return found
+
+
+def _settings_dict(controller: object) -> dict[str, Any] | None:
+    """The controller's settings (the law's variant: limits, windows, D-ddot mode...), JSON-ready."""
+    settings = getattr(controller, "settings", None)
+    if settings is None or not is_dataclass(settings) or isinstance(settings, type):
+        return None
+    return {k: v for k, v in asdict(settings).items() if isinstance(v, int | float | str | bool | None)}
 
 
 def _controller_smoothed_drift(controller: object) -> float | None:
@@ -726,12 +734,16 @@ def simulate(config: SimulationConfig, controller: Controller, truth_profile: So
         "seed": config.seed,
         "force_model": config.force_model.describe(),
         "truth_profile": truth_profile.provenance() if truth_profile is not None else None,
+        "forecast_profile": ("the truth profile (perfect forecast)" if forecast_profile is None
+                             or forecast_profile is truth_profile else forecast_profile.provenance()),
         "density": dict(truth.density.provenance),
         "satellite": satellite.name,
+        "satellite_parameters": {k: v for k, v in asdict(satellite).items() if k != "calibration"},
         "satellite_calibration": satellite.calibration,
         "reference": ref.to_dict(),
         "epoch": epoch.isoformat(),
         "controller": ctl_name,
+        "controller_settings": _settings_dict(controller),
         "config": config.to_dict(),
         "versions": _versions(),
         "evaluation": "true D = one-orbit running mean of Eq 1 on the truth states (cubic-spline integral, "

@@ -99,3 +99,19 @@ def test_plan_profile_year_sets_the_epoch() -> None:
     assert str(d["initial_state"]["epoch"]).startswith("2016-01-01")  # type: ignore[index]
     sw = d["provenance"]["space_weather"]  # type: ignore[index]
     assert sw["name"].startswith("celestrak") and sw["start"].startswith("2016-01-01")
+
+
+def test_simulate_year_profile_sets_the_epoch_and_takes_another_years_forecast(tmp_path: object) -> None:
+    """Issue 17: `simulate --profile 2016` (failed after 17 s without --epoch) runs from 2016-01-01, and the
+    controller's forecast may be another year (`--forecast 2015`, replayed from the same day of year)."""
+    from pathlib import Path
+
+    out = Path(str(tmp_path)) / "sim.json"
+    res = runner.invoke(app, ["simulate", "--profile", "2016", "--forecast", "2015", "--days", "2", "--law",
+                              "galski", "--noise-free", "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    d = json.loads(out.read_text())
+    prov = d["summary"]["provenance"]
+    assert prov["truth_profile"]["start"].startswith("2016-01-01")
+    assert prov["forecast_profile"]["name"].startswith("celestrak 2015 ")
+    assert prov["controller_settings"]["ddot_mode"] == "arc"  # the variant that ran is in the JSON
