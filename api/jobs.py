@@ -117,6 +117,28 @@ class WarmUp(WorkerPlugin):
                 pass
 
 
+WORKER_NICE = 10  # embedded workers compute at nice +10: the HTTP event loop keeps the CPU when it needs it
+
+
+class LowerPriority(WorkerPlugin):
+    """Worker plugin of the embedded cluster: every thread of the worker process gets ``WORKER_NICE`` more
+    niceness (threads started later inherit it), so on a machine with as many workers as cores the server's
+    event loop (health checks, reads, admission) is scheduled ahead of the plans and jobs."""
+
+    name = "trackkeeper-worker-priority"
+
+    def setup(self, worker: Any) -> None:
+        try:
+            tids = [int(t) for t in os.listdir("/proc/self/task")]
+        except OSError:  # pragma: no cover - not Linux: the whole process at once
+            tids = [0]
+        for tid in tids:
+            try:
+                os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + WORKER_NICE))
+            except OSError:  # pragma: no cover - a thread that ended meanwhile
+                pass
+
+
 def run_job(task: str, job_id: str, fn: JobFn, inputs: dict[str, Any], strategies: Mapping[str, Callable[..., Any]],
             verifier: Callable[..., Any] | None) -> dict[str, Any]:
     """Worker entry point of a job: announces the start, runs ``fn`` with a throttled progress reporter."""
@@ -171,6 +193,8 @@ class Engine:
                                                         scheduler_port=0, host="127.0.0.1")
                 self.client = distributed.Client(self.cluster, set_as_default=False)
         self.client.register_plugin(WarmUp(), name=WarmUp.name)
+        if self.cluster is not None:  # an external cluster's workers are its operator's to schedule
+            self.client.register_plugin(LowerPriority(), name=LowerPriority.name)
         self.client.subscribe_topic(EVENT_TOPIC, self._event)
 
     def _event(self, event: Any) -> None:  # on the client's event loop: record and hand on, never block

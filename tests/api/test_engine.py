@@ -600,3 +600,22 @@ def test_service_on_an_existing_scheduler(tmp_path: Path) -> None:
             assert client.submit(sum, [1, 2], pure=False).result() == 3
     with pytest.raises(Exception, match="scheduler"):
         Settings(data_dir=tmp_path, scheduler="http://nowhere:1")
+
+
+def _own_niceness() -> int:
+    return os.getpriority(os.PRIO_PROCESS, 0)
+
+
+def test_embedded_workers_compute_below_the_event_loop() -> None:
+    """Issue 19: /healthz waited behind the plans on a 2-core machine. The embedded workers run at
+    WORKER_NICE more niceness than the server (the kernel then schedules the event loop first); checked
+    through the workers' own getpriority, not the plugin's code."""
+    from api.jobs import WORKER_NICE, Engine
+
+    eng = Engine(1, None, 0, lambda _event: None)
+    try:
+        mine = _own_niceness()
+        seen = eng.client.run(_own_niceness)
+        assert seen and all(v == min(19, mine + WORKER_NICE) for v in seen.values()), (mine, seen)
+    finally:
+        eng.close()
