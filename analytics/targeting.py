@@ -91,12 +91,15 @@ class TruthRun:
     t_s: np.ndarray
     drift_m: np.ndarray
     mean_a_m: np.ndarray
-    e_dev: np.ndarray  # |e − e_frozen| of the orbit-averaged e vector
+    e_dev: np.ndarray  # |e − e_frozen| of the orbit-averaged e vector (the mean-element theory's frozen point)
     burns: tuple[Burn, ...]
+    ex: np.ndarray | None = None  # orbit-averaged e cos w, e sin w of the truth
+    ey: np.ndarray | None = None
 
 
 def _averaged(track: ReferenceTrack, t: np.ndarray, states: np.ndarray, period: float,
-              e0_dev: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+              e0_dev: tuple[float, float] = (0.0, 0.0)
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Orbit-averaged D, a and |e − e_frozen|. The averaged e of the osculating truth carries a bias against the
     mean-element theory's (as a does: models.truth); it is removed by starting the deviation at the initial
     state's mean deviation ``e0_dev`` (from the case's mean elements) and following the averaged e from there."""
@@ -105,7 +108,7 @@ def _averaged(track: ReferenceTrack, t: np.ndarray, states: np.ndarray, period: 
     a = orbit_average(t, el["a"], period)
     ex = orbit_average(t, el["ex"], period)
     ey = orbit_average(t, el["ey"], period)
-    return d, a, np.hypot(ex - ex[0] + e0_dev[0], ey - ey[0] + e0_dev[1])
+    return d, a, np.hypot(ex - ex[0] + e0_dev[0], ey - ey[0] + e0_dev[1]), ex, ey
 
 
 def execute(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack, u0_rad: float,
@@ -119,9 +122,9 @@ def execute(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack, u0_rad
                    key=lambda b: b.t_s)
     t_all = np.arange(0.0, horizon_s + period + sample_s, sample_s)
     states, _ = prop.propagate(y0, t_all, burns)
-    d, a, e = _averaged(track, t_all, states, period, e0_dev)
+    d, a, e, ex, ey = _averaged(track, t_all, states, period, e0_dev)
     keep = t_all <= horizon_s + 1e-6
-    return TruthRun(t_all[keep], d[keep], a[keep], e[keep], tuple(burns))
+    return TruthRun(t_all[keep], d[keep], a[keep], e[keep], tuple(burns), ex[keep], ey[keep])
 
 
 @dataclass(frozen=True)
@@ -164,7 +167,7 @@ def target_in_truth(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack
         if t_next is not None:
             ts = np.union1d(ts, [t_next])
         x = s.states_at(ts)
-        d, _, _ = _averaged(track, ts, x, period)
+        d = _averaged(track, ts, x, period)[0]
         y_next = x[int(np.searchsorted(ts, t_next))] if t_next is not None else None
         return ts, d, y_next, s.mass_kg
 

@@ -17,7 +17,7 @@ from analytics.case import build_case
 from analytics.outcome import PlanOutcome
 from analytics.schema import PlanRequest, VerificationOut
 from models.propagator import Burn
-from models.truth import default_truth
+from models.truth import default_truth, frozen_point_averaged
 from planner.plan import Maneuver
 
 SERIES_KEY = "drift_series"  # verification.summary[SERIES_KEY] = {"t_days": [...], "drift_m": [...]}
@@ -59,13 +59,17 @@ def open_loop_truth_verifier(req: PlanRequest, outcome: PlanOutcome) -> Verifica
     dt = float(t[1] - t[0]) if t.size > 1 else 0.0
     bad = (d < lo) | (d > hi)
     out_s = float(np.count_nonzero(bad)) * dt
-    e_end = float(run.e_dev[-1])
+    # e against the truth's own frozen point, in the same orbit-averaged elements (models.truth)
+    cx, cy = frozen_point_averaged(sc.ref, sc.epoch)
+    e_dev = np.hypot(np.asarray(run.ex) - cx, np.asarray(run.ey) - cy)
+    e_end = float(e_dev[-1])
     e_ok = e_end <= sc.eccentricity_tolerance
     summary: dict[str, object] = {
         "max_drift_m": float(d.max()), "min_drift_m": float(d.min()), "time_outside_band_s": out_s,
         "days_outside_band": out_s / 86400.0, "burns": len(run.burns),
         "total_dv_mps": float(sum(abs(b.dv_rtn_mps[1]) for b in run.burns)),
-        "eccentricity_deviation_end": e_end, "eccentricity_deviation_max": float(run.e_dev.max()),
+        "eccentricity_deviation_end": e_end, "eccentricity_deviation_max": float(e_dev.max()),
+        "truth_frozen_eccentricity": [cx, cy],
         "eccentricity_tolerance": sc.eccentricity_tolerance,
     }
     if bad.any():
@@ -74,17 +78,14 @@ def open_loop_truth_verifier(req: PlanRequest, outcome: PlanOutcome) -> Verifica
         summary["first_exit_epoch"] = (sc.epoch + timedelta(seconds=float(t[k]))).isoformat()
         summary["worst_excess_m"] = worst
     summary["eccentricity_within_tolerance"] = e_ok
-    # The status is the band's: the planners do not yet plan Δe against the truth's own frozen point (the J2/J3
-    # frozen point of the mean-element theory is off the truth's, so an untouched e vector circles ~1e-4 away);
-    # the e figures are reported beside it, never hidden (issue 15 item 3 is open).
-    passed = not bad.any()
+    passed = not bad.any() and e_ok
     msg = ("the planned burns keep the truth ground track inside the band" if not bad.any() else
            f"the truth ground track leaves the band for {out_s / 86400:.2f} days, first at "
            f"{summary['first_exit_epoch']}, by up to {summary['worst_excess_m']:.0f} m")
-    msg += (f"; mean e ends {e_end:.2e} from the frozen point ({'within' if e_ok else 'beyond'} the tolerance "
-            f"{sc.eccentricity_tolerance:.2e}; not part of the status yet)")
+    msg += (f"; the mean e vector ends {e_end:.2e} from the truth's frozen point "
+            f"({'within' if e_ok else 'beyond'} the tolerance {sc.eccentricity_tolerance:.2e})")
     return VerificationOut(
         status="passed" if passed else "failed",
         method="open-loop truth (Cowell J2..J6, NRLMSIS 2.1, Sun+Moon): the plan's burns at their listed times, "
-               "D and e orbit-averaged",
+               "D and e orbit-averaged; e against the truth's frozen point (models.truth.frozen_point_averaged)",
         summary={**summary, SERIES_KEY: _curve(np.asarray(t), np.asarray(d))}, message=msg)

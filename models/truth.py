@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from datetime import datetime
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -24,7 +25,7 @@ from models.propagator import (
     orbit_average,
     vallado_exponential_table,
 )
-from models.reference import ReferenceOrbit
+from models.reference import ReferenceOrbit, secular_rates
 from models.satellite import Satellite
 
 # The zonal-only propagators below (no drag, no Sun/Moon, no SRP) never read the satellite's parameters.
@@ -192,6 +193,27 @@ def natural_run(prop: TruthPropagator, ref: ReferenceOrbit, days: float, sample_
         raw_drift_m=ini.track.drift_m(t, el["raan"], el["u"]),
         steps=st.n_steps,
     )
+
+
+@lru_cache(maxsize=16)
+def frozen_point_averaged(ref: ReferenceOrbit, epoch: datetime) -> tuple[float, float]:
+    """The truth's frozen eccentricity vector (e cos w, e sin w) in orbit-averaged osculating elements, the
+    space the truth runs' e is measured in. The J2..J6 field turns a near-frozen e vector on a circle about
+    its frozen point at the apsidal rate; the state on the reference is propagated (zonal field only) over
+    half a turn of that circle at least and the circle's centre is fitted (algebraic least squares, Kasa
+    1976). For CBERS the centre lies 1.1e-4 above the mean-element theory's frozen e (J2/J3 design): the
+    reference state's averaged e circles at that radius."""
+    ini = initial_state_on_reference(ref, epoch)
+    argp_dot = secular_rates(ref.a_m, math.hypot(ref.ex, ref.ey), ref.i_rad).argp_dot
+    span = min(200.0 * 86400.0, max(30.0 * 86400.0, math.pi / max(abs(argp_dot), 1e-12)))
+    period = 2 * math.pi / ref.u_dot
+    t = np.arange(0.0, span, 300.0)
+    prop = TruthPropagator(ForceModel(zonal_degree=6, drag="none", third_body=False), GRAVITY_ONLY, epoch)
+    states, _ = prop.propagate(ini.y0, t)
+    el = nonsingular_arrays(states)
+    ex, ey = orbit_average(t, el["ex"], period), orbit_average(t, el["ey"], period)
+    c = np.linalg.lstsq(np.column_stack([ex, ey, np.ones_like(ex)]), ex**2 + ey**2, rcond=None)[0]
+    return float(c[0] / 2.0), float(c[1] / 2.0)
 
 
 def radius_profile(ref: ReferenceOrbit, ini: InitialState, epoch: datetime, n_u: int = 24) -> RadiusProfile:
