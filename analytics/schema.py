@@ -13,6 +13,11 @@ are finite too.
 
 :func:`describe_field` finds the allowed range of the field at an error location; the server uses it
 to answer every 422 with the field path, the value and the allowed range.
+
+Size (~900 lines): one module on purpose. The request models cross-reference each other in their validators
+(the band against the state's D, the profile against the state's epoch and the horizon, the budget against the
+satellite's mass), and the response models mirror the requests; split files would import each other in a
+circle. Sections: satellite, reference, initial state, solar profile, constraints, requests, responses.
 """
 
 from __future__ import annotations

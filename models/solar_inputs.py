@@ -26,6 +26,9 @@ file and line (or record).
 
 :func:`solar_profile_from_spec` parses the one syntax of ``--profile`` / ``--forecast`` (see there);
 :func:`data_age` says how old the data behind a profile are for a given epoch.
+
+Size (~720 lines): three published file formats, each parser with its format described beside it, and the
+syntax that combines them; splitting would separate each parser from the syntax that dispatches to it.
 """
 
 from __future__ import annotations

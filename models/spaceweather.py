@@ -13,6 +13,11 @@ Sources:
 
 Validity ranges checked here are those of NRLMSIS inputs: F10.7 and F10.7a 50..400 sfu, ap 0..400,
 Kp 0..9 (Picone et al. 2002; Emmert et al. 2021 fit data span).
+
+Size (~1000 lines): the profile type and every source that builds one live together because each source
+fills the same flag arrays and provenance fields by the same rules (observed / predicted / interpolated /
+synthetic per value); the operators' forecast products (SWPC) and the one profile syntax are in
+``models.solar_inputs``.
 """
 
 from __future__ import annotations
