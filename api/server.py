@@ -12,6 +12,7 @@ Endpoints (OpenAPI at ``/docs`` and ``/openapi.json``)::
     GET  /v1/jobs/{id}            job status, progress, result or error
     DELETE /v1/jobs/{id}          cancel a queued or running job (the computation is stopped)
     GET  /healthz                 database, registered strategies and job kinds, limits (never waits)
+    GET  /docs                    Swagger UI, its JavaScript and CSS served from ``/docs/assets/`` (no CDN)
 
 Cross-cutting rules: request bodies above ``body_limit_bytes`` get 413 before any parsing (FastAPI
 ignores Starlette's limit, so a middleware enforces it) and must arrive within ``body_timeout_s`` (408);
@@ -43,7 +44,8 @@ from typing import Annotated, Any
 import anyio
 from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request, Response
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse
+from fastapi.openapi.docs import get_swagger_ui_html, get_swagger_ui_oauth2_redirect_html
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, PlainTextResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -226,8 +228,9 @@ def _allowed_methods(app: Any, scope: Scope) -> list[str]:
         for template, item in app.openapi().get("paths", {}).items():
             rx = re.compile("^" + re.sub(r"\\{[^}]+\\}", "[^/]+", re.escape(template)) + "$")
             table.append((rx, {m.upper() for m in item}))
-        for extra in ("/openapi.json", "/docs", "/redoc"):
+        for extra in ("/openapi.json", "/docs", "/docs/oauth2-redirect"):
             table.append((re.compile("^" + re.escape(extra) + "$"), {"GET"}))
+        table.append((re.compile("^" + re.escape(DOCS_ASSETS) + "/[^/]+$"), {"GET"}))
         app.state.method_table = table
     path = str(scope.get("path", ""))
     methods: set[str] = set()
@@ -447,6 +450,51 @@ async def healthz(svc: ServiceDep) -> HealthResponse:
 
 
 # --------------------------------------------------------------------------------------------------
+# API docs: Swagger UI from a pinned package, not from a CDN (the page must work without internet)
+# --------------------------------------------------------------------------------------------------
+DOCS_ASSETS = "/docs/assets"
+# the files /docs needs, with their media types (nothing else of the package's directory is served)
+_DOCS_FILES = {"swagger-ui-bundle.js": "text/javascript; charset=utf-8", "swagger-ui.css": "text/css; charset=utf-8",
+               "favicon-32x32.png": "image/png"}
+
+
+def _swagger_ui_dir() -> Path:
+    """Swagger UI's distribution as shipped by the ``swagger-ui-bundle-v2`` package (pinned in requirements.lock;
+    Swagger UI 5 reads the OpenAPI 3.1 document FastAPI writes, which Swagger UI 4 cannot)."""
+    from swagger_ui_bundle import swagger_ui_path
+
+    return Path(str(swagger_ui_path))
+
+
+def _install_docs(app: FastAPI) -> None:
+    """``/docs`` as FastAPI's "self-hosting JavaScript and CSS for docs" recipe, the assets from the package
+    (no ReDoc: it would load from a CDN). The docs and their assets need no token."""
+    root = _swagger_ui_dir()
+    openapi_url = app.openapi_url or "/openapi.json"
+    redirect = "/docs/oauth2-redirect"
+
+    async def docs() -> HTMLResponse:
+        return get_swagger_ui_html(openapi_url=openapi_url, title=f"{app.title} - Swagger UI",
+                                   oauth2_redirect_url=redirect,
+                                   swagger_js_url=f"{DOCS_ASSETS}/swagger-ui-bundle.js",
+                                   swagger_css_url=f"{DOCS_ASSETS}/swagger-ui.css",
+                                   swagger_favicon_url=f"{DOCS_ASSETS}/favicon-32x32.png")
+
+    async def oauth2_redirect() -> HTMLResponse:
+        return get_swagger_ui_oauth2_redirect_html()
+
+    async def asset(name: str) -> FileResponse:
+        media = _DOCS_FILES.get(name)
+        if media is None:
+            raise StarletteHTTPException(404, f"no docs asset {name!r}; served: {', '.join(sorted(_DOCS_FILES))}")
+        return FileResponse(root / name, media_type=media, headers={"Cache-Control": "public, max-age=86400"})
+
+    app.add_api_route("/docs", docs, methods=["GET"], include_in_schema=False)
+    app.add_api_route(redirect, oauth2_redirect, methods=["GET"], include_in_schema=False)
+    app.add_api_route(DOCS_ASSETS + "/{name}", asset, methods=["GET"], include_in_schema=False)
+
+
+# --------------------------------------------------------------------------------------------------
 # app factory and runner
 # --------------------------------------------------------------------------------------------------
 def _security_as_configured(app: FastAPI, token_set: bool) -> None:
@@ -513,8 +561,9 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
             "with the unit in its name; every 4xx/5xx answers with an ErrorResponse naming the field, the "
             "value and the allowed range. Limits: " + json.dumps(cfg.limits())
         ),
-        lifespan=lifespan,
+        lifespan=lifespan, docs_url=None, redoc_url=None,
     )
+    _install_docs(app)
     app.state.settings = cfg
     app.state.service = service
     _install_error_handlers(app)
