@@ -8,6 +8,7 @@ allowed range.
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
 import re
@@ -131,6 +132,7 @@ __all__ = [
     "describe_field",
     "error_items",
     "explain",
+    "echo_value",
     "field_of_message",
     "json_safe",
     "phys",
@@ -347,6 +349,51 @@ def field_of_message(message: str) -> str:
 # --------------------------------------------------------------------------------------------------
 # error items (HTTP 422 bodies and the command line's messages)
 # --------------------------------------------------------------------------------------------------
+ECHO_MAX_CHARS = 200  # an offending value longer than this (as JSON) is described, not echoed back
+
+
+def echo_value(v: Any) -> Any:
+    """What an error item shows of an offending value: the value itself when short, else a description of it
+    (a whole solar profile or a raw body is never sent back: the client has it)."""
+    safe = json_safe(v)
+    whole = not isinstance(v, list | tuple | dict) or len(v) <= 10  # json_safe keeps 10 items: no silent cut
+    if whole and len(json.dumps(safe)) <= ECHO_MAX_CHARS:
+        return safe
+    if isinstance(v, dict):
+        keys = ", ".join(str(k)[:40] for k in list(v)[:12]) + (", …" if len(v) > 12 else "")
+        return f"an object with {len(v)} fields ({keys}); not echoed"
+    if isinstance(v, list | tuple):
+        return f"an array of {len(v)} items; not echoed"
+    if isinstance(v, bytes | bytearray):
+        return f"{len(v)} bytes; not echoed"
+    if isinstance(v, str):
+        return f"a string of {len(v)} characters; not echoed"
+    return f"a {type(v).__name__}; not echoed"
+
+
+# Order of the items of one answer: a misspelt or unknown field first (it often explains the rest: the field
+# meant was left at its default), then each field's own errors, then the checks across fields (a solar profile
+# against the horizon, the initial drift against the band), which may only follow from the others.
+_CROSS_FIELD_TYPES = frozenset({"profile_coverage", "drift_outside_band"})
+
+
+def _rank(item: ErrorItem) -> int:
+    if item.type == "extra_forbidden":
+        return 0
+    rel = item.loc[1:] if item.loc and item.loc[0] in ("body", "query", "header", "path") else item.loc
+    if item.type in _CROSS_FIELD_TYPES or not rel:
+        return 2
+    return 1
+
+
+def _did_you_mean(name: str, allowed: Any) -> str | None:
+    if not (isinstance(allowed, str) and allowed.startswith("known fields: ")):
+        return None
+    known = allowed[len("known fields: "):].split(", ")
+    close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+    return close[0] if close else None
+
+
 def json_safe(v: Any, depth: int = 0) -> Any:
     """A short, strictly JSON-serialisable echo of an offending value (NaN/inf as strings)."""
     if isinstance(v, bool) or v is None or isinstance(v, int):
@@ -412,12 +459,17 @@ def error_items(errors: Sequence[Any], root: type[BaseModel] | None) -> list[Err
                 f"at least {ctx['min_length']} items"
         elif allowed is None:
             allowed = _ALLOWED_BY_TYPE.get(etype)
+        if etype == "extra_forbidden":
+            guess = _did_you_mean(str(rel[-1]) if rel else "", allowed)
+            raw_msg = "unknown field" + (f" (did you mean {guess}?)" if guess else "")
         hidden = etype in ("missing", "json_invalid")  # no value, or FastAPI's placeholder for it
-        value = None if hidden else json_safe(err.get("input"))
-        msg = explain(field, raw_msg, None if hidden else value_text(err.get("input")), allowed)
+        # a validator that names the offending value itself (e.g. a profile's date span) is quoted, not its input
+        raw_value = ctx["value"] if "value" in ctx else err.get("input")
+        value = None if hidden else echo_value(raw_value)
+        msg = explain(field, raw_msg, None if hidden else value_text(raw_value), allowed)
         items.append(ErrorItem(field=field, loc=loc, value=value, allowed=json_safe(allowed), message=msg,
                                type=etype))
-    return items
+    return sorted(items, key=_rank)  # stable: pydantic's order within a rank
 
 
 def value_text(v: Any) -> str | None:

@@ -20,9 +20,10 @@ the request head within ``header_timeout_s`` (the connection is closed). With a 
 request but ``/healthz`` and the docs needs ``Authorization: Bearer <token>`` (401 without, 403 with a
 wrong one; reads also take ``read_token``), declared as the OpenAPI ``bearer`` security scheme. POSTs
 take an ``Idempotency-Key``; a full queue is 429 with ``Retry-After``; a full disk 507; every 4xx/5xx
-body is an :class:`~api.schemas.ErrorResponse`, 422s listing field, value and allowed range. HEAD is
-answered on every GET route, OPTIONS with the path's ``Allow`` list. Handlers hold no logic: they call
-:class:`api.service.PlanService`. Plans wait for their computation in their own thread pool, so health
+body is an :class:`~api.schemas.ErrorResponse`, 422s listing field, value and allowed range (an unknown field
+first, with the closest known name; long inputs described, not echoed); a body not sent as JSON is 415 naming
+``Content-Type``. HEAD is answered on every GET route, OPTIONS with the path's ``Allow`` list. Handlers hold no
+logic: they call :class:`api.service.PlanService`. Plans wait for their computation in their own thread pool, so health
 and reads never queue behind them; a plan whose client disconnects is stopped.
 """
 
@@ -101,9 +102,30 @@ def _validation_items(request: Request, exc: RequestValidationError) -> list[Err
     return error_items(exc.errors(), _BODY_MODELS.get(request.url.path))
 
 
+_JSON_MEDIA = "application/json"
+
+
+def _unsupported_media(request: Request, exc: RequestValidationError) -> Response | None:
+    """415 naming Content-Type when a body arrived that FastAPI did not read as JSON (it reads a body as JSON only
+    under ``application/json`` or ``*/*+json``; without a Content-Type, or with another, the model sees bytes and
+    would answer "Input should be a valid dictionary" without saying why)."""
+    if request.url.path not in _BODY_MODELS or not isinstance(exc.body, bytes | bytearray) or not exc.body:
+        return None
+    given = request.headers.get("content-type")
+    shown = "missing" if not given else json.dumps(given[:100])
+    item = ErrorItem(field="Content-Type", loc=["header", "Content-Type"], value=None if not given else given[:100],
+                     allowed=_JSON_MEDIA, type="unsupported_media_type",
+                     message=f"Content-Type = {shown}: the request body is read only as JSON "
+                             f"(allowed: {_JSON_MEDIA}; e.g. curl -H 'Content-Type: application/json')")
+    return _error_json(415, "unsupported_media_type", item.message, [item])
+
+
 def _install_error_handlers(app: FastAPI) -> None:
     async def on_validation(request: Request, exc: Exception) -> Response:
         assert isinstance(exc, RequestValidationError)
+        media = _unsupported_media(request, exc)
+        if media is not None:
+            return media
         items = _validation_items(request, exc)
         first = items[0].message if items else "invalid request"
         return _error_json(422, "validation_error", first, items)
@@ -125,7 +147,7 @@ def _install_error_handlers(app: FastAPI) -> None:
                                      f"allowed: {_BODY_ALLOWED}")
             return _error_json(422, "validation_error", item.message, [item])
         code = {401: "unauthorized", 403: "forbidden", 404: "not_found", 405: "method_not_allowed",
-                413: "payload_too_large"}.get(exc.status_code, "http_error")
+                413: "payload_too_large", 415: "unsupported_media_type"}.get(exc.status_code, "http_error")
         headers = dict(exc.headers or {})
         if exc.status_code == 405:  # every method of the path, not only the first matching route's
             headers["Allow"] = ", ".join(_allowed_methods(request.app, request.scope))
@@ -324,8 +346,8 @@ IdempotencyKey = Annotated[
 ]
 _ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorResponse}, 403: {"model": ErrorResponse}, 408: {"model": ErrorResponse},
-    413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 429: {"model": ErrorResponse},
-    503: {"model": ErrorResponse}, 507: {"model": ErrorResponse},
+    413: {"model": ErrorResponse}, 415: {"model": ErrorResponse}, 422: {"model": ErrorResponse},
+    429: {"model": ErrorResponse}, 503: {"model": ErrorResponse}, 507: {"model": ErrorResponse},
 }
 _READ_ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorResponse}, 403: {"model": ErrorResponse}, 404: {"model": ErrorResponse},
