@@ -1,6 +1,11 @@
 """Figures in the style of Galski & Orlando Figs 2-9: ground-track drift D(t) with the dead-band, and
 the Δa of each maneuver as a stem plot. PNG files, drawn with matplotlib's Agg canvas directly (no
-pyplot, no global backend switch: safe in servers and threads)."""
+pyplot, no global backend switch: safe in servers and threads).
+
+The drift figure draws the truth D underneath (wide, translucent) and the controller's estimated and
+smoothed D over it in other styles; their difference from the truth (metres) has a panel of its own,
+since on the band's kilometre scale they coincide. The dead-band and any control limits are in the legend.
+D > 0 is east of the reference ground track (Galski & Orlando Eq 1, models/drift.py)."""
 
 from __future__ import annotations
 
@@ -14,7 +19,7 @@ from matplotlib.figure import Figure
 from analytics.closed_loop import SimulationResult
 from models.errors import InputError
 
-__all__ = ["plot_drift", "plot_maneuvers", "plot_result"]
+__all__ = ["drift_figure", "plot_drift", "plot_maneuvers", "plot_result"]
 
 SECONDS_PER_DAY = 86400.0  # s
 
@@ -29,35 +34,63 @@ def _save(fig: Figure, path: str | Path) -> Path:
     return p
 
 
-def plot_drift(result: SimulationResult, path: str | Path, title: str | None = None,
-               limits_m: Sequence[float] | None = None, show_estimate: bool = True) -> Path:
-    """D(t) in km over days (truth, orbit-averaged), the dead-band ±deadband_m and optional control
-    limits (e.g. the controller's D_max, D_min), with maneuver epochs marked."""
+def drift_figure(result: SimulationResult, title: str | None = None, limits_m: Sequence[float] | None = None,
+                 show_estimate: bool = True) -> Figure:
+    """D(t) in km over days: the truth (orbit-averaged) underneath, the controller's estimated (orbit mean,
+    with navigation) and smoothed D (where the controller exposes one) over it; the dead-band
+    ±deadband_m and the control limits ``limits_m`` (e.g. the controller's D_max, D_min; drawn when they
+    differ from the band), each labelled; maneuver epochs marked. With an estimate shown, a second panel
+    gives estimate − truth in metres."""
     s = result.series
     days = s.t_s / SECONDS_PER_DAY
-    fig = Figure(figsize=(9.0, 4.0))
-    ax = fig.add_subplot(1, 1, 1)
+    truth_m = np.asarray(s.true_drift_m, dtype=float)
+    shown: list[tuple[str, np.ndarray, dict[str, object]]] = []
+    if show_estimate and result.config.navigation and np.any(np.isfinite(s.est_drift_avg_m)):
+        shown.append(("estimated D (orbit mean)", np.asarray(s.est_drift_avg_m, dtype=float),
+                      {"color": "C1", "lw": 0.9, "ls": "-", "zorder": 3}))
     if show_estimate and np.any(np.isfinite(s.smoothed_drift_m)):
-        ax.plot(days, s.smoothed_drift_m / 1e3, color="0.65", lw=0.7, label="controller smoothed D")
-    elif show_estimate and result.config.navigation:
-        ax.plot(days, s.est_drift_avg_m / 1e3, color="0.65", lw=0.7, label="estimated D (orbit mean)")
-    ax.plot(days, s.true_drift_m / 1e3, color="C0", lw=1.2, label="true D (orbit mean)")
-    band = result.config.deadband_m / 1e3
-    for y in (band, -band):
-        ax.axhline(y, color="C3", lw=1.0, ls="--")
-    for y in limits_m or ():
-        ax.axhline(y / 1e3, color="C1", lw=0.8, ls=":")
+        shown.append(("controller smoothed D", np.asarray(s.smoothed_drift_m, dtype=float),
+                      {"color": "C2", "lw": 0.9, "ls": "--", "zorder": 4}))
+    fig = Figure(figsize=(9.0, 5.6 if shown else 4.0))
+    if shown:
+        ax, ax_r = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2.4, 1]})
+    else:
+        ax, ax_r = fig.add_subplot(1, 1, 1), None
+    ax.plot(days, truth_m / 1e3, color="C0", lw=2.6, alpha=0.45, zorder=2, label="true D (orbit mean)")
+    for label, d, style in shown:
+        ax.plot(days, d / 1e3, label=label, **style)
+    band = result.config.deadband_m
+    ax.axhline(band / 1e3, color="C3", lw=1.0, ls="--", zorder=1, label=f"dead-band ±{band:g} m")
+    ax.axhline(-band / 1e3, color="C3", lw=1.0, ls="--", zorder=1)
+    limits = sorted(float(y) for y in (limits_m or ()))
+    if limits and not (len(limits) == 2 and np.allclose(limits, [-band, band])):  # the band: drawn already
+        for k, y in enumerate(limits):
+            ax.axhline(y / 1e3, color="C1", lw=0.8, ls=":", zorder=1,
+                       label=("control limits " + ", ".join(f"{v:g}" for v in limits) + " m") if k == 0 else None)
     for m in result.maneuvers:
         ax.axvline(m.t_exec_s / SECONDS_PER_DAY, color="0.85", lw=0.5, zorder=0)
-    ax.set_xlabel("time (days)")
-    ax.set_ylabel("ground-track drift D (km)")
+    ax.set_ylabel("ground-track drift D (km)\n> 0: east of the reference")
     ax.set_xlim(days[0], days[-1])
     ax.set_title(title or f"Ground track drift ({result.controller_name}, "
                           f"{result.summary['maneuver_count']} maneuver(s))")
     ax.grid(True, lw=0.3)
     ax.legend(loc="upper right", fontsize=8)
+    if ax_r is not None:
+        for label, d, style in shown:
+            ax_r.plot(days, d - truth_m, label=label.split(" (")[0] + " − truth", **style)
+        ax_r.axhline(0.0, color="0.4", lw=0.6, zorder=1)
+        ax_r.set_ylabel("minus true D (m)")
+        ax_r.grid(True, lw=0.3)
+        ax_r.legend(loc="upper right", fontsize=8)
+    (ax_r or ax).set_xlabel("time (days)")
     fig.tight_layout()
-    return _save(fig, path)
+    return fig
+
+
+def plot_drift(result: SimulationResult, path: str | Path, title: str | None = None,
+               limits_m: Sequence[float] | None = None, show_estimate: bool = True) -> Path:
+    """:func:`drift_figure` written as a PNG file."""
+    return _save(drift_figure(result, title, limits_m, show_estimate), path)
 
 
 def plot_maneuvers(result: SimulationResult, path: str | Path, title: str | None = None) -> Path:

@@ -3,8 +3,6 @@ loop, compare with the Galski law, and write one HTML report."""
 
 from __future__ import annotations
 
-import base64
-import html
 import json
 import time
 from collections.abc import Callable
@@ -14,7 +12,7 @@ from typing import Any
 
 from analytics.registry import default_registry
 from analytics.scenario import Scenario, run_scenario
-from api.report import render_report
+from api.report import closed_loop_section, render_report
 from api.schemas import PlanRequest
 from api.service import plan_local
 
@@ -55,7 +53,7 @@ def run_main_job(out_dir: str | Path, days: float = 365.0, deadband_m: float = 3
     comparison = {law: s for law, s, _ in loops}
     (out / "comparison.json").write_text(json.dumps(comparison, indent=2, default=float))
     page = render_report(plan)
-    section = _closed_loop_section(loops, deadband_m)
+    section = closed_loop_section(loops, deadband_m)
     page = page.replace("</body>", section + "</body>") if "</body>" in page else page + section
     report = out / "report.html"
     report.write_text(page, encoding="utf-8")
@@ -66,18 +64,3 @@ def run_main_job(out_dir: str | Path, days: float = 365.0, deadband_m: float = 3
              f"[{s['min_drift_m']:.0f}, {s['max_drift_m']:.0f}] m, {s['time_outside_band_s'] / 86400:.2f} d outside")
     echo(f"report written to {report.resolve()} ({time.perf_counter() - t0:.0f} s)")
     return report
-
-
-def _closed_loop_section(loops: list[tuple[str, dict[str, Any], str]], deadband_m: float) -> str:
-    head = "".join(f"<th>{html.escape(k)}</th>" for k in SUMMARY_KEYS)
-    rows = "".join(
-        "<tr><td class='l'>" + html.escape(law) + "</td>" + "".join(
-            f"<td>{v:.3f}</td>" if isinstance(v, float) else f"<td>{v}</td>" for v in (s[k] for k in SUMMARY_KEYS)
-        ) + "</tr>" for law, s, _ in loops)
-    imgs = "".join(
-        f"<p><img alt='closed loop {html.escape(law)}' src='data:image/png;base64,"
-        f"{base64.b64encode(Path(png).read_bytes()).decode('ascii')}'></p>" for law, _, png in loops)
-    return (f"<h2>Closed-loop verification and comparison with the Galski law (±{deadband_m:g} m)</h2>"
-            "<p class='muted'>Truth: Cowell, J2..J6, NRLMSIS 2.1 drag, Sun and Moon; GPS fixes with systematic "
-            "steps, bias-extended Kalman navigator; seed 1.</p>"
-            f"<table><tr><th class='l'>law</th>{head}</tr>{rows}</table>{imgs}")

@@ -12,8 +12,14 @@ maneuver table, the provenance block):
   cumulative propellant; the maneuver table; the infeasibility (if any); the verification; the
   provenance and the request.
 * :func:`render_simulation_report` -- a closed-loop run (``trackkeeper simulate --report``): the
-  truth D(t) and the controller's estimate against the band, the executed maneuvers, the fuel
-  figures and the run's provenance.
+  truth D(t) (wide, translucent, underneath) with the controller's estimated and smoothed D drawn over
+  it and, in their own panel, their difference from the truth (metres: on the band's kilometre scale
+  they coincide); the requirement band and the control limits, each in the legend; the executed
+  maneuvers, the fuel figures and the run's provenance.
+* :func:`closed_loop_section` -- the closed-loop comparison table of ``make run``'s page (times in days).
+
+Every page states D's sign convention (:data:`D_CONVENTION`), names the satellite (and its object id
+only when one is known) and folds the provenance into a collapsible, wrapped block.
 """
 
 from __future__ import annotations
@@ -32,8 +38,18 @@ from typing import TYPE_CHECKING, Any
 from analytics.verify import SERIES_KEY
 from api.schemas import PlanResponse
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 if TYPE_CHECKING:  # analytics is imported only by the callers that pass its results
     from analytics.closed_loop import SimulationResult
+
+# models/drift.py, Galski & Orlando Eq 1
+D_CONVENTION = ("D is the ground-track drift at the equator, Galski & Orlando Eq 1: D = a_e [ΔΩ + Δu / (N + P/Q)], "
+                "the node and argument-of-latitude offsets from the reference orbit. D > 0: the equator crossing is "
+                "east of the reference ground track. Drag lowers a below the reference, the satellite runs ahead and "
+                "D grows eastward; a burn raising a turns it back west.")
+UNKNOWN_OBJECT_ID = "UNKNOWN"  # the schema's default object_id (no COSPAR id given)
 
 _CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",sans-serif;margin:2em auto;max-width:1150px;color:#1b1f24;
@@ -42,8 +58,9 @@ h1{font-size:1.5em;margin-bottom:.2em}h2{font-size:1.15em;margin-top:1.6em;borde
 table{border-collapse:collapse;font-size:.88em}td,th{border:1px solid #d0d7de;padding:3px 7px;text-align:right}
 th{background:#f3f5f7}td.l,th.l{text-align:left}.status{display:inline-block;padding:2px 9px;border-radius:10px;
 font-weight:600;color:#fff}.optimal{background:#1a7f37}.degraded{background:#9a6700}.infeasible,.numerical,
-.invalid-input,.limit{background:#cf222e}pre{background:#f6f8fa;padding:.8em;overflow:auto;font-size:.8em}
-img{max-width:100%;border:1px solid #d0d7de}.muted{color:#57606a}
+.invalid-input,.limit{background:#cf222e}pre{background:#f6f8fa;padding:.8em;overflow:auto;font-size:.8em;
+white-space:pre-wrap;overflow-wrap:anywhere;max-height:40em}details>summary{cursor:pointer}
+img{max-width:100%;border:1px solid #d0d7de}.muted{color:#57606a}.convention{font-size:.9em}
 """
 
 
@@ -60,31 +77,59 @@ class Curve:
     color: str = "#0969da"
     lw: float = 1.3
     ls: str = "-"
+    alpha: float = 1.0
+    zorder: float = 2.0  # higher is drawn on top
+    style: str = "solid line"  # how the caption describes it
 
 
-def drift_figure_png(curves: Sequence[Curve], band_m: tuple[float, float], maneuver_days: Sequence[float],
-                     propellant_kg: Sequence[float], horizon_days: float, title: str, xlabel: str,
-                     fuel_budget_kg: float | None = None) -> bytes:
-    """The reports' figure as PNG bytes (Agg canvas: thread-safe, no display): D(t) curves against the
-    band with the maneuver epochs above, the cumulative propellant (``propellant_kg`` per maneuver)
-    below."""
+def band_label(band_m: tuple[float, float], what: str = "dead-band") -> str:
+    lo, hi = band_m
+    return f"{what} ±{hi:g} m" if lo == -hi else f"{what} [{lo:g}, {hi:g}] m"
+
+
+def drift_figure(curves: Sequence[Curve], band_m: tuple[float, float], maneuver_days: Sequence[float],
+                 propellant_kg: Sequence[float], horizon_days: float, title: str, xlabel: str,
+                 fuel_budget_kg: float | None = None, limits_m: tuple[float, float] | None = None,
+                 residuals: Sequence[Curve] = ()) -> Figure:
+    """The reports' figure (Agg canvas: thread-safe, no display): D(t) curves against the band (and the
+    control limits, when they differ from it) with the maneuver epochs, each in the legend; the
+    ``residuals`` (e.g. estimate − truth, metres) in a panel of their own; the cumulative propellant
+    (``propellant_kg`` per maneuver) below."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(10.5, 6.2), dpi=100)
+    n_rows = 3 if residuals else 2
+    fig = Figure(figsize=(10.5, 8.0 if residuals else 6.2), dpi=100)
     FigureCanvasAgg(fig)
-    ax1, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2.2, 1]})
+    axes = fig.subplots(n_rows, 1, sharex=True,
+                        gridspec_kw={"height_ratios": [2.2, 1, 1] if residuals else [2.2, 1]})
+    ax1, ax2 = axes[0], axes[-1]
     lo, hi = band_m
     for c in curves:
-        ax1.plot(list(c.t_days), [d / 1e3 for d in c.drift_m], color=c.color, lw=c.lw, ls=c.ls, label=c.label)
+        ax1.plot(list(c.t_days), [d / 1e3 for d in c.drift_m], color=c.color, lw=c.lw, ls=c.ls, label=c.label,
+                 alpha=c.alpha, zorder=c.zorder)
     ax1.set_title(title, fontsize=9, loc="left")
-    ax1.axhline(hi / 1e3, color="#cf222e", ls="--", lw=1, label="dead-band")
-    ax1.axhline(lo / 1e3, color="#cf222e", ls="--", lw=1)
+    ax1.axhline(hi / 1e3, color="#cf222e", ls="--", lw=1, label=band_label(band_m), zorder=1)
+    ax1.axhline(lo / 1e3, color="#cf222e", ls="--", lw=1, zorder=1)
+    if limits_m is not None and tuple(sorted(limits_m)) != (lo, hi):
+        l_lo, l_hi = sorted(limits_m)
+        ax1.axhline(l_hi / 1e3, color="#9a6700", ls=":", lw=1, label=band_label((l_lo, l_hi), "control limits"),
+                    zorder=1)
+        ax1.axhline(l_lo / 1e3, color="#9a6700", ls=":", lw=1, zorder=1)
     for k, t in enumerate(maneuver_days):
-        ax1.axvline(t, color="#8c959f", lw=0.6, alpha=0.7, label="maneuver" if k == 0 else None)
-    ax1.set_ylabel("D at the equator [km]")
+        ax1.axvline(t, color="#8c959f", lw=0.6, alpha=0.7, label="maneuver" if k == 0 else None, zorder=0)
+    ax1.set_ylabel("D at the equator [km]\n(> 0: east of the reference)")
     ax1.legend(loc="upper right", fontsize=8)
     ax1.grid(alpha=0.3)
+    if residuals:
+        ax_r = axes[1]
+        for c in residuals:
+            ax_r.plot(list(c.t_days), list(c.drift_m), color=c.color, lw=c.lw, ls=c.ls, label=c.label,
+                      alpha=c.alpha, zorder=c.zorder)
+        ax_r.axhline(0.0, color="#57606a", lw=0.6, zorder=1)
+        ax_r.set_ylabel("minus truth D [m]")
+        ax_r.legend(loc="upper right", fontsize=8)
+        ax_r.grid(alpha=0.3)
     cum = 0.0
     xs, ys = [0.0], [0.0]
     for t, dm in zip(maneuver_days, propellant_kg, strict=True):
@@ -101,9 +146,22 @@ def drift_figure_png(curves: Sequence[Curve], band_m: tuple[float, float], maneu
     ax2.legend(loc="upper left", fontsize=8)
     ax2.grid(alpha=0.3)
     fig.tight_layout()
+    return fig
+
+
+def figure_png(fig: Figure) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     return buf.getvalue()
+
+
+def drift_figure_png(curves: Sequence[Curve], band_m: tuple[float, float], maneuver_days: Sequence[float],
+                     propellant_kg: Sequence[float], horizon_days: float, title: str, xlabel: str,
+                     fuel_budget_kg: float | None = None, limits_m: tuple[float, float] | None = None,
+                     residuals: Sequence[Curve] = ()) -> bytes:
+    """:func:`drift_figure` as PNG bytes."""
+    return figure_png(drift_figure(curves, band_m, maneuver_days, propellant_kg, horizon_days, title, xlabel,
+                                   fuel_budget_kg, limits_m, residuals))
 
 
 def _e(x: Any) -> str:
@@ -146,8 +204,52 @@ def _page(title: str, body: str) -> str:
 """
 
 
-def _json_block(obj: Any, elem_id: str) -> str:
-    return f"<pre id=\"{elem_id}\">{_e(json.dumps(obj, indent=2, sort_keys=True, default=str))}</pre>"
+def _json_block(obj: Any, elem_id: str, summary: str = "") -> str:
+    """A JSON block folded under ``summary`` (a collapsible ``<details>``; long lines wrap, never run off)."""
+    text = _e(json.dumps(obj, indent=2, sort_keys=True, default=str))
+    keys = ", ".join(str(k) for k in obj) if isinstance(obj, dict) else ""
+    head = summary or (f"{elem_id}: {keys}" if keys else elem_id)
+    return (f"<details id=\"{elem_id}-details\"><summary class=\"muted\">{_e(head)}</summary>"
+            f"<pre id=\"{elem_id}\">{text}</pre></details>")
+
+
+def satellite_text(name: str, object_id: str | None = None) -> str:
+    """The satellite as a page names it: its name, and its object id only when one is known."""
+    oid = (object_id or "").strip()
+    if not oid or oid.upper() == UNKNOWN_OBJECT_ID:
+        return name
+    return f"{name} (object id {oid})"
+
+
+def _convention() -> str:
+    return f"<p class=\"muted convention\" id=\"d-convention\">{_e(D_CONVENTION)}</p>"
+
+
+def closed_loop_section(loops: Sequence[tuple[str, dict[str, Any], str]], deadband_m: float) -> str:
+    """``make run``'s closed-loop comparison (law, summary, PNG path of its drift plot): a table with units,
+    the time outside the band in days, and the plots."""
+    cols: list[tuple[str, str, Any]] = [
+        ("maneuvers", "maneuver_count", lambda v: f"{int(v)}"),
+        ("total Δa [m]", "total_delta_a_m", lambda v: f"{float(v):.1f}"),
+        ("total ΔV [m/s]", "total_dv_mps", lambda v: f"{float(v):.4f}"),
+        ("propellant [kg]", "propellant_kg", lambda v: f"{float(v):.3f}"),
+        ("max D [m]", "max_drift_m", lambda v: f"{float(v):.0f}"),
+        ("min D [m]", "min_drift_m", lambda v: f"{float(v):.0f}"),
+        (f"time outside ±{deadband_m:g} m [days]", "time_outside_band_s", lambda v: f"{float(v) / 86400.0:.2f}"),
+        ("wall time [s]", "wall_s", lambda v: f"{float(v):.0f}"),
+    ]
+    head = "".join(f"<th>{_e(h)}</th>" for h, key, _ in cols)
+    rows = "".join(
+        "<tr><td class='l'>" + _e(law) + "</td>"
+        + "".join(f"<td>{_e('—' if s.get(key) is None else fmt(s[key]))}</td>" for _, key, fmt in cols)
+        + "</tr>" for law, s, _ in loops)
+    imgs = "".join(
+        f"<p><img alt='closed loop {_e(law)}' src='data:image/png;base64,"
+        f"{base64.b64encode(Path(png).read_bytes()).decode('ascii')}'></p>" for law, _, png in loops)
+    return (f"<h2>Closed-loop verification and comparison with the Galski law (±{deadband_m:g} m)</h2>"
+            "<p class='muted'>Truth: Cowell, J2..J6, NRLMSIS 2.1 drag, Sun and Moon; GPS fixes with systematic "
+            "steps, bias-extended Kalman navigator; seed 1.</p>"
+            f"<table id=\"closed-loop\"><tr><th class='l'>law</th>{head}</tr>{rows}</table>{_convention()}{imgs}")
 
 
 # ==================================================================================================
@@ -239,7 +341,7 @@ def render_report(plan: PlanResponse) -> str:
     body = f"""<h1>Ground-track maintenance plan <code>{_e(plan.id)}</code></h1>
 <p><span class="status {_e(plan.status)}">{_e(plan.status)}</span> truth check <b>{_e(v.status)}</b>,
 closed-loop rehearsal <b>{_e(plan.rehearsal.status)}</b>; strategy <b>{_e(plan.strategy)}</b>,
-satellite <b>{_e(plan.satellite.name)}</b> ({_e(plan.satellite.object_id)}),
+satellite <b id="satellite">{_e(satellite_text(plan.satellite.name, plan.satellite.object_id))}</b>,
 epoch {_e(plan.initial_state.epoch.isoformat())},
 created {_e(plan.created.isoformat())}</p>
 <p>{_e(plan.message)}</p>
@@ -247,14 +349,14 @@ created {_e(plan.created.isoformat())}</p>
 <h2>Drift</h2>
 {_figure(drift_plot_png(plan), "ground-track drift of the plan against the dead-band, and cumulative propellant",
          _plan_curve_sources(plan))}
+{_convention()}
 <h2>Maneuvers</h2>
 {_maneuver_table(head, man_rows, "no maneuver in the horizon")}
 {inf}
 <h2>Verification</h2>{ver}
 <h2>Closed-loop rehearsal</h2>{rehearsal}
 <h2>Provenance</h2>{_json_block(plan.provenance, "provenance")}
-<h2>Request</h2><details><summary class="muted">request body</summary>
-<pre>{_e(json.dumps(plan.request.model_dump(mode="json"), indent=2))}</pre></details>"""
+<h2>Request</h2>{_json_block(plan.request.model_dump(mode="json"), "request", "request body")}"""
     return _page(f"trackkeeper plan {plan.id}", body)
 
 
@@ -272,21 +374,59 @@ def _finite_list(xs: Any) -> list[float]:
     return [float(x) if math.isfinite(float(x)) else math.nan for x in xs]
 
 
+def _has_values(xs: Sequence[float]) -> bool:
+    return any(math.isfinite(x) for x in xs)
+
+
+def simulation_curves(res: SimulationResult) -> tuple[list[Curve], list[Curve]]:
+    """The D(t) curves of a closed-loop page and their residuals against the truth (metres).
+
+    The truth goes underneath, wide and translucent; the estimated D (what the controller saw, one-orbit mean)
+    and the controller's own smoothed D (where it exposes one) are drawn over it, thinner and in other styles,
+    so neither is hidden by the truth."""
+    rec = res.series
+    t_days = [float(t) / 86400.0 for t in rec.t_s]
+    truth = _finite_list(rec.true_drift_m)
+    curves = [Curve("truth D (one-orbit mean)", t_days, truth, color="#0969da", lw=3.0, alpha=0.4, zorder=2,
+                    style="wide translucent blue line, underneath")]
+    residuals: list[Curve] = []
+    est = _finite_list(rec.est_drift_avg_m)
+    if res.config.navigation and _has_values(est):
+        curves.append(Curve("estimated D (one-orbit mean, what the controller saw)", t_days, est, color="#bc4c00",
+                            lw=1.0, zorder=3, style="thin orange line, over the truth"))
+        residuals.append(Curve("estimated − truth", t_days, [e - x for e, x in zip(est, truth, strict=True)],
+                               color="#bc4c00", lw=0.9, zorder=3, style="thin orange line"))
+    smooth = _finite_list(rec.smoothed_drift_m)
+    if _has_values(smooth):
+        curves.append(Curve("controller's smoothed D", t_days, smooth, color="#1a7f37", lw=1.0, ls="--", zorder=4,
+                            style="dashed green line, on top"))
+        residuals.append(Curve("smoothed − truth", t_days, [e - x for e, x in zip(smooth, truth, strict=True)],
+                               color="#1a7f37", lw=0.9, ls="--", zorder=4, style="dashed green line"))
+    return curves, residuals
+
+
+def simulation_figure(res: SimulationResult, title: str, limits_m: tuple[float, float]) -> Figure:
+    """The closed-loop page's figure (see :func:`simulation_curves`): the requirement band ±``deadband_m`` and
+    the controller's ``limits_m`` (when they differ) both in the legend."""
+    curves, residuals = simulation_curves(res)
+    band = (-float(res.config.deadband_m), float(res.config.deadband_m))
+    mans = res.maneuvers
+    epoch = str(res.provenance.get("epoch", ""))
+    return drift_figure(curves, band, [m.t_exec_s / 86400.0 for m in mans], [m.propellant_kg for m in mans],
+                        res.config.days, f"closed loop: {title}", f"days since {epoch}", limits_m=limits_m,
+                        residuals=residuals)
+
+
 def render_simulation_report(res: SimulationResult, title: str, limits_m: tuple[float, float]) -> str:
     """The complete HTML page of a closed-loop run (``analytics.closed_loop.SimulationResult``).
 
-    ``limits_m`` are the controller's control limits (drawn as the band); the summary's
-    ``time_outside_band_s`` is against the run's requirement band (``config.deadband_m``)."""
+    ``limits_m`` are the controller's control limits; the band drawn and the summary's
+    ``time_outside_band_s`` are the run's requirement band (``config.deadband_m``)."""
     s = res.summary
-    rec = res.series
-    t_days = [float(t) / 86400.0 for t in rec.t_s]
-    curves = [Curve("truth D (one-orbit mean)", t_days, _finite_list(rec.true_drift_m)),
-              Curve("estimated D (one-orbit mean, what the controller saw)", t_days,
-                    _finite_list(rec.est_drift_avg_m), color="#bc4c00", lw=0.9)]
+    curves, residuals = simulation_curves(res)
     epoch = str(res.provenance.get("epoch", ""))
     mans = res.maneuvers
-    png = drift_figure_png(curves, limits_m, [m.t_exec_s / 86400.0 for m in mans], [m.propellant_kg for m in mans],
-                           res.config.days, f"closed loop: {title}", f"days since {epoch}")
+    png = figure_png(simulation_figure(res, title, limits_m))
     final = float(s["final_mass_kg"])
     figures = [
         ("maneuvers", f"{s['maneuver_count']}"),
@@ -296,6 +436,7 @@ def render_simulation_report(res: SimulationResult, title: str, limits_m: tuple[
         ("final mass", f"{final:.3f} kg"),
         ("total Δa commanded", f"{s['total_delta_a_m']:.2f} m"),
         ("days", f"{res.config.days:g}"),
+        ("dead-band (requirement)", f"±{res.config.deadband_m:g} m"),
         ("control limits", f"[{limits_m[0]:g}, {limits_m[1]:g}] m"),
         ("truth D range", f"[{s['min_drift_m']:.1f}, {s['max_drift_m']:.1f}] m"),
         (f"time outside ±{res.config.deadband_m:g} m", f"{float(s['time_outside_band_s']) / 86400.0:.2f} days"),
@@ -312,16 +453,20 @@ def render_simulation_report(res: SimulationResult, title: str, limits_m: tuple[
         m.kind, f"{m.delta_a_cmd_m:.2f}", f"{m.realised_delta_a_m:.2f}", f"{m.dv_cmd_mps * 1e3:.3f}",
         f"{m.dv_exec_mps * 1e3:.3f}", m.n_impulses, f"{m.propellant_kg * 1e3:.3f}", m.reason], left=(2, 3, 10))
         for k, m in enumerate(mans)]
+    source = f"analytics.closed_loop.simulate record, every {res.config.record_interval_s:g} s"
+    sources = [(c.label, f"{c.style}; {source}") for c in curves]
+    sources += [(c.label, f"{c.style}, middle panel, metres") for c in residuals]
+    sat = satellite_text(str(res.provenance.get("satellite", "")), res.provenance.get("object_id"))
     body = f"""<h1>Closed-loop simulation: {_e(title)}</h1>
-<p>controller <b>{_e(res.controller_name)}</b>, satellite <b>{_e(res.provenance.get("satellite", ""))}</b>,
+<p>controller <b>{_e(res.controller_name)}</b>, satellite <b id="satellite">{_e(sat)}</b>,
 epoch {_e(epoch)}, {_e(f"{res.config.days:g}")} days, seed {_e(res.config.seed)},
 navigation {_e("GPS + navigator" if res.config.navigation else "noise-free (controller sees the truth)")}</p>
 <p class="muted">{_e(res.provenance.get("evaluation", ""))}</p>
 <h2>Fuel</h2>{_figures_table(figures)}
 <h2>Drift</h2>
-{_figure(png, "truth and estimated ground-track drift against the control limits, and cumulative propellant",
-         [(c.label, "analytics.closed_loop.simulate record, every "
-                    f"{res.config.record_interval_s:g} s") for c in curves])}
+{_figure(png, "truth, estimated and smoothed ground-track drift against the dead-band and the control limits, "
+              "their differences from the truth, and cumulative propellant", sources)}
+{_convention()}
 <h2>Maneuvers</h2>
 {_maneuver_table(head, rows, "no maneuver executed")}
 <h2>Provenance</h2>{_json_block(res.provenance, "provenance")}"""
