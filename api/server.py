@@ -12,6 +12,7 @@ Endpoints (OpenAPI at ``/docs`` and ``/openapi.json``)::
     GET  /v1/jobs/{id}            job status, progress, result or error
     DELETE /v1/jobs/{id}          cancel a queued or running job (the computation is stopped)
     GET  /healthz                 database, registered strategies and job kinds, limits (never waits)
+    GET  /docs                    Swagger UI, its JavaScript and CSS served from ``/docs/assets/`` (no CDN)
 
 Cross-cutting rules: request bodies above ``body_limit_bytes`` get 413 before any parsing (FastAPI
 ignores Starlette's limit, so a middleware enforces it) and must arrive within ``body_timeout_s`` (408);
@@ -19,9 +20,10 @@ the request head within ``header_timeout_s`` (the connection is closed). With a 
 request but ``/healthz`` and the docs needs ``Authorization: Bearer <token>`` (401 without, 403 with a
 wrong one; reads also take ``read_token``), declared as the OpenAPI ``bearer`` security scheme. POSTs
 take an ``Idempotency-Key``; a full queue is 429 with ``Retry-After``; a full disk 507; every 4xx/5xx
-body is an :class:`~api.schemas.ErrorResponse`, 422s listing field, value and allowed range. HEAD is
-answered on every GET route, OPTIONS with the path's ``Allow`` list. Handlers hold no logic: they call
-:class:`api.service.PlanService`. Plans wait for their computation in their own thread pool, so health
+body is an :class:`~api.schemas.ErrorResponse`, 422s listing field, value and allowed range (an unknown field
+first, with the closest known name; long inputs described, not echoed); a body not sent as JSON is 415 naming
+``Content-Type``. HEAD is answered on every GET route, OPTIONS with the path's ``Allow`` list. Handlers hold no
+logic: they call :class:`api.service.PlanService`. Plans wait for their computation in their own thread pool, so health
 and reads never queue behind them; a plan whose client disconnects is stopped.
 """
 
@@ -43,7 +45,8 @@ from typing import Annotated, Any
 import anyio
 from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request, Response
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse
+from fastapi.openapi.docs import get_swagger_ui_html, get_swagger_ui_oauth2_redirect_html
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, PlainTextResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -99,9 +102,30 @@ def _validation_items(request: Request, exc: RequestValidationError) -> list[Err
     return error_items(exc.errors(), _BODY_MODELS.get(request.url.path))
 
 
+_JSON_MEDIA = "application/json"
+
+
+def _unsupported_media(request: Request, exc: RequestValidationError) -> Response | None:
+    """415 naming Content-Type when a body arrived that FastAPI did not read as JSON (it reads a body as JSON only
+    under ``application/json`` or ``*/*+json``; without a Content-Type, or with another, the model sees bytes and
+    would answer "Input should be a valid dictionary" without saying why)."""
+    if request.url.path not in _BODY_MODELS or not isinstance(exc.body, bytes | bytearray) or not exc.body:
+        return None
+    given = request.headers.get("content-type")
+    shown = "missing" if not given else json.dumps(given[:100])
+    item = ErrorItem(field="Content-Type", loc=["header", "Content-Type"], value=None if not given else given[:100],
+                     allowed=_JSON_MEDIA, type="unsupported_media_type",
+                     message=f"Content-Type = {shown}: the request body is read only as JSON "
+                             f"(allowed: {_JSON_MEDIA}; e.g. curl -H 'Content-Type: application/json')")
+    return _error_json(415, "unsupported_media_type", item.message, [item])
+
+
 def _install_error_handlers(app: FastAPI) -> None:
     async def on_validation(request: Request, exc: Exception) -> Response:
         assert isinstance(exc, RequestValidationError)
+        media = _unsupported_media(request, exc)
+        if media is not None:
+            return media
         items = _validation_items(request, exc)
         first = items[0].message if items else "invalid request"
         return _error_json(422, "validation_error", first, items)
@@ -123,7 +147,7 @@ def _install_error_handlers(app: FastAPI) -> None:
                                      f"allowed: {_BODY_ALLOWED}")
             return _error_json(422, "validation_error", item.message, [item])
         code = {401: "unauthorized", 403: "forbidden", 404: "not_found", 405: "method_not_allowed",
-                413: "payload_too_large"}.get(exc.status_code, "http_error")
+                413: "payload_too_large", 415: "unsupported_media_type"}.get(exc.status_code, "http_error")
         headers = dict(exc.headers or {})
         if exc.status_code == 405:  # every method of the path, not only the first matching route's
             headers["Allow"] = ", ".join(_allowed_methods(request.app, request.scope))
@@ -226,8 +250,9 @@ def _allowed_methods(app: Any, scope: Scope) -> list[str]:
         for template, item in app.openapi().get("paths", {}).items():
             rx = re.compile("^" + re.sub(r"\\{[^}]+\\}", "[^/]+", re.escape(template)) + "$")
             table.append((rx, {m.upper() for m in item}))
-        for extra in ("/openapi.json", "/docs", "/redoc"):
+        for extra in ("/openapi.json", "/docs", "/docs/oauth2-redirect"):
             table.append((re.compile("^" + re.escape(extra) + "$"), {"GET"}))
+        table.append((re.compile("^" + re.escape(DOCS_ASSETS) + "/[^/]+$"), {"GET"}))
         app.state.method_table = table
     path = str(scope.get("path", ""))
     methods: set[str] = set()
@@ -321,8 +346,8 @@ IdempotencyKey = Annotated[
 ]
 _ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorResponse}, 403: {"model": ErrorResponse}, 408: {"model": ErrorResponse},
-    413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 429: {"model": ErrorResponse},
-    503: {"model": ErrorResponse}, 507: {"model": ErrorResponse},
+    413: {"model": ErrorResponse}, 415: {"model": ErrorResponse}, 422: {"model": ErrorResponse},
+    429: {"model": ErrorResponse}, 503: {"model": ErrorResponse}, 507: {"model": ErrorResponse},
 }
 _READ_ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorResponse}, 403: {"model": ErrorResponse}, 404: {"model": ErrorResponse},
@@ -447,6 +472,51 @@ async def healthz(svc: ServiceDep) -> HealthResponse:
 
 
 # --------------------------------------------------------------------------------------------------
+# API docs: Swagger UI from a pinned package, not from a CDN (the page must work without internet)
+# --------------------------------------------------------------------------------------------------
+DOCS_ASSETS = "/docs/assets"
+# the files /docs needs, with their media types (nothing else of the package's directory is served)
+_DOCS_FILES = {"swagger-ui-bundle.js": "text/javascript; charset=utf-8", "swagger-ui.css": "text/css; charset=utf-8",
+               "favicon-32x32.png": "image/png"}
+
+
+def _swagger_ui_dir() -> Path:
+    """Swagger UI's distribution as shipped by the ``swagger-ui-bundle-v2`` package (pinned in requirements.lock;
+    Swagger UI 5 reads the OpenAPI 3.1 document FastAPI writes, which Swagger UI 4 cannot)."""
+    from swagger_ui_bundle import swagger_ui_path
+
+    return Path(str(swagger_ui_path))
+
+
+def _install_docs(app: FastAPI) -> None:
+    """``/docs`` as FastAPI's "self-hosting JavaScript and CSS for docs" recipe, the assets from the package
+    (no ReDoc: it would load from a CDN). The docs and their assets need no token."""
+    root = _swagger_ui_dir()
+    openapi_url = app.openapi_url or "/openapi.json"
+    redirect = "/docs/oauth2-redirect"
+
+    async def docs() -> HTMLResponse:
+        return get_swagger_ui_html(openapi_url=openapi_url, title=f"{app.title} - Swagger UI",
+                                   oauth2_redirect_url=redirect,
+                                   swagger_js_url=f"{DOCS_ASSETS}/swagger-ui-bundle.js",
+                                   swagger_css_url=f"{DOCS_ASSETS}/swagger-ui.css",
+                                   swagger_favicon_url=f"{DOCS_ASSETS}/favicon-32x32.png")
+
+    async def oauth2_redirect() -> HTMLResponse:
+        return get_swagger_ui_oauth2_redirect_html()
+
+    async def asset(name: str) -> FileResponse:
+        media = _DOCS_FILES.get(name)
+        if media is None:
+            raise StarletteHTTPException(404, f"no docs asset {name!r}; served: {', '.join(sorted(_DOCS_FILES))}")
+        return FileResponse(root / name, media_type=media, headers={"Cache-Control": "public, max-age=86400"})
+
+    app.add_api_route("/docs", docs, methods=["GET"], include_in_schema=False)
+    app.add_api_route(redirect, oauth2_redirect, methods=["GET"], include_in_schema=False)
+    app.add_api_route(DOCS_ASSETS + "/{name}", asset, methods=["GET"], include_in_schema=False)
+
+
+# --------------------------------------------------------------------------------------------------
 # app factory and runner
 # --------------------------------------------------------------------------------------------------
 def _security_as_configured(app: FastAPI, token_set: bool) -> None:
@@ -513,8 +583,9 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
             "with the unit in its name; every 4xx/5xx answers with an ErrorResponse naming the field, the "
             "value and the allowed range. Limits: " + json.dumps(cfg.limits())
         ),
-        lifespan=lifespan,
+        lifespan=lifespan, docs_url=None, redoc_url=None,
     )
+    _install_docs(app)
     app.state.settings = cfg
     app.state.service = service
     _install_error_handlers(app)
