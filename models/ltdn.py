@@ -28,8 +28,10 @@ Methods
   The luni-solar rates are the Gauss equations ``di/dt = r cos u a_N/h``, ``dΩ/dt = r sin u a_N/(h sin
   i)`` averaged over 24 points of the circular orbit (``models.mean_elements``, with the truth's own
   third-body acceleration and analytic Sun and Moon), then over a time span (default one year,
-  sampled every 6 h) along which the node follows the Sun: the annual and semi-annual solar terms and
-  the monthly lunar ones average out; the lunar 18.6-year term is held at the span's value.
+  sampled every 6 h) along which the node follows the mean Sun (local time held): the annual and
+  semi-annual solar terms and the monthly lunar ones average out; the lunar 18.6-year term is held at
+  the span's value. The solar di/dt depends on the local time (≈ 1 %/min near 10:30): a law averages it
+  over its own cycle at the cycle's mean local time (``hold_ltdn_h``).
 * **Ground-track offset at a latitude.** A point of latitude φ on a pass lies, from that pass's node,
   at argument of latitude u (sin φ = sin i sin u) and right ascension α = atan2(cos i sin u, cos u),
   reached u/ν of a turn of the Earth (relative to the orbit plane) later, ν = N + P/Q. Its Earth-fixed
@@ -153,9 +155,13 @@ class LuniSolarRates:
 
 
 def luni_solar_rates(prop: TruthPropagator, mean: NonSingular, t0_s: float = 0.0,
-                     span_s: float = _SECONDS_PER_YEAR, step_s: float = 21600.0) -> LuniSolarRates:
+                     span_s: float = _SECONDS_PER_YEAR, step_s: float = 21600.0,
+                     hold_ltdn_h: float | None = None) -> LuniSolarRates:
     """Mean luni-solar di/dt and dΩ/dt of the orbit ``mean`` (at ``t0_s`` s after ``prop.epoch``) with the
-    truth's Sun, Moon and third-body acceleration; the node advances at its J2 secular rate over the span.
+    truth's Sun, Moon and third-body acceleration; the node follows the mean Sun over the span (its local time
+    held at the epoch's, or at ``hold_ltdn_h``), as a sun-synchronous node kept in a local-time band does.
+    The solar di/dt depends on the local time (about 1 % per minute near 10:30): a law should hold it at
+    the mean local time of its cycle.
 
     The truth's force switch is ignored here (the rates are those of the Sun and Moon whether or not the
     truth includes them); drag is switched off in the averaging."""
@@ -167,15 +173,21 @@ def luni_solar_rates(prop: TruthPropagator, mean: NonSingular, t0_s: float = 0.0
     p = prop.params.copy()
     p[F.P_THIRD] = 1.0
     p[F.P_DRAG] = F.DRAG_NONE
-    raan_dot = secular_rates(mean.a_m, math.hypot(mean.ex, mean.ey), mean.i_rad).raan_dot
+    raan_dot = MEAN_SUN_RATE  # the node follows the mean Sun: the local time is held (a ±B band moves it little)
     n = max(2, int(round(span_s / step_s)) + 1)
     times = np.linspace(0.0, span_s, n)
     dr = np.zeros(N_AVG)
     x = mean.as_array().astype(float)
+    raan0 = mean.raan_rad
+    if hold_ltdn_h is not None:
+        if not (math.isfinite(hold_ltdn_h) and 0.0 <= hold_ltdn_h < 24.0):
+            raise InputError(f"hold_ltdn_h: {hold_ltdn_h} h is outside [0, 24)")
+        jd0 = jd_tt(prop.epoch) + t0_s / 86400.0
+        raan0 = float(mean_sun_right_ascension_rad(jd0)) + hold_ltdn_h / HOURS_PER_RAD
     di = np.empty(n)
     dO = np.empty(n)
     for k, t in enumerate(times):
-        x[4] = mean.raan_rad + raan_dot * t
+        x[4] = raan0 + raan_dot * t
         out = _averaged_perturbations(t0_s + t, x, p, prop.density.logrho, prop.density.expo, dr, mean.ex, mean.ey)
         di[k], dO[k] = out[1], out[2]
     # trapezoid time means
@@ -251,15 +263,16 @@ class LtdnDrift:
 
 
 def ltdn_drift(prop: TruthPropagator, mean: NonSingular, t0_s: float = 0.0, a_dot_mps: float = 0.0,
-               span_s: float = _SECONDS_PER_YEAR) -> LtdnDrift:
+               span_s: float = _SECONDS_PER_YEAR, hold_ltdn_h: float | None = None) -> LtdnDrift:
     """The local-time parabola of the mean state ``mean`` at ``t0_s`` s after ``prop.epoch`` (see the
     module): J2 from ``models.reference.secular_rates``, the Sun and Moon of the truth, ``a_dot_mps`` the
-    mean semi-major-axis rate to carry (0 for a ground-track-maintained orbit)."""
+    mean semi-major-axis rate to carry (0 for a ground-track-maintained orbit); the luni-solar rates are averaged
+    over ``span_s`` with the local time held at ``hold_ltdn_h`` (default the state's)."""
     if not math.isfinite(a_dot_mps) or abs(a_dot_mps) > 1.0:
         raise InputError(f"a_dot_mps: {a_dot_mps} m/s is outside [-1, 1] m/s")
     e = math.hypot(mean.ex, mean.ey)
     sens = node_rate_sensitivity(mean.a_m, e, mean.i_rad)
-    ls = luni_solar_rates(prop, mean, t0_s, span_s)
+    ls = luni_solar_rates(prop, mean, t0_s, span_s, hold_ltdn_h=hold_ltdn_h)
     jd = jd_tt(prop.epoch) + t0_s / 86400.0
     l1 = (sens.raan_dot + ls.raan_dot - MEAN_SUN_RATE + sens.d_raan_dot_d_i * ls.i_offset_rad) * HOURS_PER_RAD
     l2 = (sens.d_raan_dot_d_i * ls.i_dot + sens.d_raan_dot_d_a * a_dot_mps) * HOURS_PER_RAD
