@@ -262,7 +262,9 @@ def split_plane_change(delta_i_rad: float, a_m: float, mass_kg: float, satellite
     if not (math.radians(1.0) <= arc_max <= math.pi):
         raise InputError(f"max_arc_rad = {arc_max!r} rad is outside [{math.radians(1.0):.4f}, pi] rad")
     whole = out_of_plane_burn(delta_i_rad, a_m, mass_kg, satellite)
-    count = max(1, math.ceil(whole.arc_rad / arc_max))
+    n = math.sqrt(MU_EARTH / a_m**3)
+    arc_impulsive = n * burn_duration_s(mass_kg, whole.dv_impulsive_mps, satellite) if whole.dv_mps > 0 else 0.0
+    count = max(1, math.ceil(arc_impulsive / arc_max))
     while True:
         burns: list[OutOfPlaneBurn] = []
         m = mass_kg
