@@ -1,0 +1,157 @@
+"""LTDN model and laws against the Cowell truth (issue 21).
+
+1. The year: LTDN and inclination change of a CBERS orbit over 365 days from the mean-element rates
+   (models.ltdn, parabola and integrated rates) against the Cowell truth (J2..J6 + Sun + Moon, no drag).
+2. Whole cycles: the optimal and conservative (ξ = 0.05) ±10 min laws (planner.ltdn_law) applied to the
+   truth's initial state (inclination bias, node at the −10 min boundary), the truth propagated over the
+   law's interval: the largest |ℓ|, when ℓ first leaves the band, against the law's interval; for CBERS
+   and a second phased SSO (Landsat-like 14 + 9/16 rev/day, 10:00).
+
+    PYTHONPATH=. python -m benchmarks.ltdn > benchmarks/results/ltdn.md
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+import sys
+import time
+from dataclasses import replace
+from datetime import UTC, datetime
+
+import numpy as np
+
+from models import ltdn as L
+from models.elements import NonSingular, nonsingular_arrays
+from models.ephemeris import sun_position_m
+from models.propagator import ForceModel, TruthPropagator
+from models.reference import ReferenceOrbit, design_reference
+from models.satellite import preset
+from models.truth import default_truth, initial_state_on_reference
+from planner import ltdn_law as LL
+
+DAY = 86400.0
+YEAR = 365.25 * DAY
+EPOCH = datetime(2001, 1, 1, tzinfo=UTC)
+
+
+def truth_series(prop: TruthPropagator, y0: np.ndarray, ref: ReferenceOrbit, days: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One-orbit means of the truth's RAAN and i starting at each day; the window mid-times (s)."""
+    period = 2 * math.pi / ref.u_dot
+    per = 61
+    t = np.concatenate([d * DAY + np.linspace(0.0, period, per) for d in days])
+    el = nonsingular_arrays(prop.stepper(y0).states_at(t))
+    raan = el["raan"].reshape(days.size, per)[:, :-1].mean(axis=1)
+    inc = el["i"].reshape(days.size, per)[:, :-1].mean(axis=1)
+    return days * DAY + period / 2, raan, inc
+
+
+def year_section() -> None:
+    ref = design_reference(14, 9, 26, 10.5)
+    ini = initial_state_on_reference(ref, EPOCH)
+    prop = default_truth(preset("cbers"), EPOCH, None, ref, ForceModel(drag="none", third_body=True))
+    days = np.arange(0.0, 366.0, 5.0)
+    t0 = time.perf_counter()
+    mid, raan, inc = truth_series(prop, ini.y0, ref, days)
+    wall = time.perf_counter() - t0
+    lt = np.asarray(L.ltdn_h(raan, L.jd_tt(EPOCH) + mid / DAY))
+    truth = (lt - lt[0]) * 60.0
+    drift = L.ltdn_drift(prop, NonSingular(*ini.mean.as_array()), span_s=365.0 * DAY)
+    para = np.asarray(drift.ltdn_change_min(days * DAY))
+    integ = L.integrated_ltdn_change_min(drift, days * DAY)
+    print("## 1. One year of LTDN drift, CBERS (14 + 9/26, 10:30), 2001-01-01, J2..J6 + Sun + Moon, no drag\n")
+    print(f"Truth: {days[-1]:.0f} days in {wall:.1f} s. Mean-element rates: {drift.to_dict()}\n")
+    print("| day | truth ΔLTDN min | parabola min | integrated rates min | truth Δi deg | model Δi (i̇ t) deg |")
+    print("|---|---|---|---|---|---|")
+    for k in range(0, days.size, 8):
+        print(f"| {days[k]:.0f} | {truth[k]:.4f} | {para[k]:.4f} | {integ[k]:.4f} | "
+              f"{math.degrees(inc[k] - inc[0]):.5f} | {math.degrees(drift.i_dot_rad_per_s * days[k] * DAY):.5f} |")
+    k = days.size - 1
+    print(f"\nAt day {days[k]:.0f}: parabola / truth = {para[k] / truth[k]:.4f} (target within 5 %), "
+          f"integrated / truth = {integ[k] / truth[k]:.4f}; Δi model / truth = "
+          f"{drift.i_dot_rad_per_s * days[k] * DAY / (inc[k] - inc[0]):.4f}\n")
+
+
+def cycle_state(ref: ReferenceOrbit, prop: TruthPropagator, band: float, xi: float | None
+                ) -> tuple[LL.OptimalLtdnLaw | LL.ConservativeLtdnLaw, NonSingular, L.LtdnDrift]:
+    jd0 = L.jd_tt(EPOCH)
+    raan0 = float(L.mean_sun_right_ascension_rad(jd0)) + (ref.ltdn_h - band / 60.0) / L.HOURS_PER_RAD
+    state = NonSingular(ref.a_m, ref.ex, ref.ey, ref.i_rad, raan0, 0.0)
+    span = YEAR
+    law: LL.OptimalLtdnLaw | LL.ConservativeLtdnLaw
+    for _ in range(3):
+        drift = L.ltdn_drift(prop, state, span_s=span, hold_ltdn_h=ref.ltdn_h + band / 180.0)
+        if xi is None:
+            law = LL.optimal_from_drift(drift, band)
+            span = law.interval_s
+        else:
+            law = LL.conservative_from_drift(drift, band, xi)
+            span = law.nominal_interval_s
+        i_ss = state.i_rad + L.sun_synchronous_inclination_offset_rad(drift)
+        state = NonSingular(ref.a_m, ref.ex, ref.ey, i_ss + law.bias_rad, raan0, 0.0)
+    return law, state, drift
+
+
+def cycle_section(name: str, ref: ReferenceOrbit, band: float) -> None:
+    prop = default_truth(preset("cbers"), EPOCH, None, ref, ForceModel(drag="none", third_body=True))
+    print(f"### {name}: N + P/Q = {ref.N} + {ref.P}/{ref.Q}, LTDN {ref.ltdn_h:.2f} h, "
+          f"i = {math.degrees(ref.i_rad):.4f}°, band ±{band:g} min\n")
+    print("| law | bias deg | Δi per cycle deg | ΔV per cycle m/s (split node burns) | interval days (law) "
+          "| truth ℓ(0) min | truth apex ℓ min (day) | truth min ℓ min to the (min) interval "
+          "| truth leaves the band, day | truth wall s |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for xi in (None, 0.05):
+        law, state, drift = cycle_state(ref, prop, band, xi)
+        k_rad = drift.sensitivity.d_raan_dot_d_i
+        # the truth's initial state: node at the -B boundary of the *mean* local time (truth.py places the node
+        # on the true Sun), J2..J6 node rate tuned to give the law's ℓ1
+        jd0 = L.jd_tt(EPOCH)
+        s = sun_position_m(jd0)
+        ltdn_true = ((state.raan_rad - math.atan2(s[1], s[0])) * L.HOURS_PER_RAD) % 24.0
+        rate = (L.MEAN_SUN_RATE - drift.luni_solar.raan_dot - k_rad * drift.luni_solar.i_offset_rad
+                + k_rad * law.bias_rad)
+        ini = initial_state_on_reference(replace(ref, ltdn_h=ltdn_true, raan_dot=rate), EPOCH)
+        if isinstance(law, LL.OptimalLtdnLaw):
+            interval, label, end = law.interval_s, "optimal", law.interval_s
+        else:
+            interval, label, end = law.min_interval_s, f"conservative ξ={law.xi:g}", law.max_interval_s
+        days = np.arange(0.0, end / DAY + 30.0, 5.0)
+        t0 = time.perf_counter()
+        mid, raan, _ = truth_series(prop, ini.y0, ref, days)
+        wall = time.perf_counter() - t0
+        ell = np.asarray(L.local_time_offset_min(L.ltdn_h(raan, jd0 + mid / DAY), ref.ltdn_h))
+        start = law.start_offset_min if isinstance(law, LL.OptimalLtdnLaw) else law.optimal.start_offset_min
+        apex = int(np.argmax(ell * -math.copysign(1.0, start)))
+        out = np.nonzero(np.abs(ell[apex:]) > band)[0]  # leaving the band after the apex: the cycle's end
+        first = f"{mid[apex + out[0]] / DAY:.0f}" if out.size else "none"
+        inside = mid <= interval
+        dv = sum(b.dv_mps for b in LL.split_plane_change(abs(law.delta_i_per_burn_rad), ref.a_m, 1450.0,
+                                                           preset("cbers")))
+        ivl = (f"{law.interval_s / DAY:.0f}" if isinstance(law, LL.OptimalLtdnLaw)
+               else f"{law.min_interval_s / DAY:.0f}..{law.max_interval_s / DAY:.0f}")
+        print(f"| {label} | {math.degrees(law.bias_rad):+.4f} | {math.degrees(law.delta_i_per_burn_rad):.4f} | "
+              f"{dv:.2f} | {ivl} | {ell[0]:+.3f} | {ell[apex]:+.3f} ({mid[apex] / DAY:.0f}) | "
+              f"{ell[inside].min():+.3f} | {first} | {wall:.0f} |")
+    print()
+
+
+def main() -> None:
+    t0 = time.perf_counter()
+    print("# LTDN model and laws against the Cowell truth\n")
+    print("Command: `PYTHONPATH=. python -m benchmarks.ltdn`\n")
+    print(f"Machine: {platform.machine()}, Python {sys.version.split()[0]}; run "
+          f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC.\n")
+    year_section()
+    print("## 2. Whole ±10 min cycles in the truth (J2..J6 + Sun + Moon, no drag; CBERS satellite)\n")
+    print("The truth starts on the −10 min boundary of the mean local time, inclination biased by the law "
+          "(its J2..J6 node rate tuned to the law's ℓ1 by models.truth.initial_state_on_reference); laws with "
+          "i̇ averaged over their own cycle at the cycle's mean local time (+B/3). 'leaves the band': first 5-day "
+          "sample after the apex with |ℓ| > 10 min (the cycle's end in the truth).\n")
+    cycle_section("CBERS", design_reference(14, 9, 26, 10.5), 10.0)
+    cycle_section("Landsat-like", design_reference(14, 9, 16, 10.0), 10.0)
+    print(f"Wall {time.perf_counter() - t0:.0f} s.")
+
+
+if __name__ == "__main__":
+    main()
