@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 
 from analytics.case import Case
-from analytics.schema import PlanRequest, VerificationOut
+from analytics.schema import LtdnOut, PlanRequest, VerificationOut
+from planner.ltdn_schedule import LtdnSchedule
 from planner.plan import Plan
 
 ProgressFn = Callable[[float, str], None]
@@ -46,6 +47,15 @@ class PlanOutcome:
     scenario: Case | None = None
     prediction: DriftPrediction | None = None
     provenance: dict[str, Any] = field(default_factory=dict)
+    ltdn: LtdnPlan | None = None  # out-of-plane maneuvers and the LTDN check (request.ltdn_band_min)
+
+
+@dataclass(frozen=True)
+class LtdnPlan:
+    """The out-of-plane part of a plan (analytics.ltdn_plan): the schedule and the presented LTDN block."""
+
+    schedule: LtdnSchedule
+    report: LtdnOut
 
 
 StrategyFn = Callable[[PlanRequest], PlanOutcome]

@@ -85,6 +85,17 @@ def run_strategy(strategy: StrategyFn, verifier: VerifierFn | None, req: PlanReq
                     message=f"numerical failure in the {req.strategy} strategy: {type(exc).__name__}: {exc}")
         outcome = PlanOutcome(plan=plan, scenario=sc)
     sc = outcome.scenario or build_case(req, with_profile=False)
+    if req.ltdn_band_min is not None and outcome.plan.status not in (PlanStatus.NUMERICAL, PlanStatus.INVALID_INPUT):
+        from analytics.ltdn_plan import ltdn_part
+
+        part = ltdn_part(req, outcome, sc)  # out-of-plane maneuvers beside the in-plane ones
+        plan = outcome.plan
+        if not part.report.inside_band and plan.status in CLAIMING:
+            plan = replace(plan, status=PlanStatus.UNVERIFIED, message=(
+                f"unverified: the LTDN leaves its ±{part.report.half_band_min:g} min band in the mean-element model "
+                f"({part.report.days_outside_band:.1f} days outside, largest excursion "
+                f"{part.report.max_excursion_min:.2f} min); {plan.message}"))
+        outcome = replace(outcome, plan=plan, ltdn=part)
     timing["strategy_s"] = time.perf_counter() - wall
     if verifier is None:
         verification = not_verified("no closed-loop verifier is registered in this build "

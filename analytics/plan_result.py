@@ -20,6 +20,7 @@ from pydantic import BaseModel
 from analytics.case import Case
 from analytics.outcome import PlanOutcome
 from analytics.schema import (
+    BurnOut,
     InfeasibilityOut,
     InitialStateOut,
     ManeuverOut,
@@ -35,6 +36,7 @@ from analytics.targeting import burn_times
 from models.constants import SECONDS_PER_DAY
 from models.satellite import burn_duration_s, propellant_for_dv
 from models.versions import package_versions
+from planner.ltdn_schedule import OutOfPlaneManeuver
 from planner.plan import Infeasibility, PlanStatus
 
 API_VERSION = "1"
@@ -107,7 +109,15 @@ def present_plan(req: PlanRequest, outcome: PlanOutcome, sc: Case,
     infeasibility = plan.infeasibility
     status = plan.status
     message = plan.message
-    for idx, m in enumerate(sorted(plan.maneuvers, key=lambda mm: mm.epoch_s)):
+    oop = outcome.ltdn.schedule.maneuvers if outcome.ltdn is not None else ()
+    events: list[Any] = sorted([*plan.maneuvers, *oop], key=lambda mm: mm.epoch_s)
+    for idx, m in enumerate(events):
+        if isinstance(m, OutOfPlaneManeuver):
+            row, used = _out_of_plane_row(idx, m, sc, mass)
+            mass -= used
+            spent += used
+            rows.append(row)
+            continue
         t1, t2 = burn_times(m, u0, u_rate)  # the executor's times (analytics.targeting)
         burns = []
         used = 0.0
@@ -126,7 +136,7 @@ def present_plan(req: PlanRequest, outcome: PlanOutcome, sc: Case,
         spent += used
         rows.append(ManeuverOut(
             index=idx, reference_epoch=iso_epoch(sc.epoch, m.epoch_s), reference_epoch_s=m.epoch_s,
-            kind="single" if (m.dv1_mps == 0.0) != (m.dv2_mps == 0.0) else "two-burn",
+            kind="in-plane", burn_pattern="single" if (m.dv1_mps == 0.0) != (m.dv2_mps == 0.0) else "two-burn",
             delta_a_m=m.delta_a_m, delta_ex=m.delta_ex, delta_ey=m.delta_ey, dv1_mps=m.dv1_mps, dv2_mps=m.dv2_mps,
             u1_deg=math.degrees(m.u1_rad % (2.0 * math.pi)), u2_deg=math.degrees(m.u2_rad % (2.0 * math.pi)),
             total_dv_mps=m.total_dv_mps, propellant_kg=used, mass_after_kg=mass, reason=m.reason,
@@ -184,11 +194,17 @@ def present_plan(req: PlanRequest, outcome: PlanOutcome, sc: Case,
     fb = outcome.provenance.get("fuel_bound") or {}
     bound_kg = fb.get("lower_kg") if fb.get("status") == "optimal" else None
     gap = (spent / bound_kg - 1.0) if bound_kg else None
+    inp = [r for r in rows if r.kind == "in-plane"]
+    outp = [r for r in rows if r.kind == "out-of-plane"]
     summary = PlanSummaryOut(
+        in_plane_count=len(inp), in_plane_dv_mps=float(sum(r.total_dv_mps for r in inp)),
+        in_plane_propellant_kg=float(sum(r.propellant_kg for r in inp)),
+        out_of_plane_count=len(outp), out_of_plane_dv_mps=float(sum(r.total_dv_mps for r in outp)),
+        out_of_plane_propellant_kg=float(sum(r.propellant_kg for r in outp)),
         maneuver_count=len(rows), total_dv_mps=float(sum(r.total_dv_mps for r in rows)), propellant_kg=spent,
         initial_mass_kg=sat.mass_kg, final_mass_kg=mass, fuel_budget_kg=sc.fuel_budget_kg,
         fuel_remaining_kg=None if sc.fuel_budget_kg is None else sc.fuel_budget_kg - spent,
-        total_delta_a_m=float(sum(r.delta_a_m for r in rows)), horizon_days=req.horizon_days,
+        total_delta_a_m=float(sum(r.delta_a_m for r in inp)), horizon_days=req.horizon_days,
         propellant_lower_bound_kg=bound_kg, propellant_gap_to_bound_fraction=gap,
     )
     inf_out = None if infeasibility is None else InfeasibilityOut(
@@ -203,8 +219,36 @@ def present_plan(req: PlanRequest, outcome: PlanOutcome, sc: Case,
         reference=_finite_json(sc.ref.to_dict()), initial_state=initial, deadband_m=sc.band_m, maneuvers=rows,
         infeasibility=inf_out, count_lower_bound=plan.count_lower_bound, prediction=pred, verification=verification,
         rehearsal=rehearsal or RehearsalOut(status="not-run", method="none"),
+        ltdn=outcome.ltdn.report if outcome.ltdn is not None else None,
         provenance=provenance, diagnostics=_finite_json(plan.diagnostics),
     )
+
+
+def _out_of_plane_row(idx: int, m: OutOfPlaneManeuver, sc: Case, mass: float) -> tuple[ManeuverOut, float]:
+    """An out-of-plane maneuver (planner.ltdn_schedule): node burns with their RTN ΔV, propellant by the rocket
+    equation from the plan's running mass."""
+    burns = []
+    used = 0.0
+    sat = sc.satellite
+    for b in m.burns:
+        dm = propellant_for_dv(mass - used, b.dv_mps, sat.isp_s)
+        dur = burn_duration_s(mass - used, b.dv_mps, sat)
+        used += dm
+        burns.append(BurnOut(center_epoch=iso_epoch(sc.epoch, b.t_s),
+                             ignition_epoch=iso_epoch(sc.epoch, b.t_s - dur / 2),
+                             u_deg=math.degrees(b.u_rad % (2.0 * math.pi)), dv_mps=b.dv_rtn_mps[1],
+                             dv_rtn_mps=b.dv_rtn_mps, duration_s=dur, propellant_kg=dm))
+    first, last = m.burns[0], m.burns[-1]
+    total = float(sum(b.dv_mps for b in m.burns))
+    row = ManeuverOut(
+        index=idx, reference_epoch=iso_epoch(sc.epoch, m.epoch_s), reference_epoch_s=m.epoch_s, kind="out-of-plane",
+        burn_pattern="node-burns", delta_i_deg=math.degrees(m.delta_i_rad), delta_a_m=m.coupled_delta_a_m,
+        delta_ex=0.0, delta_ey=0.0, dv1_mps=total, dv2_mps=0.0, u1_deg=math.degrees(first.u_rad),
+        u2_deg=math.degrees(last.u_rad), total_dv_mps=total, propellant_kg=used, mass_after_kg=mass - used,
+        reason=(f"{m.reason}; Δi {math.degrees(m.delta_i_rad):+.4f}° in {len(m.burns)} node burns, with the "
+                f"tangential Δa {m.coupled_delta_a_m:+.1f} m that keeps the ground-track drift rate"),
+        burns=burns)
+    return row, used
 
 
 def not_verified(reason: str) -> VerificationOut:

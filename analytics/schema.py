@@ -640,6 +640,11 @@ class PlanRequest(_Request):
     truth_targeting: bool = Field(default=True, strict=True,
                                   description="nlp/milp: correct each burn against the truth propagator")
     solar_profile: ProfileSpec = Field(default_factory=PresetProfile, validate_default=True)
+    ltdn_band_min: float | None = phys(
+        None, 0.0, 120.0, "min", "half-width of the band on the mean local time of the descending node about the "
+        "reference's; when set the plan adds out-of-plane (inclination) maneuvers; off when absent", lo_open=True)
+    ltdn_drift_uncertainty: float = phys(
+        0.05, 0.0, 0.9, "-", "ξ of the LTDN law: relative error of the luni-solar inclination drift (Kuga Eq 13)")
 
     @field_validator("deadband")
     @classmethod
@@ -754,7 +759,10 @@ class ManeuverOut(_Response):
     index: int
     reference_epoch: datetime = Field(description="the correction's model epoch (UTC); not an ignition time")
     reference_epoch_s: Finite = Field(description="reference_epoch in seconds since the plan epoch")
-    kind: Literal["single", "two-burn"]
+    kind: Literal["in-plane", "out-of-plane"] = "in-plane"
+    burn_pattern: Literal["single", "two-burn", "node-burns"] = Field(
+        description="single / two-burn: tangential (in-plane); node-burns: equal burns at successive nodes")
+    delta_i_deg: Finite = Field(default=0.0, description="out-of-plane: the inclination change")
     delta_a_m: Finite
     delta_ex: Finite
     delta_ey: Finite
@@ -845,6 +853,33 @@ class PlanSummaryOut(_Response):
     horizon_days: Finite
     propellant_lower_bound_kg: Finite | None = None
     propellant_gap_to_bound_fraction: Finite | None = None
+    in_plane_count: int = 0
+    in_plane_dv_mps: Finite = 0.0
+    in_plane_propellant_kg: Finite = 0.0
+    out_of_plane_count: int = 0
+    out_of_plane_dv_mps: Finite = 0.0
+    out_of_plane_propellant_kg: Finite = 0.0
+
+
+class LtdnOut(_Response):
+    """The local-time band of the plan (``ltdn_band_min``): the drift model, the law, and the LTDN excursion the
+    mean-element model gives with the planned maneuvers (not the Cowell truth: the closed loop does not execute
+    out-of-plane burns yet)."""
+
+    half_band_min: Finite
+    nominal_ltdn_h: Finite
+    initial_ltdn_h: Finite
+    initial_offset_min: Finite
+    inclination_rate_deg_per_year: Finite
+    ltdn_acceleration_min_per_day2: Finite
+    law: dict[str, Any]
+    method: str
+    t_days: list[Finite]
+    offset_min: list[Finite]
+    max_excursion_min: Finite
+    days_outside_band: Finite
+    inside_band: bool
+    message: str = ""
 
 
 class SatelliteOut(_Response):
@@ -876,6 +911,7 @@ class PlanResult(_Response):
     prediction: PredictionOut | None
     verification: VerificationOut
     rehearsal: RehearsalOut = Field(default_factory=lambda: RehearsalOut(status="not-run", method="none"))
+    ltdn: LtdnOut | None = None
     provenance: dict[str, Any]
     diagnostics: dict[str, Any]
 

@@ -1,0 +1,222 @@
+"""Out-of-plane maneuvers of a plan that holds the local time of the descending node in a band.
+
+Methods
+-------
+* **Model.** The local-time parabola of ``models.ltdn`` (``ℓ = ℓ0 + k δi t + k i̇ t²/2``, minutes from the
+  nominal LTDN; δi the inclination above the one that holds the LTDN still) advanced burn to burn; each
+  burn changes δi by its Δi and leaves ℓ continuous (a plane change at the node does not move the node).
+* **Decisions** (the conservative law of ``planner.ltdn_law``, Kuga Eqs 13-20 carried over, docs/ltdn.md):
+  a burn when the predicted ℓ reaches the boundary the drift drives towards (−B for i̇ < 0); it leaves the
+  bias ``sqrt(1−ξ)·δi_opt(ℓ) − ε`` whose apex touches the far boundary, ``δi_opt(ℓ) = sqrt(2(B − ℓ)|i̇|/k)``
+  (from any ℓ in the band; ``2 sqrt(B|i̇|/k)`` from the boundary). At the plan epoch a burn is made at once
+  when the current parabola would leave through the far boundary (too much bias) or ℓ is outside the band
+  (below: the same formula; above: the bias that brings ℓ back to the far boundary in ``RECOVERY_S``).
+  Successive maneuvers are therefore about one law interval apart (years for ±10 min): their own spacing.
+* **Burns.** Each Δi is split into equal burns at successive nodes (``planner.ltdn_law.split_plane_change``,
+  arc ≤ 20°) from the first node after the decision. A plane change moves the node rate by ``∂Ω̇/∂i Δi`` and
+  so the ground track's drift rate by ``R ∂Ω̇/∂i Δi`` (2.3 km/day for CBERS's 0.176°): each burn carries
+  the tangential component that cancels it (``Δa_c = ∂Ω̇/∂i Δi · T_te a/(3π)``, the inverse of Galski Eq
+  13) so the in-plane plan's drift prediction still holds; vector-added to the normal ΔV it costs almost
+  nothing (√(ΔV_N² + ΔV_T²)).
+* **Cost.** Out-of-plane ΔV and propellant are booked per maneuver, apart from the in-plane ones.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from models.constants import MU_EARTH, R_EARTH
+from models.errors import InputError
+from models.satellite import Satellite, propellant_for_dv
+from planner.ltdn_law import OutOfPlaneBurn, conservative, out_of_plane_burn, split_plane_change
+
+RECOVERY_S = 30 * 86400.0  # s: an LTDN above the far boundary is brought back to it within 30 days
+_MAX_MANEUVERS = 1000
+
+
+@dataclass(frozen=True)
+class NodeBurn:
+    """One burn of an out-of-plane maneuver: at ``t_s`` (s since the plan epoch, the centre, on a node)."""
+
+    t_s: float
+    node: Literal["ascending", "descending"]
+    u_rad: float
+    delta_i_rad: float
+    dv_rtn_mps: tuple[float, float, float]  # (0, tangential, normal)
+    dv_mps: float
+    duration_s: float
+    propellant_kg: float
+
+
+@dataclass(frozen=True)
+class OutOfPlaneManeuver:
+    epoch_s: float  # the decision time (the first burn is at the next node)
+    delta_i_rad: float
+    coupled_delta_a_m: float  # tangential part: keeps the ground track's drift rate
+    burns: tuple[NodeBurn, ...]
+    offset_at_burn_min: float
+    bias_after_rad: float
+    reason: str
+
+    @property
+    def total_dv_mps(self) -> float:
+        return float(sum(b.dv_mps for b in self.burns))
+
+    @property
+    def propellant_kg(self) -> float:
+        return float(sum(b.propellant_kg for b in self.burns))
+
+
+@dataclass(frozen=True)
+class LtdnSchedule:
+    maneuvers: tuple[OutOfPlaneManeuver, ...]
+    half_band_min: float
+    xi: float
+    epsilon_rad: float
+    law_min_interval_s: float
+    law_max_interval_s: float
+    law_bias_rad: float
+    t_s: np.ndarray  # prediction of the parabola model, with the maneuvers
+    offset_min: np.ndarray
+    message: str
+
+    @property
+    def max_excursion_min(self) -> float:
+        return float(np.max(np.abs(self.offset_min))) if self.offset_min.size else 0.0
+
+
+def _node_times(t_from: float, count: int, u0_rad: float, u_dot: float) -> list[tuple[float, str]]:
+    """The next ``count`` node passes after ``t_from`` (mean argument of latitude u0 + u̇ t through k π)."""
+    u = u0_rad + u_dot * t_from
+    k = math.floor(u / math.pi) + 1
+    out = []
+    for j in range(count):
+        m = k + j
+        out.append(((m * math.pi - u0_rad) / u_dot, "ascending" if m % 2 == 0 else "descending"))
+    return out
+
+
+def _with_compensation(b: OutOfPlaneBurn, dv_t: float, mass_kg: float, sat: Satellite) -> tuple[float, float, float]:
+    dv = math.hypot(b.dv_mps, dv_t)
+    dur = b.duration_s * dv / b.dv_mps if b.dv_mps > 0 else 0.0
+    return dv, dur, propellant_for_dv(mass_kg, dv, sat.isp_s) if dv > 0 else 0.0
+
+
+def plan_ltdn(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s: float, gain_min_per_s_per_rad: float,
+              d_raan_dot_d_i: float, half_band_min: float, horizon_s: float, a_m: float, nodal_day_s: float,
+              u0_rad: float, u_dot_rad_s: float, mass_kg: float, satellite: Satellite, xi: float = 0.05,
+              epsilon_rad: float = 0.0, sample_s: float = 86400.0) -> LtdnSchedule:
+    """Out-of-plane maneuvers over ``horizon_s`` (the module). ``offset0_min`` ℓ(0), ``bias0_rad`` δi(0),
+    ``gain_min_per_s_per_rad`` k, ``d_raan_dot_d_i`` ∂Ω̇/∂i (rad/s per rad) for the drift-rate compensation."""
+    if not (math.isfinite(horizon_s) and 0.0 < horizon_s <= 40 * 365.25 * 86400.0):
+        raise InputError(f"horizon_s: {horizon_s} s is outside (0, 40 years]")
+    if not math.isfinite(offset0_min) or abs(offset0_min) > 720.0:
+        raise InputError(f"offset0_min: {offset0_min} min is outside ±720 min")
+    law = conservative(i_dot_rad_per_s, gain_min_per_s_per_rad, half_band_min, xi, epsilon_rad)
+    b = law.optimal.half_band_min
+    k = law.optimal.gain_min_per_s_per_rad
+    idot = i_dot_rad_per_s
+    l2 = k * idot
+    sgn = math.copysign(1.0, l2)  # the drift drives ℓ towards sgn·B
+    near, far = sgn * b, -sgn * b
+
+    def bias_from(ell: float) -> float:
+        """Conservative bias (signed) whose apex from ℓ touches the far boundary."""
+        opt = math.sqrt(max(0.0, 2.0 * abs(far - ell) * abs(idot) / abs(k)))
+        return -sgn * max(0.0, math.sqrt(1.0 - law.xi) * opt - law.epsilon_rad)
+
+    v = math.sqrt(MU_EARTH / a_m)
+    dadi = d_raan_dot_d_i * nodal_day_s * a_m / (3.0 * math.pi)  # m of a per rad of i keeping the D rate
+    mans: list[OutOfPlaneManeuver] = []
+    t, ell, bias, mass = 0.0, offset0_min, bias0_rad, mass_kg
+    pieces: list[tuple[float, float, float]] = []  # (t_start, ℓ_start, bias)
+    messages = []
+    first = True
+    at_boundary = False
+    while t < horizon_s and len(mans) < _MAX_MANEUVERS:
+        # decide at t
+        l1 = k * bias
+        apex_gap = None
+        reason = ""
+        new_bias = None
+        if at_boundary:
+            new_bias, reason = bias_from(ell), f"LTDN at the {near:+g} min boundary"
+        elif sgn * (ell - near) > 1e-9:  # beyond the near boundary
+            new_bias, reason = bias_from(ell), f"LTDN {ell:+.2f} min beyond the {near:+g} min boundary"
+        elif sgn * (ell - far) < -1e-9:  # beyond the far boundary
+            new_bias = (far - ell - 0.5 * l2 * RECOVERY_S**2) / (k * RECOVERY_S)
+            reason = f"LTDN {ell:+.2f} min beyond the {far:+g} min boundary: back within {RECOVERY_S / 86400:.0f} days"
+        elif first and sgn * (ell - near) >= -1e-9 and sgn * l1 >= 0.0:
+            new_bias, reason = bias_from(ell), f"LTDN at the {near:+g} min boundary and drifting out"
+        elif first:
+            # would the current parabola cross the far boundary? (its apex beyond it)
+            if l1 * l2 < 0:
+                apex = ell - l1 * l1 / (2.0 * l2)
+                apex_gap = sgn * (apex - far)
+            if apex_gap is not None and apex_gap < 0:
+                new_bias = bias_from(ell)
+                reason = f"bias {math.degrees(bias):+.4f}° takes the LTDN past {far:+g} min"
+        first = at_boundary = False
+        if new_bias is not None:
+            di = new_bias - bias
+            burns = split_plane_change(di, a_m, mass, satellite)
+            times = _node_times(t, len(burns), u0_rad, u_dot_rad_s)
+            da_c = dadi * di
+            dv_t = v * da_c / (2.0 * a_m) / len(burns)
+            nb = []
+            for (tb, node), burn in zip(times, burns, strict=True):
+                bb = out_of_plane_burn(burn.delta_i_rad, a_m, mass, satellite, node)  # type: ignore[arg-type]
+                dv, dur, dm = _with_compensation(bb, dv_t, mass, satellite)
+                nb.append(NodeBurn(t_s=tb, node=bb.node, u_rad=bb.u_rad, delta_i_rad=bb.delta_i_rad,
+                                   dv_rtn_mps=(0.0, dv_t, bb.dv_normal_mps), dv_mps=dv, duration_s=dur,
+                                   propellant_kg=dm))
+                mass -= dm
+            mans.append(OutOfPlaneManeuver(epoch_s=t, delta_i_rad=di, coupled_delta_a_m=da_c, burns=tuple(nb),
+                                           offset_at_burn_min=ell, bias_after_rad=new_bias, reason=reason))
+            bias = new_bias
+            l1 = k * bias
+        pieces.append((t, ell, bias))
+        # next time ℓ reaches the near boundary (coming towards it)
+        # ℓ(τ) = ell + l1 τ + l2 τ²/2 = near  ->  l2/2 τ² + l1 τ + (ell - near) = 0, the positive root
+        c0 = ell - near
+        disc = l1 * l1 - 2.0 * l2 * c0
+        tau = math.inf
+        if disc >= 0:
+            roots = [(-l1 + s * math.sqrt(disc)) / l2 for s in (1.0, -1.0)]
+            pos = [r for r in roots if r > 1e-6]
+            if pos:
+                tau = min(pos)
+        if not math.isfinite(tau) or t + tau >= horizon_s:
+            break
+        t += tau
+        ell = near
+        bias = bias + idot * tau
+        at_boundary = True
+    # prediction of the piecewise parabola
+    ts = np.arange(0.0, horizon_s + 0.5 * sample_s, sample_s)
+    ts[-1] = min(ts[-1], horizon_s)
+    offs = np.empty_like(ts)
+    starts = np.array([p[0] for p in pieces])
+    for j, tt in enumerate(ts):
+        q = int(np.searchsorted(starts, tt, side="right") - 1)
+        t_s, l_s, b_s = pieces[max(q, 0)]
+        dt = tt - t_s
+        offs[j] = l_s + k * b_s * dt + 0.5 * l2 * dt * dt
+    if len(mans) >= _MAX_MANEUVERS:
+        messages.append(f"stopped at {_MAX_MANEUVERS} maneuvers")
+    msg = (f"{len(mans)} out-of-plane maneuvers (conservative LTDN law, ξ = {law.xi:g}, ±{b:g} min; "
+           f"interval {law.min_interval_s / 86400:.0f}..{law.max_interval_s / 86400:.0f} days)")
+    if messages:
+        msg += "; " + "; ".join(messages)
+    return LtdnSchedule(maneuvers=tuple(mans), half_band_min=b, xi=law.xi, epsilon_rad=law.epsilon_rad,
+                        law_min_interval_s=law.min_interval_s, law_max_interval_s=law.max_interval_s,
+                        law_bias_rad=law.bias_rad, t_s=ts, offset_min=offs, message=msg)
+
+
+def drift_rate_change_m_per_s(d_raan_dot_d_i: float, delta_i_rad: float) -> float:
+    """Change of the equator drift rate Ḋ (m/s) a plane change makes through the node rate: R ∂Ω̇/∂i Δi."""
+    return R_EARTH * d_raan_dot_d_i * delta_i_rad
