@@ -13,6 +13,7 @@ from datetime import UTC, datetime
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 from models import ltdn as L
 from models.elements import NonSingular
@@ -115,7 +116,11 @@ def test_conservative_law_keeps_the_mean_element_ltdn_in_a_ten_minute_band_for_i
     assert 4 * YEAR < law.min_interval_s < law.max_interval_s < 7 * YEAR
     mp = MeanElementPropagator(prop, RadiusProfile(np.zeros(24), ref.ex, ref.ey))
     t = np.arange(0.0, law.max_interval_s + DAY, 2 * DAY)
-    x = mp.propagate(state.as_array(), t)
+    # the model's own rates (MeanElementPropagator.rates) with 1-day steps: the Moon's half-month terms resolved
+    sol = solve_ivp(mp.rates, (0.0, t[-1]), state.as_array(), method="DOP853", t_eval=t, rtol=1e-9,
+                    atol=[1e-4, 1e-12, 1e-12, 1e-12, 1e-11, 1e-10], max_step=DAY)
+    assert sol.success
+    x = sol.y.T
     ell = np.asarray(L.local_time_offset_min(L.ltdn_h(x[:, 4], jd0 + t / DAY), ref.ltdn_h))
     inside = t <= law.min_interval_s
     assert np.max(np.abs(ell[inside])) <= band
