@@ -7,11 +7,15 @@
    law's interval: the largest |ℓ|, when ℓ first leaves the band, against the law's interval; for CBERS
    and a second phased SSO (Landsat-like 14 + 9/16 rev/day, 10:00).
 
-    PYTHONPATH=. python -m benchmarks.ltdn > benchmarks/results/ltdn.md
+3. A 5-year CBERS plan (strategy kuga, ±3.9 km, moderate profile) with ``ltdn_band_min`` 10: in-plane and
+   out-of-plane counts, ΔV and propellant, and the LTDN excursion (mean-element model).
+
+    PYTHONPATH=. python -m benchmarks.ltdn [--sections year,cycles,plan] > benchmarks/results/ltdn.md
 """
 
 from __future__ import annotations
 
+import argparse
 import math
 import platform
 import sys
@@ -136,13 +140,58 @@ def cycle_section(name: str, ref: ReferenceOrbit, band: float) -> None:
     print()
 
 
+def plan_section(years: float) -> None:
+    from analytics.plan_path import run_strategy
+    from analytics.registry import default_registry
+    from analytics.schema import PlanRequest
+
+    reg = default_registry()
+    req = PlanRequest.model_validate({
+        "horizon_days": years * 365.25, "strategy": "kuga", "deadband": {"min_m": -3900.0, "max_m": 3900.0},
+        "solar_profile": {"kind": "preset", "name": "moderate"}, "rehearsal": {"enabled": False},
+        "ltdn_band_min": 10.0})
+    t0 = time.perf_counter()
+    res = run_strategy(reg.strategies[req.strategy], reg.verifier, req)
+    wall = time.perf_counter() - t0
+    s = res.summary
+    lt = res.ltdn
+    print(f"## 3. A {years:g}-year CBERS plan: strategy kuga, ±3.9 km, moderate profile, ltdn_band_min 10\n")
+    print(f"Wall {wall:.0f} s; plan status {res.status}; in-plane verification {res.verification.status} "
+          "(the truth check executes the in-plane maneuvers only).\n")
+    print("| | count | ΔV m/s | propellant kg |")
+    print("|---|---|---|---|")
+    print(f"| in-plane | {s.in_plane_count} | {s.in_plane_dv_mps:.3f} | {s.in_plane_propellant_kg:.3f} |")
+    print(f"| out-of-plane | {s.out_of_plane_count} | {s.out_of_plane_dv_mps:.3f} | "
+          f"{s.out_of_plane_propellant_kg:.3f} |")
+    print(f"| total | {s.maneuver_count} | {s.total_dv_mps:.3f} | {s.propellant_kg:.3f} |\n")
+    for m in res.maneuvers:
+        if m.kind == "out-of-plane":
+            print(f"* out-of-plane {m.reference_epoch:%Y-%m-%d}: Δi {m.delta_i_deg:+.4f}°, {len(m.burns)} node burns, "
+                  f"{m.total_dv_mps:.2f} m/s, {m.propellant_kg:.2f} kg ({m.reason})")
+    if lt is not None:
+        print(f"\nLTDN: initial offset {lt.initial_offset_min:+.2f} min, i̇ {lt.inclination_rate_deg_per_year:.4f}°/yr, "
+              f"largest excursion {lt.max_excursion_min:.2f} min, {lt.days_outside_band:.1f} days outside "
+              f"(method: {lt.method}).\n")
+
+
 def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sections", default="year,cycles,plan")
+    ap.add_argument("--plan-years", type=float, default=5.0)
+    args = ap.parse_args()
+    sections = set(args.sections.split(","))
     t0 = time.perf_counter()
     print("# LTDN model and laws against the Cowell truth\n")
-    print("Command: `PYTHONPATH=. python -m benchmarks.ltdn`\n")
+    print(f"Command: `PYTHONPATH=. python -m benchmarks.ltdn --sections {args.sections}`\n")
     print(f"Machine: {platform.machine()}, Python {sys.version.split()[0]}; run "
           f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC.\n")
-    year_section()
+    if "year" in sections:
+        year_section()
+    if "plan" in sections:
+        plan_section(args.plan_years)
+    if "cycles" not in sections:
+        print(f"Wall {time.perf_counter() - t0:.0f} s.")
+        return
     print("## 2. Whole ±10 min cycles in the truth (J2..J6 + Sun + Moon, no drag; CBERS satellite)\n")
     print("The truth starts on the −10 min boundary of the mean local time, inclination biased by the law "
           "(its J2..J6 node rate tuned to the law's ℓ1 by models.truth.initial_state_on_reference); laws with "
