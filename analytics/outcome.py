@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 
 from analytics.case import Case
-from analytics.schema import PlanRequest, VerificationOut
+from analytics.schema import LtdnOut, PlanRequest, VerificationOut
+from planner.ltdn_schedule import LtdnSchedule
 from planner.plan import Plan
 
 ProgressFn = Callable[[float, str], None]
@@ -49,6 +50,15 @@ class PlanOutcome:
     # the strategy's own open-loop truth run of exactly ``plan.maneuvers`` (analytics.targeting.TruthRun); the
     # verifier reuses it only when its burns are bit for bit the ones it would execute
     truth_run: Any = None
+    ltdn: LtdnPlan | None = None  # out-of-plane maneuvers and the LTDN check (request.ltdn_band_min)
+
+
+@dataclass(frozen=True)
+class LtdnPlan:
+    """The out-of-plane part of a plan (analytics.ltdn_plan): the schedule and the presented LTDN block."""
+
+    schedule: LtdnSchedule
+    report: LtdnOut
 
 
 StrategyFn = Callable[[PlanRequest], PlanOutcome]
