@@ -392,6 +392,11 @@ def plan(
     strategy: str = typer.Option("nlp", help="nlp (optimal, truth-targeted, rehearsed) | milp | kuga | galski | "
                                  "constant (the last two: closed-loop laws)"),
     fuel_budget_kg: float | None = typer.Option(None, help="propellant available over the horizon (kg)"),
+    ltdn_band_min: float | None = typer.Option(None, help="also hold the local time of the descending node within "
+                                               "+-x minutes: out-of-plane maneuvers beside the in-plane ones "
+                                               "(default: off)"),
+    ltdn_drift_uncertainty: float | None = typer.Option(None, help="relative uncertainty xi of the LTDN drift rate "
+                                                        "for the conservative LTDN law (default 0.05)"),
     as_json: bool = typer.Option(False, "--json", help="print the whole plan as JSON"),
     report: str | None = typer.Option(None, help="write the HTML report (same page as the API's) here"),
 ) -> None:
@@ -401,7 +406,8 @@ def plan(
 
     t0 = time.perf_counter()
     req = case_request(case, profile=profile, epoch=epoch, days=days, deadband_m=deadband_m, state=state,
-                       strategy=strategy, fuel_budget_kg=fuel_budget_kg)
+                       strategy=strategy, fuel_budget_kg=fuel_budget_kg, ltdn_band_min=ltdn_band_min,
+                       ltdn_drift_uncertainty=ltdn_drift_uncertainty)
     try:
         res = plan_local(req)
     except Rejected as exc:

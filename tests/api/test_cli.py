@@ -115,3 +115,10 @@ def test_simulate_year_profile_sets_the_epoch_and_takes_another_years_forecast(t
     assert prov["truth_profile"]["start"].startswith("2016-01-01")
     assert prov["forecast_profile"]["name"].startswith("celestrak 2015 ")
     assert prov["controller_settings"]["ddot_mode"] == "arc"  # the variant that ran is in the JSON
+
+
+def test_plan_ltdn_band_flag_reaches_the_request() -> None:
+    """Issue 21: `--ltdn-band-min` is the request's ltdn_band_min; the plan reports its out-of-plane part."""
+    d = _json(["plan", "--strategy", "kuga", "--days", "30", "--ltdn-band-min", "5", "--json"])
+    assert d["request"]["ltdn_band_min"] == 5.0  # type: ignore[index]
+    assert d["ltdn"]["half_band_min"] == 5.0  # type: ignore[index]
