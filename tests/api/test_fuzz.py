@@ -141,6 +141,13 @@ def _within_server_limits(raw: dict[str, Any]) -> dict[str, Any]:
         field["maximum"] = float(limit)
         field.pop("default", None)
         comps[model].setdefault("required", []).append(prop)
+    # a negative case one item past a list's bound must still fit the body limit, else it is answered 413
+    # (too large), which schemathesis does not count as rejecting the data: bound the interval lists at 100
+    for prop in ("windows", "blackouts"):
+        field = comps["PlanConstraints"]["properties"][prop]
+        for variant in [field, *field.get("anyOf", [])]:
+            if "maxItems" in variant:
+                variant["maxItems"] = min(int(variant["maxItems"]), 100)
     return spec
 
 
@@ -224,7 +231,7 @@ def _seed(app: Any) -> dict[str, list[str]]:
 
     """Stored resources for the path parameters: a real kuga plan with maneuvers, an infeasible one (fuel
     budget), a stub plan, a budget job and a comparison job; plus ids that do not exist."""
-    on_edge = {"kind": "on_reference", "drift_m": 4500.0}  # near the east boundary: a burn early on
+    on_edge = {"kind": "on_reference", "drift_m": 3500.0}  # near the east edge of ±3900 m: an early burn
     plans: list[dict[str, Any]] = [{"horizon_days": 20.0, "initial_state": on_edge},
                                    {"horizon_days": 20.0, "fuel_budget_kg": 0.001, "initial_state": on_edge},
                                    {"horizon_days": 5.0, "strategy": "nlp"}]
