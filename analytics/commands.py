@@ -94,6 +94,13 @@ def osculating_elements(position_m: Any, velocity_mps: Any) -> Keplerian:
 PRESETS = ("moderate", "critical", "critical_360", "quiet")
 
 
+def _first_predicted_day() -> str:
+    """The first day the bundled CelesTrak file predicts (the default start of ``--profile celestrak``)."""
+    from models.solar_inputs import solar_profile_from_spec
+
+    return solar_profile_from_spec("celestrak", days=1.0).start.date().isoformat()
+
+
 def profile_request(spec: str, epoch: datetime | None, days: float) -> tuple[dict[str, Any], datetime]:
     """The one solar-profile syntax of the command line (``models.solar_inputs.solar_profile_from_spec``) as the
     API's ``solar_profile`` member, and the epoch it implies (given, else the profile's first day: a CelesTrak
@@ -107,6 +114,17 @@ def profile_request(spec: str, epoch: datetime | None, days: float) -> tuple[dic
     if base.isdigit() and len(base) == 4:
         start = epoch or datetime(int(base), 1, 1, tzinfo=UTC)
         return {"kind": "celestrak"}, start
+    if base == "celestrak" or (base.startswith("celestrak:") and "@" not in base and "+" not in base):
+        # the bundled file, kept symbolic so the result names its date (and how old its predictions are)
+        if base == "celestrak":
+            first = date.fromisoformat(_first_predicted_day()) if epoch is None else epoch.date()
+        else:
+            try:
+                first = date.fromisoformat(base.split(":", 1)[1])
+            except ValueError as exc:
+                raise InputError(f"profile: '{spec}': the date after 'celestrak:' is not YYYY-MM-DD") from exc
+        start = epoch or datetime(first.year, first.month, first.day, tzinfo=UTC)
+        return {"kind": "celestrak", "start": first.isoformat()}, start
     if ".." in base and "@" not in base and "+" not in base:
         a, _, b = base.partition("..")
         try:

@@ -21,6 +21,7 @@ from analytics.case import Case
 from analytics.outcome import PlanOutcome
 from analytics.schema import (
     BurnOut,
+    CelestrakProfile,
     InfeasibilityOut,
     InitialStateOut,
     ManeuverOut,
@@ -28,6 +29,7 @@ from analytics.schema import (
     PlanResult,
     PlanSummaryOut,
     PredictionOut,
+    PresetProfile,
     RehearsalOut,
     SatelliteOut,
     VerificationOut,
@@ -89,6 +91,25 @@ def _downsample(n: int, keep: int) -> np.ndarray:
 
 _MANEUVER_FLOATS = ("epoch_s", "delta_a_m", "delta_ex", "delta_ey", "dv1_mps", "dv2_mps", "u1_rad", "u2_rad",
                     "propellant_kg")
+
+
+STALE_SOLAR_DATA_DAYS = 27  # days: older than one solar rotation, the data are months-old predictions, say so
+
+
+def solar_data_age(req: PlanRequest, sc: Case) -> dict[str, Any] | None:
+    """How old the solar data behind the plan are at its epoch (models.solar_inputs.data_age): the CelesTrak
+    file's UPDATED date, or an inline/forecast product's issue date; None for the synthetic presets."""
+    from models.errors import InputError
+    from models.solar_inputs import celestrak_age, data_age
+
+    if sc.profile is None or isinstance(req.solar_profile, PresetProfile):
+        return None
+    try:
+        age = (celestrak_age(sc.epoch, req.horizon_days) if isinstance(req.solar_profile, CelestrakProfile)
+               else data_age(sc.profile, sc.epoch, req.horizon_days))
+    except InputError:
+        return None
+    return age.to_dict()
 
 
 def present_plan(req: PlanRequest, outcome: PlanOutcome, sc: Case,
@@ -180,11 +201,15 @@ def present_plan(req: PlanRequest, outcome: PlanOutcome, sc: Case,
         drift_m=sc.drift0_m,
     )
     profile_prov: dict[str, Any] | None = sc.profile.provenance() if sc.profile is not None else None
+    age = solar_data_age(req, sc)
+    if age is not None and (age["days_after_file"] or 0) > STALE_SOLAR_DATA_DAYS:
+        message = f"{message}; note: {age['message']}"
     provenance: dict[str, Any] = {
         "versions": versions(),
         "request_sha256": request_hash(req),
         "strategy": plan.strategy,
         "space_weather": profile_prov or {"kind": req.solar_profile.kind, "note": "profile not used by the strategy"},
+        "solar_data_age": age,
         "random_seed": None,
         "computed_at": datetime.now(UTC).isoformat(),
         "api_version": API_VERSION,

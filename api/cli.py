@@ -420,9 +420,11 @@ def plan(
         typer.echo(json.dumps(out, indent=2))
     else:
         summary = out.get("summary", {})
+        age = (out.get("provenance") or {}).get("solar_data_age") or {}
         _emit({"status": out.get("status"), "verification": out["verification"]["status"],
                "rehearsal": out["rehearsal"]["status"],
-               **{k: v for k, v in summary.items() if not isinstance(v, dict | list)}, "wall_s": out["wall_s"]}, False)
+               **{k: v for k, v in summary.items() if not isinstance(v, dict | list)}, "wall_s": out["wall_s"],
+               **({"solar_data": age["message"]} if age.get("message") else {})}, False)
 
 
 def _csv(text: str, kind: type) -> list[Any]:
