@@ -123,7 +123,19 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 ProgressHook = Callable[[int, int], None]  # (done, total) tasks
 
-STRATEGIES = ("galski", "kuga", "constant")
+STRATEGIES = ("galski", "kuga", "constant", "nlp", "nlp-mpc")
+# the fast model's law per strategy (stated in every budget's provenance)
+STRATEGY_LAWS = {
+    "galski": "Galski Eq 12 (D-ddot at the maneuver) + Eq 13, on the smoothed D and D-dot (their lags)",
+    "kuga": "Kuga Eq 11 offset for the decay rate at the maneuver minus the current offset",
+    "constant": "fixed step while the smoothed D-dot is above minus one step's change",
+    "nlp": "stand-in for the optimal planner's burns: a burn at the band top sized so that the arc's lowest point "
+           "under the forecast D'' touches the bottom (the structure of the minimum-fuel plan with D'' > 0), no "
+           "reserves; the fast model, not an NLP solve per sample",
+    "nlp-mpc": "stand-in for the receding-horizon NLP: as nlp, with nlp-mpc's reserves (the top lowered by the rise "
+               "during the 6000 s execution latency, arcs after a burn kept 2.5 % of the band width above the "
+               "bottom), 24 h lock-out; no closed loop per sample",
+}
 PROFILES = ("celestrak", *spaceweather.PRESET_NAMES)
 MAX_SAMPLES = 10_000  # Monte Carlo samples per request (documented limit)
 MAX_YEARS = 15.0  # years; CelesTrak monthly predictions end in 2041
@@ -150,7 +162,25 @@ NAV_SIGMAS = {  # D-dot window <= 12 h / longer: (sigma of smoothed D in m, of s
     "long": (8.0, 19.0),
 }
 MAGNITUDE_ERROR_PCT = 2.0  # %, 1-sigma burn magnitude error (assumed; not published for CBERS)
+DRAG_SIGMA_PCT = 10.0  # %, 1-sigma of drag area x C_D per sample (a stated spread; CBERS attitude/C_D not published)
+ISP_SIGMA_PCT = 3.0  # %, 1-sigma of the specific impulse per sample (hydrazine thruster spread, assumed)
+POINTING_SIGMA_DEG = 1.0  # deg, 1-sigma per axis of a burn's thrust direction (assumed)
+STORM_AP = 30.0  # daily Ap of a storm day (NOAA's old scale: 30-49 minor, 50-99 major, >= 100 severe storm)
+STORM_TABLE_AP = 100.0  # the Ap of the storm NRLMSIS table (ln rho taken linear in Ap through it)
+MPC_HYSTERESIS_FRACTION = 0.025  # planner.mpc.MpcSettings.hysteresis_fraction
+MPC_LATENCY_S = 6000.0  # s, planner.mpc.MpcSettings.execution_latency_s
+MAX_DELTA_A_M = 1000.0  # m, planner.mpc.MpcSettings.max_delta_a_m
+# s, nlp laws: after a burn the arc's predicted bottom is checked at the lock-out's end, then this long after
+# each check (the fast model's stand-in for re-planning every 6 h: a correction is decided on days of data)
+RATIO_WINDOW_S = 3 * SECONDS_PER_DAY  # s, nlp laws: the forecast is re-anchored on the decay of these last days
+CHECK_INTERVALS_S = (2 * SECONDS_PER_DAY, 4 * SECONDS_PER_DAY, 8 * SECONDS_PER_DAY)
+# nlp / nlp-mpc estimate D and D-dot from a 2-day least-squares fit at the current time (no smoothing lag);
+# its residual sigmas are assumed (not measured here): 3 m and 5 m/day
+NLP_NAV_SIGMAS = (3.0, 5.0)
 PERCENTILES = (50.0, 90.0, 99.0)
+# the fast model's measured error against closed-loop truth runs of the same law (benchmarks/results/budget.md,
+# moderate/critical x +-3900/+-100 m and CelesTrak 2014/2019 at +-3900 m, 365 days, seed 1): fast - closed loop
+FAST_MODEL_ERROR: dict[str, dict[str, Any]] = {}
 FAN_PERCENTILES = (1.0, 10.0, 50.0, 90.0, 99.0)
 
 
@@ -210,13 +240,22 @@ def _first_predicted_day() -> date:
 class BudgetSpec:
     """A fuel-budget request. Validated on construction (InputError names field, value and range).
 
+    ``satellite``: a ``models.satellite.Satellite`` or a preset name (default CBERS); ``reference``: any
+    ``ReferenceOrbit`` (default CBERS's ``design_reference(14, 9, 26, 10.5)``).
     ``profile``: ``'celestrak'`` (CelesTrak observed record and monthly predictions from ``start``),
     a preset name (``moderate``, ``critical``, ``critical_360``, ``quiet``) or a user
     ``SolarProfile`` covering the horizon. ``start``: a date (default: the first forecast day of the
     shipped CelesTrak file; a preset starts there too; a user profile defaults to its own start).
     ``deadband_m``: control limits +-deadband_m; ``requirement_m`` the band for time outside (default
-    the control limits). ``strategy``: galski | kuga | constant (``step_m`` for constant).
-    ``samples`` Monte Carlo samples (1..MAX_SAMPLES); ``years`` in (0, MAX_YEARS].
+    the control limits); ``drift0_m`` D at the start. ``strategy``: one of ``STRATEGIES`` (``step_m`` for
+    constant). ``samples`` Monte Carlo samples (1..MAX_SAMPLES); ``years`` in (0, MAX_YEARS].
+
+    The uncertainty model (each a field with its default, all in the provenance): ``solar_uncertainty``
+    (F10.7 forecast error by lead time, ``forecast_error_model``), ``geomagnetic_storms`` (storm days drawn
+    at ``storm_rate_per_year``, None: the CelesTrak record's rate of days with Ap >= 30, their Ap drawn from
+    the record's storm days), ``drag_sigma_pct`` (drag area x C_D, 1-sigma per sample), ``isp_sigma_pct``
+    (per sample), ``magnitude_error_pct`` and ``pointing_sigma_deg`` (per burn), ``nav_sigma_d_m`` and
+    ``nav_sigma_ddot_m_per_day`` (per decision; None: the strategy's defaults, see the module docstring).
     """
 
     years: float = 5.0
@@ -228,10 +267,17 @@ class BudgetSpec:
     requirement_m: float | None = None
     strategy: str = "galski"
     step_m: float = 3.0
-    satellite: str = "cbers"
+    satellite: Satellite | str = "cbers"
+    reference: ReferenceOrbit | None = None
+    drift0_m: float = 0.0
     solar_uncertainty: bool = True
+    geomagnetic_storms: bool = True
+    storm_rate_per_year: float | None = None
+    drag_sigma_pct: float = DRAG_SIGMA_PCT
+    isp_sigma_pct: float = ISP_SIGMA_PCT
     magnitude_error_pct: float = MAGNITUDE_ERROR_PCT
-    nav_sigma_d_m: float | None = None  # None: NAV_SIGMAS for the smoothing windows
+    pointing_sigma_deg: float = POINTING_SIGMA_DEG
+    nav_sigma_d_m: float | None = None  # None: NAV_SIGMAS for the smoothing windows (NLP_NAV_SIGMAS for nlp*)
     nav_sigma_ddot_m_per_day: float | None = None
     smoothing_lag: bool = True
     chunk_size: int = 50
@@ -245,22 +291,46 @@ class BudgetSpec:
         _real("deadband_m", self.deadband_m, 1.0, 100e3, "m")
         if self.requirement_m is not None:
             _real("requirement_m", self.requirement_m, 1.0, 100e3, "m")
+        _real("drift0_m", self.drift0_m, -float(self.deadband_m), float(self.deadband_m), "m")
         _real("step_m", self.step_m, 0.0, 1000.0, "m", lo_open=True)
         _real("magnitude_error_pct", self.magnitude_error_pct, 0.0, 50.0, "%")
+        _real("drag_sigma_pct", self.drag_sigma_pct, 0.0, 30.0, "%")
+        _real("isp_sigma_pct", self.isp_sigma_pct, 0.0, 30.0, "%")
+        _real("pointing_sigma_deg", self.pointing_sigma_deg, 0.0, 30.0, "deg")
+        if self.storm_rate_per_year is not None:
+            _real("storm_rate_per_year", self.storm_rate_per_year, 0.0, 365.0, "days/year")
         if self.nav_sigma_d_m is not None:
             _real("nav_sigma_d_m", self.nav_sigma_d_m, 0.0, 1e4, "m")
         if self.nav_sigma_ddot_m_per_day is not None:
             _real("nav_sigma_ddot_m_per_day", self.nav_sigma_ddot_m_per_day, 0.0, 1e4, "m/day")
         _int("chunk_size", self.chunk_size, 1, 10_000)
-        if not isinstance(self.solar_uncertainty, bool) or not isinstance(self.smoothing_lag, bool):
-            raise InputError("solar_uncertainty, smoothing_lag: must be true or false")
+        for name in ("solar_uncertainty", "smoothing_lag", "geomagnetic_storms"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"{name}: {getattr(self, name)!r} must be true or false")
         if isinstance(self.profile, SolarProfile):
             pass
         elif self.profile not in PROFILES:
             raise InputError(f"profile: {self.profile!r} is not one of {', '.join(PROFILES)} (or a SolarProfile)")
-        satellite_preset(self.satellite)  # InputError for an unknown preset
+        if isinstance(self.satellite, str):
+            object.__setattr__(self, "satellite", satellite_preset(self.satellite))  # InputError if unknown
+        elif not isinstance(self.satellite, Satellite):
+            raise InputError(f"satellite: {self.satellite!r} is not a Satellite or a preset name")
+        if self.reference is None:
+            object.__setattr__(self, "reference", _cbers_reference())
+        elif not isinstance(self.reference, ReferenceOrbit):
+            raise InputError(f"reference: {self.reference!r} is not a ReferenceOrbit")
         if self.start is not None:
             object.__setattr__(self, "start", _utc_midnight("start", self.start))
+
+    @property
+    def sat(self) -> Satellite:
+        assert isinstance(self.satellite, Satellite)  # normalised in __post_init__
+        return self.satellite
+
+    @property
+    def ref(self) -> ReferenceOrbit:
+        assert self.reference is not None  # normalised in __post_init__
+        return self.reference
 
     @property
     def horizon_s(self) -> float:
@@ -274,13 +344,56 @@ class BudgetSpec:
             return self.profile.start
         return default_start()
 
+    def uncertainty(self) -> dict[str, Any]:
+        """The uncertainty model as stated (provenance)."""
+        sig_d, sig_v = nav_sigmas(self)
+        return {
+            "solar_forecast_error": self.solar_uncertainty,
+            "geomagnetic_storms": self.geomagnetic_storms,
+            "storm_rate_per_year": self.storm_rate_per_year if self.storm_rate_per_year is not None
+            else "CelesTrak record", "storm_threshold_ap": STORM_AP,
+            "drag_area_cd_sigma_pct": self.drag_sigma_pct, "isp_sigma_pct": self.isp_sigma_pct,
+            "magnitude_error_pct": self.magnitude_error_pct, "pointing_sigma_deg": self.pointing_sigma_deg,
+            "navigation_sigma_d_m": sig_d, "navigation_sigma_d_dot_m_per_day": sig_v,
+        }
+
     def to_dict(self) -> dict[str, Any]:
         prof = self.profile.name if isinstance(self.profile, SolarProfile) else self.profile
+        sat = self.sat
+        ref = self.ref
         return {"years": self.years, "samples": self.samples, "seed": self.seed, "start": self.epoch.date().isoformat(),
                 "profile": prof, "deadband_m": self.deadband_m, "requirement_m": self.requirement_m or self.deadband_m,
-                "strategy": self.strategy, "step_m": self.step_m if self.strategy == "constant" else None,
-                "satellite": self.satellite, "solar_uncertainty": self.solar_uncertainty,
-                "magnitude_error_pct": self.magnitude_error_pct, "smoothing_lag": self.smoothing_lag}
+                "drift0_m": self.drift0_m, "strategy": self.strategy,
+                "step_m": self.step_m if self.strategy == "constant" else None,
+                "satellite": {"name": sat.name, "mass_kg": sat.mass_kg, "drag_area_m2": sat.drag_area_m2, "cd": sat.cd,
+                              "isp_s": sat.isp_s},
+                "reference": {"a_m": ref.a_m, "inclination_deg": math.degrees(ref.i_rad), "ltdn_h": ref.ltdn_h,
+                              "revs_per_day": ref.revs_per_day},
+                "uncertainty": self.uncertainty(), "smoothing_lag": self.smoothing_lag}
+
+
+def _cbers_reference() -> ReferenceOrbit:
+    """CBERS's reference orbit: N = 14, P/Q = 9/26, descending node at 10:30 (the default case)."""
+    return design_reference(14, 9, 26, 10.5)
+
+
+def nav_sigmas(spec: BudgetSpec) -> tuple[float, float]:
+    """(sigma of the controller's D in m, of its D-dot in m/day) for ``spec``'s strategy."""
+    if spec.strategy in ("nlp", "nlp-mpc"):
+        sig_d, sig_v = NLP_NAV_SIGMAS
+    else:
+        from analytics.scenario import Scenario
+
+        period = 2 * math.pi / spec.ref.u_dot
+        profile_name = spec.profile if isinstance(spec.profile, str) else "user"
+        sc = Scenario(law=spec.strategy, profile=profile_name, deadband_m=spec.deadband_m, step_m=spec.step_m)
+        _, win_dd = sc.windows_s(period, DT_C_S)
+        sig_d, sig_v = NAV_SIGMAS["short" if win_dd <= 12 * 3600.0 else "long"]
+    if spec.nav_sigma_d_m is not None:
+        sig_d = spec.nav_sigma_d_m
+    if spec.nav_sigma_ddot_m_per_day is not None:
+        sig_v = spec.nav_sigma_ddot_m_per_day
+    return sig_d, sig_v
 
 
 def load_budget_profile(spec: BudgetSpec) -> SolarProfile:
@@ -483,6 +596,8 @@ class DriftBasis:
     mass0_kg: float
     provenance: dict[str, Any] = field(default_factory=dict)
     spline_c: FloatArray | None = None  # (4, k-1, n) cubic spline of ln(-a_dot) in ln(scale), per grid time
+    storm_ln_ratio: FloatArray | None = None  # (n,) ln(a_dot at Ap = STORM_TABLE_AP / nominal a_dot), ln s = 0
+    ap_daily: FloatArray | None = None  # (days,) the profile's daily Ap from the epoch
 
     @property
     def n(self) -> int:
@@ -494,8 +609,7 @@ class DriftBasis:
 
 
 @lru_cache(maxsize=4)
-def _reference_setup(epoch_iso: str) -> tuple[ReferenceOrbit, Any, Any]:
-    ref = design_reference(14, 9, 26, 10.5)
+def _reference_setup(epoch_iso: str, ref: ReferenceOrbit) -> tuple[ReferenceOrbit, Any, Any]:
     epoch = datetime.fromisoformat(epoch_iso)
     ini = initial_state_on_reference(ref, epoch)
     return ref, ini, radius_profile(ref, ini, epoch)
@@ -511,12 +625,12 @@ def _grid(span_s: float, step_s: float) -> FloatArray:
     return np.arange(n, dtype=np.float64) * step_s
 
 
-def geometry_task(epoch_iso: str, span_s: float, satellite: str, step_s: float = BASIS_STEP_S) -> dict[str, Any]:
+def geometry_task(epoch_iso: str, span_s: float, sat: Satellite, reference: ReferenceOrbit,
+                  step_s: float = BASIS_STEP_S) -> dict[str, Any]:
     """Drag-free D'' along the drag-free mean flow (the finite difference of
     ``planner.prediction.ddot_profile_from_mean_model``), gamma' and D'_0."""
-    ref, ini, rp = _reference_setup(epoch_iso)
+    ref, ini, rp = _reference_setup(epoch_iso, reference)
     epoch = datetime.fromisoformat(epoch_iso)
-    sat = satellite_preset(satellite)
     mp = MeanElementPropagator(default_truth(sat, epoch, None, ref, ForceModel(drag="none")), rp)
     t = _grid(span_s, step_s)
     x0 = np.array(ini.mean.as_array(), dtype=np.float64)
@@ -558,14 +672,16 @@ def reduced_truth(sat: Satellite, epoch: datetime, profile: SolarProfile, ref: R
     return TruthPropagator(ForceModel(), sat, epoch, density)
 
 
-def drag_task(profile: SolarProfile, epoch_iso: str, span_s: float, satellite: str, ln_scale: float,
-              step_s: float = BASIS_STEP_S) -> FloatArray:
+def drag_task(profile: SolarProfile, epoch_iso: str, span_s: float, sat: Satellite, reference: ReferenceOrbit,
+              ln_scale: float, step_s: float = BASIS_STEP_S, storm_ap: float | None = None) -> FloatArray:
     """a_dot (m/s) of the mean-element model at the reference state moved along the reference
-    (``planner.ddot.PhysicsDdot``'s geometry), NRLMSIS table of the profile scaled by exp(ln_scale)."""
-    ref, ini, rp = _reference_setup(epoch_iso)
+    (``planner.ddot.PhysicsDdot``'s geometry), NRLMSIS table of the profile scaled by exp(ln_scale)
+    (``storm_ap``: every 3-hourly ap set to this value, the storm table)."""
+    ref, ini, rp = _reference_setup(epoch_iso, reference)
     epoch = datetime.fromisoformat(epoch_iso)
-    sat = satellite_preset(satellite)
     prof = scaled_profile(profile, float(math.exp(ln_scale)))
+    if storm_ap is not None:
+        prof = prof.with_ap(np.full(prof.ap.shape, float(storm_ap)), name=f"{prof.name} ap={storm_ap:g}")
     mp = MeanElementPropagator(reduced_truth(sat, epoch, prof, ref), rp)
     t = _grid(span_s, step_s)
     x = np.array(ini.mean.as_array(), dtype=np.float64)
@@ -579,7 +695,8 @@ def drag_task(profile: SolarProfile, epoch_iso: str, span_s: float, satellite: s
 
 
 def assemble_basis(geometry: dict[str, Any], adot: Sequence[FloatArray], ln_scales: FloatArray,
-                   step_s: float = BASIS_STEP_S, provenance: dict[str, Any] | None = None) -> DriftBasis:
+                   step_s: float = BASIS_STEP_S, provenance: dict[str, Any] | None = None,
+                   storm: FloatArray | None = None, ap_daily: FloatArray | None = None) -> DriftBasis:
     a = np.vstack([np.asarray(x, dtype=np.float64) for x in adot])
     if np.any(~np.isfinite(a)) or np.any(a >= 0.0):
         raise RuntimeError("drag decay rate not negative/finite in the basis (density table problem)")
@@ -589,17 +706,84 @@ def assemble_basis(geometry: dict[str, Any], adot: Sequence[FloatArray], ln_scal
         from scipy.interpolate import CubicSpline
 
         spline = np.ascontiguousarray(CubicSpline(ls, np.log(-a), axis=0).c)
+    storm_ln = None
+    if storm is not None:
+        st = np.asarray(storm, dtype=np.float64)
+        if np.any(~np.isfinite(st)) or np.any(st >= 0.0):
+            raise RuntimeError("storm-table drag decay rate not negative/finite")
+        storm_ln = np.log(st / a[int(np.argmin(np.abs(ls)))])
     return DriftBasis(step_s, np.asarray(geometry["ddot_g_mps2"], dtype=np.float64), float(geometry["gain_per_s"]),
                       ls, a, 0.0, float(geometry["ddot0_mps"]), float(geometry["mass0_kg"]), dict(provenance or {}),
-                      spline)
+                      spline, storm_ln, None if ap_daily is None else np.asarray(ap_daily, dtype=np.float64))
+
+
+def _ap_daily(profile: SolarProfile, spec: BudgetSpec) -> FloatArray:
+    """The profile's daily-mean Ap for each day from the budget's epoch (the last day held beyond the profile)."""
+    d0 = int(round((spec.epoch - profile.start).total_seconds() / SECONDS_PER_DAY))
+    n_days = int(math.ceil(spec.horizon_s / SECONDS_PER_DAY)) + 3
+    idx = np.minimum(d0 + np.arange(n_days), profile.n_days - 1)
+    return np.asarray(profile.ap_daily_mean[idx], dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class StormModel:
+    """Geomagnetic storm days: a day is a storm day with probability ``rate_per_year / 365.25``, its daily Ap
+    drawn from ``ap_values`` (the record's storm days)."""
+
+    rate_per_year: float
+    ap_values: FloatArray
+    record: str
+
+    def to_dict(self) -> dict[str, Any]:
+        q = np.percentile(self.ap_values, (50, 90, 99)) if self.ap_values.size else [math.nan] * 3
+        return {"method": f"storm days (daily Ap >= {STORM_AP:g}) drawn independently per forecast day; their Ap from "
+                          "the record's storm days; ln(density) linear in Ap through the nominal and an Ap = "
+                          f"{STORM_TABLE_AP:g} NRLMSIS table; quiet days keep the forecast's Ap",
+                "record": self.record, "rate_per_year": round(self.rate_per_year, 2),
+                "storm_ap_p50_p90_p99": [round(float(x), 1) for x in q]}
+
+
+@lru_cache(maxsize=1)
+def storm_model_from_record() -> StormModel:
+    """The storm-day rate and Ap distribution of the CelesTrak observed record (computed once per process)."""
+    first, last = spaceweather.celestrak_coverage()
+    prof = spaceweather.from_celestrak(first, (last - first).days + 1)
+    obs = np.asarray(prof.ap_flag) == int(ValueFlag.OBSERVED)
+    ap = np.asarray(prof.ap_daily_mean)[obs]
+    ap = ap[np.isfinite(ap)]
+    storms = ap[ap >= STORM_AP]
+    rate = float(storms.size) / max(ap.size, 1) * 365.25
+    return StormModel(rate, np.sort(storms), f"CelesTrak observed daily Ap, {ap.size} days from {first.isoformat()}")
+
+
+def storm_model_for(spec: BudgetSpec) -> StormModel | None:
+    if not spec.geomagnetic_storms:
+        return None
+    rec = storm_model_from_record()
+    if spec.storm_rate_per_year is None:
+        return rec
+    return StormModel(float(spec.storm_rate_per_year), rec.ap_values, rec.record + " (Ap values); rate as requested")
+
+
+def storm_ln_factor(basis: DriftBasis, storm_ap_daily: FloatArray) -> FloatArray:
+    """ln(a_dot factor) on the basis grid of a sample's storm days (``storm_ap_daily``: Ap per day, NaN if quiet)."""
+    if basis.storm_ln_ratio is None or basis.ap_daily is None:
+        return np.zeros(basis.n)
+    ap_nom = basis.ap_daily[: storm_ap_daily.size]
+    w = np.where(np.isfinite(storm_ap_daily), (storm_ap_daily - ap_nom) / np.maximum(STORM_TABLE_AP - ap_nom, 1.0), 0.0)
+    w = np.maximum(w, 0.0)
+    day = np.minimum((np.arange(basis.n) * basis.step_s / SECONDS_PER_DAY).astype(int), w.size - 1)
+    return np.asarray(w[day] * basis.storm_ln_ratio)
 
 
 def build_basis(spec: BudgetSpec, profile: SolarProfile, ln_scales: FloatArray) -> DriftBasis:
     """The basis in this process (no Dask), for tests and validation."""
     iso = spec.epoch.isoformat()
-    geo = geometry_task(iso, spec.horizon_s, spec.satellite)
-    adot = [drag_task(profile, iso, spec.horizon_s, spec.satellite, float(s)) for s in ln_scales]
-    return assemble_basis(geo, adot, ln_scales)
+    geo = geometry_task(iso, spec.horizon_s, spec.sat, spec.ref)
+    adot = [drag_task(profile, iso, spec.horizon_s, spec.sat, spec.ref, float(s)) for s in ln_scales]
+    storm = (drag_task(profile, iso, spec.horizon_s, spec.sat, spec.ref, 0.0, storm_ap=STORM_TABLE_AP)
+             if spec.geomagnetic_storms else None)
+    return assemble_basis(geo, adot, ln_scales, storm=storm, ap_daily=_ap_daily(profile, spec))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -612,10 +796,8 @@ class FastControl:
     strategy: str
     deadband_m: float  # control limits +-deadband_m
     requirement_m: float  # evaluation band
-    a_ref_m: float
-    v_ref_mps: float
+    reference: ReferenceOrbit
     gain_ctrl_per_s: float  # Galski Eq 13 gain the controller uses
-    nodal_day_s: float
     isp_s: float
     step_m: float = 3.0
     lag_d_s: float = 0.0
@@ -628,49 +810,57 @@ class FastControl:
     nav_sigma_d_m: float = 0.0
     nav_sigma_ddot_mps: float = 0.0
     magnitude_error_pct: float = 0.0
+    pointing_sigma_rad: float = 0.0
     drag_scales_with_mass: bool = True
+    top_latency_s: float = 0.0  # nlp-mpc: the top lowered by the rise during the execution latency
+    bottom_reserve_m: float = 0.0  # nlp-mpc: arcs after a burn keep this above the bottom
+    drift0_m: float = 0.0
 
     @property
     def ref(self) -> ReferenceOrbit:
-        return _ref_for(self.a_ref_m, self.nodal_day_s)
+        return self.reference
 
+    @property
+    def a_ref_m(self) -> float:
+        return float(self.reference.a_m)
 
-@lru_cache(maxsize=2)
-def _ref_for(a_ref_m: float, nodal_day_s: float) -> ReferenceOrbit:
-    ref = design_reference(14, 9, 26, 10.5)
-    if abs(ref.a_m - a_ref_m) > 1e-6 or abs(ref.nodal_day_s - nodal_day_s) > 1e-9:
-        raise InputError("control: a_ref_m / nodal_day_s do not match the CBERS reference orbit")
-    return ref
+    @property
+    def v_ref_mps(self) -> float:
+        return float(self.reference.speed_mps)
 
 
 def control_for(spec: BudgetSpec, sat: Satellite | None = None, noise: bool = True) -> FastControl:
     """The fast model's controller matching ``analytics.scenario``'s closed-loop defaults for ``spec``:
-    the same smoothing windows (``Scenario.windows_s``), lockout, warm-up and spacing."""
+    the same smoothing windows (``Scenario.windows_s``), lockout, warm-up and spacing; nlp / nlp-mpc as
+    ``planner.mpc.MpcSettings`` (no smoothing: a fit at the current time; 24 h lock-out and spacing)."""
     from analytics.scenario import Scenario
 
-    ref = design_reference(14, 9, 26, 10.5)
-    s = sat or satellite_preset(spec.satellite)
+    ref = spec.ref
+    s = sat or spec.sat
     period = 2 * math.pi / ref.u_dot
+    sig_d, sig_v = nav_sigmas(spec)
+    common = {"deadband_m": float(spec.deadband_m), "requirement_m": float(spec.requirement_m or spec.deadband_m),
+              "reference": ref, "gain_ctrl_per_s": drift_rate_change_per_delta_a(ref), "isp_s": s.isp_s,
+              "nav_sigma_d_m": sig_d if noise else 0.0,
+              "nav_sigma_ddot_mps": sig_v / SECONDS_PER_DAY if noise else 0.0,
+              "magnitude_error_pct": spec.magnitude_error_pct if noise else 0.0,
+              "pointing_sigma_rad": math.radians(spec.pointing_sigma_deg) if noise else 0.0,
+              "drift0_m": float(spec.drift0_m)}
+    if spec.strategy in ("nlp", "nlp-mpc"):
+        mpc = spec.strategy == "nlp-mpc"
+        return FastControl(strategy=spec.strategy, lockout_s=LOCKOUT_S, warmup_s=0.0, min_spacing_s=SECONDS_PER_DAY,
+                           anticipation_s=0.0, top_latency_s=MPC_LATENCY_S if mpc else 0.0,
+                           bottom_reserve_m=MPC_HYSTERESIS_FRACTION * 2.0 * spec.deadband_m if mpc else 0.0,
+                           **common)
     profile_name = spec.profile if isinstance(spec.profile, str) else "user"
     sc = Scenario(law=spec.strategy, profile=profile_name, deadband_m=spec.deadband_m, step_m=spec.step_m)
     win_d, win_dd = sc.windows_s(period, DT_C_S)
     n_d, n_dd = window_samples(win_d, DT_C_S), window_samples(win_dd, DT_C_S)
     lag_d = 0.5 * n_d * DT_C_S if spec.smoothing_lag else 0.0
     lag_dd = lag_d + 0.5 * n_dd * DT_C_S if spec.smoothing_lag else 0.0
-    sig_d, sig_v = NAV_SIGMAS["short" if win_dd <= 12 * 3600.0 else "long"]
-    if spec.nav_sigma_d_m is not None:
-        sig_d = spec.nav_sigma_d_m
-    if spec.nav_sigma_ddot_m_per_day is not None:
-        sig_v = spec.nav_sigma_ddot_m_per_day
     constant = spec.strategy == "constant"
-    return FastControl(
-        strategy=spec.strategy, deadband_m=float(spec.deadband_m),
-        requirement_m=float(spec.requirement_m or spec.deadband_m), a_ref_m=ref.a_m, v_ref_mps=ref.speed_mps,
-        gain_ctrl_per_s=drift_rate_change_per_delta_a(ref), nodal_day_s=ref.nodal_day_s, isp_s=s.isp_s,
-        step_m=float(spec.step_m), lag_d_s=lag_d, lag_ddot_s=lag_dd, lockout_s=0.0 if constant else LOCKOUT_S,
-        warmup_s=win_d, min_spacing_s=period, nav_sigma_d_m=sig_d if noise else 0.0,
-        nav_sigma_ddot_mps=sig_v / SECONDS_PER_DAY if noise else 0.0,
-        magnitude_error_pct=spec.magnitude_error_pct if noise else 0.0)
+    return FastControl(strategy=spec.strategy, step_m=float(spec.step_m), lag_d_s=lag_d, lag_ddot_s=lag_dd,
+                       lockout_s=0.0 if constant else LOCKOUT_S, warmup_s=win_d, min_spacing_s=period, **common)
 
 
 @dataclass(frozen=True)
@@ -743,10 +933,14 @@ def sample_adot(basis: DriftBasis, ln_scale_basis: FloatArray | None) -> FloatAr
 
 
 def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scale_basis: FloatArray | None = None,
-                  rng: np.random.Generator | None = None) -> FastRun:
+                  rng: np.random.Generator | None = None, adot_ln_factor: FloatArray | None = None,
+                  isp_factor: float = 1.0) -> FastRun:
     """The controlled drift over ``horizon_s`` (module docstring). ``ln_scale_basis``: per basis time the
     ln of the solar scale of this sample (None: nominal); ``rng``: execution and navigation draws
-    (None: none). Draw order per arc: the D error; per burn: the D-dot error, the magnitude error."""
+    (None: none). Draw order per arc: the D error; per burn: the D-dot error, the magnitude error, the
+    two pointing errors (when ``pointing_sigma_rad`` > 0). ``adot_ln_factor``: per basis time, ln of the
+    truth's drag factor of this sample (drag area x C_D, storms; the controllers' forecast does not have it);
+    ``isp_factor``: this sample's Isp / nominal."""
     if horizon_s > basis.span_s + 1e-6:
         raise InputError(f"horizon_s: {horizon_s!r} s is outside the basis span [0, {basis.span_s!r}] s")
     h = FINE_STEP_S
@@ -755,6 +949,8 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
     tb_grid = np.arange(basis.n) * basis.step_s
     dd_g = np.interp(tf, tb_grid, basis.ddot_g_mps2)
     adot_b = sample_adot(basis, ln_scale_basis)
+    if adot_ln_factor is not None:
+        adot_b = adot_b * np.exp(adot_ln_factor)
     adot = np.interp(tf, tb_grid, adot_b)
     gain = basis.gain_per_s
     dd_d = gain * adot  # drag D'' at the initial mass
@@ -766,7 +962,15 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
     sig_d = ctl.nav_sigma_d_m
     sig_v = ctl.nav_sigma_ddot_mps
     sig_x = ctl.magnitude_error_pct / 100.0
+    sig_p = ctl.pointing_sigma_rad
+    isp = ctl.isp_s * isp_factor
     noisy = rng is not None
+    nlp_law = ctl.strategy in ("nlp", "nlp-mpc")
+    if nlp_law:  # the planner's forecast: the nominal table (no sample error), re-anchored at each burn
+        adot_f = np.interp(tf, tb_grid, sample_adot(basis, None))
+        dd_f = gain * adot_f
+        i1f, i2f = _cumulative(dd_f, h)
+        s_truth, s_fore = np.cumsum(adot), np.cumsum(adot_f)
 
     def cell(t: float, d: FloatArray, i1: FloatArray, i2: FloatArray) -> tuple[float, float]:
         k = min(max(int(t // h), 0), n - 2)
@@ -779,7 +983,7 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
     mass = basis.mass0_kg
     c = 1.0
     t_b = 0.0
-    d_b = basis.d0_m
+    d_b = basis.d0_m + ctl.drift0_m
     v_b = basis.ddot0_mps
     j1g, j2g = 0.0, 0.0
     j1d, j2d = 0.0, 0.0
@@ -845,32 +1049,120 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
     t_restart = ctl.first_obs_s
     t_allowed = ctl.first_obs_s + ctl.warmup_s
     e_d = sig_d * rng.standard_normal() if noisy else 0.0  # type: ignore[union-attr]
+    def size_min_fuel(t0: float, d0: float, v0: float, r: float, target: float, lo: float, hi: float,
+                      bottom_only: bool = False) -> float:
+        """Delta a in [lo, hi] that puts the arc's lowest point under the forecast D'' (drag part x r, the
+        recent ratio of the observed to the forecast decay) at ``target``; NaN when Delta a = lo already
+        brings the arc down to the target (no burn needed). ``bottom_only``: the lowest point of the arc
+        without a burn instead."""
+        a1g, a2g = cell(t0, dd_g, i1g, i2g)
+        a1f, a2f = cell(t0, dd_f, i1f, i2f)
+        k0 = min(int(t0 // h) + 1, n - 1)
+        ddot_now = max(float(dd_g[k0] + c * r * dd_f[k0]), 1e-14)
+        w_steps = max(int(3.0 * math.sqrt(4.0 * band / ddot_now) / h), 48)
+        while True:
+            k1 = min(k0 + w_steps, n)
+            tau = tf[k0:k1] - t0
+            arc = d0 + v0 * tau + (i2g[k0:k1] - a2g - a1g * tau) + c * r * (i2f[k0:k1] - a2f - a1f * tau)
+            if k1 == n:  # beyond the grid: D'' held at its mean over the last 30 days, for 400 days
+                m = max(n - 720, 0)
+                dd_end = max(float(np.mean(dd_g[m:] + c * r * dd_f[m:])), 1e-14)
+                v_end = v0 + (i1g[-1] - a1g) + c * r * (i1f[-1] - a1f)
+                te = np.arange(1.0, 401.0) * SECONDS_PER_DAY
+                arc = np.concatenate((arc, arc[-1] + v_end * te + 0.5 * dd_end * te * te))
+                tau = np.concatenate((tau, tau[-1] + te))
+            if bottom_only:
+                j = int(np.argmin(arc))
+                if k1 == n or j < tau.size - 1:
+                    return float(arc[j])
+                w_steps *= 2
+                continue
+            if float(np.min(arc + gain * lo * tau)) <= target:
+                return math.nan  # Delta a = lo already reaches the target: no burn
+            # f(x) = min_t(arc + gain x tau) - target is concave, piecewise linear and decreasing in x: Newton
+            # from the left overshoots to the right of the root once, then converges monotonically (exact)
+            da = lo
+            for _ in range(30):
+                j = int(np.argmin(arc + gain * da * tau))
+                nxt = (target - arc[j]) / (gain * tau[j]) if tau[j] > 0.0 else hi
+                nxt = min(max(nxt, lo), hi)
+                if abs(nxt - da) < 1e-6:
+                    da = nxt
+                    break
+                da = nxt
+            if k1 == n or int(np.argmin(arc + gain * da * tau)) < tau.size - 1:
+                return da
+            w_steps *= 2
+
     def lag_of(t: float, tau: float) -> float:
         """Mean age of a smoother's window: tau once full, half the time since the restart before."""
         return min(tau, max(t - t_restart, 0.0) / 2.0)
 
+    t_check = math.inf  # nlp laws: next check of the current arc's bottom (re-planning sees it leave the band)
+    checks = 0  # checks of the current arc so far
+    cached: tuple[Any, float | None] = (None, None)
+
+    def ratio_at(t: float) -> float:
+        """Observed / forecast decay over the last RATIO_WINDOW_S (the forecast re-anchored on recent data)."""
+        k = min(int(t // h), n - 1)
+        k0 = max(k - int(RATIO_WINDOW_S // h), 0)
+        if k == k0:
+            return float(adot[k] / adot_f[k])
+        return float((s_truth[k] - s_truth[k0]) / (s_fore[k] - s_fore[k0]))
+
     while True:
         level = band - e_d
         s0 = max(t_b, t_allowed - lag_of(t_allowed, ctl.lag_d_s))
-        s_c = crossing(level, s0, horizon_s)
+        key = (t_b, level, s0)
+        if key != cached[0]:  # the same arc and level as the last pass (a check without a burn): same crossing
+            s_c = crossing(level, s0, horizon_s)
+            if s_c is not None and ctl.top_latency_s > 0.0:  # nlp-mpc: the top lowered by the rise in the latency
+                s_c = crossing(level - max(v_at(s_c), 0.0) * ctl.top_latency_s, s0, horizon_s)
+            cached = (key, s_c)
+        s_c = cached[1]
         if s_c is None:
-            break
-        # invert s = t - lag(t): lag = min(tau, (t - t_restart)/2)
-        t_full = s_c + ctl.lag_d_s
-        t_cross = t_full if t_full - t_restart >= 2 * ctl.lag_d_s else 2 * s_c - t_restart
-        t_trig = max(t_allowed, t_cross - ctl.anticipation_s)
+            t_trig = math.inf
+        else:
+            # invert s = t - lag(t): lag = min(tau, (t - t_restart)/2)
+            t_full = s_c + ctl.lag_d_s
+            t_cross = t_full if t_full - t_restart >= 2 * ctl.lag_d_s else 2 * s_c - t_restart
+            t_trig = max(t_allowed, t_cross - ctl.anticipation_s)
+        correction = nlp_law and t_check < min(t_trig, horizon_s)
+        if correction:  # re-planning on the current arc: a correction if its predicted bottom leaves the band
+            t_trig = t_check
+            e_v = sig_v * rng.standard_normal() if noisy else 0.0  # type: ignore[union-attr]
+            d_est, v_est = d_at(t_trig) + e_d, v_at(t_trig) + e_v
+            if v_est >= 0.0:  # the arc has turned: no bottom ahead
+                t_check = math.inf
+                continue
+            checks += 1
+            # the correction only when the predicted bottom leaves the band; it then aims at the reserve
+            r_chk = ratio_at(t_trig)
+            leaves = size_min_fuel(t_trig, d_est, v_est, r_chk, -band, 0.0, 0.0, bottom_only=True) < -band
+            da = (size_min_fuel(t_trig, d_est, v_est, r_chk, -band + ctl.bottom_reserve_m, -MAX_DELTA_A_M, 0.0)
+                  if leaves else math.nan)
+            if not math.isfinite(da) or da >= 0.0:
+                t_check = t_trig + CHECK_INTERVALS_S[min(checks, len(CHECK_INTERVALS_S) - 1)]
+                continue
+            w_x = rng.standard_normal() if noisy else 0.0  # type: ignore[union-attr]
         if t_trig >= horizon_s:
             break
-        d_est = d_at(max(t_trig - lag_of(t_trig, ctl.lag_d_s), t_b)) + e_d
-        e_v = sig_v * rng.standard_normal() if noisy else 0.0  # type: ignore[union-attr]
-        w_x = rng.standard_normal() if noisy else 0.0  # type: ignore[union-attr]
-        v_est = v_at(max(t_trig - lag_of(t_trig, ctl.lag_ddot_s), t_b)) + e_v
+        if not correction:
+            d_est = d_at(max(t_trig - lag_of(t_trig, ctl.lag_d_s), t_b)) + e_d
+            e_v = sig_v * rng.standard_normal() if noisy else 0.0  # type: ignore[union-attr]
+            w_x = rng.standard_normal() if noisy else 0.0  # type: ignore[union-attr]
+            v_est = v_at(max(t_trig - lag_of(t_trig, ctl.lag_ddot_s), t_b)) + e_v
         k_now = min(int(t_trig // h), n - 2)
         adot_now = float(adot[k_now] + (adot[k_now + 1] - adot[k_now]) * (t_trig - k_now * h) / h)
         if ctl.drag_scales_with_mass:
             adot_now *= c
         ddot_ctrl = ctl.gain_ctrl_per_s * adot_now  # nowcast of the drag D'' (no luni-solar term)
-        if ctl.strategy == "galski":
+        if correction:
+            pass
+        elif nlp_law:
+            da = size_min_fuel(t_trig, d_est, v_est, ratio_at(t_trig), -band + ctl.bottom_reserve_m, 0.0,
+                               MAX_DELTA_A_M)
+        elif ctl.strategy == "galski":
             da = galski_delta_a_m(d_est, v_est, ddot_ctrl, -band, ref)
         elif ctl.strategy == "kuga":
             target = kuga.optimal(adot_now, 2.0 * band, ctl.a_ref_m).offset_m if adot_now < 0 else math.nan
@@ -879,13 +1171,15 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
             # planner.galski.ConstantAmplitudeController: steps only while the smoothed D-dot is above
             # minus one step's D-dot change (no wind-up once the track has turned back)
             da = ctl.step_m if v_est > ctl.gain_ctrl_per_s * ctl.step_m else math.nan
-        if not (math.isfinite(da) and da > 0.0):
+        if not (math.isfinite(da) and (da > 0.0 or correction)):
             t_allowed = t_trig + RETRY_S
             continue
         dv_cmd = ctl.v_ref_mps * da / (2.0 * ctl.a_ref_m)  # Galski Eq 14
         dv = abs(dv_cmd * (1.0 + sig_x * w_x))
-        da_exec = 2.0 * ctl.a_ref_m * dv / ctl.v_ref_mps
-        dm = propellant_for_dv(mass, dv, ctl.isp_s)
+        da_exec = math.copysign(2.0 * ctl.a_ref_m * dv / ctl.v_ref_mps, da)
+        if noisy and sig_p > 0.0:  # thrust direction off by theta: the along-track part is cos(theta) of it
+            da_exec *= math.cos(sig_p * math.hypot(rng.standard_normal(), rng.standard_normal()))  # type: ignore[union-attr]
+        dm = propellant_for_dv(mass, dv, isp)
         # arc ends: evaluate, then start the next arc at the burn
         close_arc(t_trig)
         d_new = d_at(t_trig)
@@ -901,6 +1195,8 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
         j1d, j2d = cell(t_b, dd_d, i1d, i2d)
         t_restart = t_b
         t_allowed = t_b + max(ctl.lockout_s, ctl.warmup_s, ctl.min_spacing_s)
+        t_check = t_b + ctl.lockout_s if nlp_law else math.inf
+        checks = 0
         e_d = sig_d * rng.standard_normal() if noisy else 0.0  # type: ignore[union-attr]
     close_arc(horizon_s)
     return FastRun(np.array(times), np.array(das), np.array(dvs), np.array(dms), outside, d_max_seen, d_min_seen,
@@ -922,15 +1218,31 @@ def _fan_nodes(horizon_s: float) -> FloatArray:
     return np.array(nodes)
 
 
+@dataclass(frozen=True)
+class SampleErrors:
+    """Per-sample error sizes besides the solar forecast: 1-sigma drag area x C_D and Isp (fractions, normal,
+    truncated at 3 sigma), and the storm model (None: no storms)."""
+
+    drag_sigma: float = 0.0
+    isp_sigma: float = 0.0
+    storms: StormModel | None = None
+
+
 def sample_chunk_task(basis: DriftBasis, ctl: FastControl, horizon_s: float, seeds: Sequence[np.random.SeedSequence],
-                      lead_days: FloatArray, model: ForecastErrorModel | None) -> dict[str, FloatArray]:
-    """Run the samples of ``seeds`` (each seeds its own generator) and return their summaries."""
+                      lead_days: FloatArray, model: ForecastErrorModel | None,
+                      errors: SampleErrors | None = None) -> dict[str, FloatArray]:
+    """Run the samples of ``seeds`` (each seeds its own generator) and return their summaries. Draw order per
+    sample: the solar forecast error (if any), the drag and Isp factors, the storm days (if any), then the
+    run's own draws (``simulate_fast``)."""
+    err = errors or SampleErrors()
+    forecast_days = np.isfinite(lead_days)
     edges = _year_edges(horizon_s)
     nodes = _fan_nodes(horizon_s)
     t_basis_days = np.arange(basis.n) * basis.step_s / SECONDS_PER_DAY
     out: dict[str, list[Any]] = {k: [] for k in ("propellant_kg", "dv_mps", "maneuvers", "delta_a_m",
                                                  "time_outside_band_s", "year_propellant_kg", "year_dv_mps",
-                                                 "year_maneuvers", "cumulative_kg", "clipped")}
+                                                 "year_maneuvers", "cumulative_kg", "clipped", "drag_factor",
+                                                 "isp_factor", "storm_days")}
     for ss in seeds:
         rng = np.random.default_rng(ss)
         ln_s_b = None
@@ -939,7 +1251,18 @@ def sample_chunk_task(basis: DriftBasis, ctl: FastControl, horizon_s: float, see
             eps_day = _solar_ln_scale(rng, model, lead_days)
             ln_s_b = np.interp(t_basis_days, np.arange(eps_day.size) + 0.5, eps_day)
             clipped = float(np.mean((ln_s_b < basis.ln_scales[0]) | (ln_s_b > basis.ln_scales[-1])))
-        run = simulate_fast(basis, ctl, horizon_s, ln_s_b, rng)
+        k_drag = 1.0 + err.drag_sigma * float(np.clip(rng.standard_normal(), -3.0, 3.0))
+        k_isp = 1.0 + err.isp_sigma * float(np.clip(rng.standard_normal(), -3.0, 3.0))
+        ln_f = np.full(basis.n, math.log(max(k_drag, 0.05)))
+        n_storm = 0
+        if err.storms is not None and err.storms.ap_values.size:
+            u = rng.random(lead_days.size)
+            pick = rng.integers(0, err.storms.ap_values.size, lead_days.size)
+            storm = forecast_days & (u < err.storms.rate_per_year / 365.25)
+            n_storm = int(np.count_nonzero(storm))
+            ap_s = np.where(storm, err.storms.ap_values[pick], np.nan)
+            ln_f = ln_f + storm_ln_factor(basis, ap_s)
+        run = simulate_fast(basis, ctl, horizon_s, ln_s_b, rng, adot_ln_factor=ln_f, isp_factor=k_isp)
         py = run.per_year(edges)
         out["propellant_kg"].append(run.total_propellant_kg)
         out["dv_mps"].append(run.total_dv_mps)
@@ -951,6 +1274,9 @@ def sample_chunk_task(basis: DriftBasis, ctl: FastControl, horizon_s: float, see
         out["year_maneuvers"].append(py["maneuvers"])
         out["cumulative_kg"].append(run.cumulative_propellant(nodes))
         out["clipped"].append(clipped)
+        out["drag_factor"].append(k_drag)
+        out["isp_factor"].append(k_isp)
+        out["storm_days"].append(float(n_storm))
     return {k: np.asarray(v, dtype=np.float64) for k, v in out.items()}
 
 
@@ -993,6 +1319,7 @@ class BudgetResult:
                 "dv_mps": _pct(s["year_dv_mps"][:, k]),
                 "maneuvers": _pct(s["year_maneuvers"][:, k]),
                 "nominal_propellant_kg": float(self.nominal.per_year(self.year_edges_s)["propellant_kg"][k]),
+                "days": float(b - a) / SECONDS_PER_DAY,
             })
         fan = np.percentile(s["cumulative_kg"], FAN_PERCENTILES, axis=0)
         return {
@@ -1000,8 +1327,14 @@ class BudgetResult:
             "dv_mps": _pct(s["dv_mps"]),
             "maneuvers": _pct(s["maneuvers"]),
             "time_outside_band_s": _pct(s["time_outside_band_s"]),
+            "time_outside_band_days": _pct(s["time_outside_band_s"] / SECONDS_PER_DAY),
+            "probability_outside_band": float(np.mean(s["time_outside_band_s"] > 0.0)),
+            "expected_days_outside_band": float(np.mean(s["time_outside_band_s"])) / SECONDS_PER_DAY,
             "per_year": per_year,
             "samples": int(s["propellant_kg"].size),
+            "strategy": spec.strategy,
+            "mission": {"years": spec.years, "start": epoch.isoformat(),
+                        "end": (epoch + timedelta(seconds=spec.horizon_s)).isoformat()},
             "wall_s": self.wall_s,
             "nominal": {"propellant_kg": self.nominal.total_propellant_kg, "dv_mps": self.nominal.total_dv_mps,
                         "maneuvers": self.nominal.maneuver_count, "total_delta_a_m": self.nominal.total_delta_a_m,
@@ -1027,13 +1360,16 @@ def run_budget(spec: BudgetSpec, client: Any = None, progress: ProgressHook | No
     epoch = spec.epoch
     iso = epoch.isoformat()
     n_days = int(math.ceil(spec.horizon_s / SECONDS_PER_DAY)) + 1
-    lead = _forecast_lead_days(profile, epoch, n_days, source_flags=spec.profile == "celestrak")
+    lead = _forecast_lead_days(profile, epoch, n_days, source_flags=True)
     model = forecast_error_model() if spec.solar_uncertainty and np.isfinite(lead).any() else None
     ln_scales = _scale_grid(model, lead)
+    storms = storm_model_for(spec) if np.isfinite(lead).any() else None
+    errors = SampleErrors(spec.drag_sigma_pct / 100.0, spec.isp_sigma_pct / 100.0, storms)
+    ap_daily = _ap_daily(profile, spec)
     ctl = control_for(spec)
     seeds = np.random.SeedSequence(spec.seed).spawn(spec.samples)
     chunks = [seeds[i:i + spec.chunk_size] for i in range(0, spec.samples, spec.chunk_size)]
-    total = 1 + ln_scales.size + 1 + len(chunks)
+    total = 1 + ln_scales.size + (storms is not None) + 1 + len(chunks)
     done = 0
 
     def tick() -> None:
@@ -1042,37 +1378,49 @@ def run_budget(spec: BudgetSpec, client: Any = None, progress: ProgressHook | No
         if progress is not None:
             progress(done, total)
 
-    prov: dict[str, Any] = {"profile": profile.provenance(), "fast_model": "mean-element D'' with analytic control "
-            "(analytics/budget.py docstring)", "strategy_sizing": {"galski": "Galski Eq 12 (D-ddot at the maneuver) "
-            "+ Eq 13", "kuga": "Kuga Eq 11 offset minus current offset", "constant": "fixed step"}[spec.strategy],
-            "forecast_error": model.to_dict() if model is not None else None,
-            "ln_scale_grid": [float(x) for x in ln_scales], "versions": _versions(),
-            "lags_h": {"d": ctl.lag_d_s / 3600.0, "d_dot": ctl.lag_ddot_s / 3600.0}}
+    prov: dict[str, Any] = {
+        "profile": profile.provenance(),
+        "fast_model": "mean-element D'' with analytic control (analytics/budget.py docstring); one continuous run "
+                      "per sample over the whole mission (each year starts from the state the previous left)",
+        "strategy_law": STRATEGY_LAWS[spec.strategy], "uncertainty": spec.uncertainty(),
+        "forecast_error": model.to_dict() if model is not None else None,
+        "geomagnetic_storms": storms.to_dict() if storms is not None else None,
+        "fast_model_error": FAST_MODEL_ERROR.get(spec.strategy),
+        "ln_scale_grid": [float(x) for x in ln_scales], "versions": _versions(),
+        "lags_h": {"d": ctl.lag_d_s / 3600.0, "d_dot": ctl.lag_ddot_s / 3600.0}}
+    sat, ref = spec.sat, spec.ref
     if client is None:
-        geo = geometry_task(iso, spec.horizon_s, spec.satellite)
+        geo = geometry_task(iso, spec.horizon_s, sat, ref)
         tick()
         adot = []
         for s in ln_scales:
-            adot.append(drag_task(profile, iso, spec.horizon_s, spec.satellite, float(s)))
+            adot.append(drag_task(profile, iso, spec.horizon_s, sat, ref, float(s)))
             tick()
-        basis = assemble_basis(geo, adot, ln_scales, provenance=prov)
+        storm_tab = None
+        if storms is not None:
+            storm_tab = drag_task(profile, iso, spec.horizon_s, sat, ref, 0.0, storm_ap=STORM_TABLE_AP)
+            tick()
+        basis = assemble_basis(geo, adot, ln_scales, BASIS_STEP_S, prov, storm_tab, ap_daily)
         nominal = nominal_task(basis, ctl, spec.horizon_s)
         tick()
         parts = []
         for ch in chunks:
-            parts.append(sample_chunk_task(basis, ctl, spec.horizon_s, ch, lead, model))
+            parts.append(sample_chunk_task(basis, ctl, spec.horizon_s, ch, lead, model, errors))
             tick()
     else:
         as_completed = importlib.import_module("distributed").as_completed
         prof_f = client.scatter(profile, broadcast=True)
-        geo_f = client.submit(geometry_task, iso, spec.horizon_s, spec.satellite, pure=False)
-        adot_f = [client.submit(drag_task, prof_f, iso, spec.horizon_s, spec.satellite, float(s), pure=False)
+        geo_f = client.submit(geometry_task, iso, spec.horizon_s, sat, ref, pure=False)
+        adot_f = [client.submit(drag_task, prof_f, iso, spec.horizon_s, sat, ref, float(s), pure=False)
                   for s in ln_scales]
-        basis_f = client.submit(assemble_basis, geo_f, adot_f, ln_scales, BASIS_STEP_S, prov, pure=False)
+        storm_f = ([client.submit(drag_task, prof_f, iso, spec.horizon_s, sat, ref, 0.0, BASIS_STEP_S, STORM_TABLE_AP,
+                                  pure=False)] if storms is not None else [])
+        basis_f = client.submit(assemble_basis, geo_f, adot_f, ln_scales, BASIS_STEP_S, prov,
+                                storm_f[0] if storm_f else None, ap_daily, pure=False)
         nominal_f = client.submit(nominal_task, basis_f, ctl, spec.horizon_s, pure=False)
-        chunk_f = [client.submit(sample_chunk_task, basis_f, ctl, spec.horizon_s, ch, lead, model, pure=False)
+        chunk_f = [client.submit(sample_chunk_task, basis_f, ctl, spec.horizon_s, ch, lead, model, errors, pure=False)
                    for ch in chunks]
-        everything = [geo_f, *adot_f, nominal_f, *chunk_f]
+        everything = [geo_f, *adot_f, *storm_f, nominal_f, *chunk_f]
         for _ in as_completed(everything):
             tick()
         nominal = nominal_f.result()
