@@ -114,7 +114,9 @@ __all__ = [
     "FastRun",
     "ForecastErrorModel",
     "build_basis",
+    "budget_report_html",
     "fan_chart",
+    "fan_chart_png",
     "forecast_error_model",
     "run_budget",
     "simulate_fast",
@@ -172,6 +174,8 @@ MPC_LATENCY_S = 6000.0  # s, planner.mpc.MpcSettings.execution_latency_s
 MAX_DELTA_A_M = 1000.0  # m, planner.mpc.MpcSettings.max_delta_a_m
 # s, nlp laws: after a burn the arc's predicted bottom is checked at the lock-out's end, then this long after
 # each check (the fast model's stand-in for re-planning every 6 h: a correction is decided on days of data)
+ONE_MICROMETRE_M = 1e-6  # m, D on the band edge to round-off is inside it
+CORRECTION_TOLERANCE = 0.005  # nlp laws: a correction when the predicted bottom is this fraction of the band below it
 RATIO_WINDOW_S = 3 * SECONDS_PER_DAY  # s, nlp laws: the forecast is re-anchored on the decay of these last days
 CHECK_INTERVALS_S = (2 * SECONDS_PER_DAY, 4 * SECONDS_PER_DAY, 8 * SECONDS_PER_DAY)
 # nlp / nlp-mpc estimate D and D-dot from a 2-day least-squares fit at the current time (no smoothing lag);
@@ -367,7 +371,7 @@ class BudgetSpec:
                 "step_m": self.step_m if self.strategy == "constant" else None,
                 "satellite": {"name": sat.name, "mass_kg": sat.mass_kg, "drag_area_m2": sat.drag_area_m2, "cd": sat.cd,
                               "isp_s": sat.isp_s},
-                "reference": {"a_m": ref.a_m, "inclination_deg": math.degrees(ref.i_rad), "ltdn_h": ref.ltdn_h,
+                "reference": {"a_m": float(ref.a_m), "inclination_deg": math.degrees(ref.i_rad), "ltdn_h": ref.ltdn_h,
                               "revs_per_day": ref.revs_per_day},
                 "uncertainty": self.uncertainty(), "smoothing_lag": self.smoothing_lag}
 
@@ -839,7 +843,8 @@ def control_for(spec: BudgetSpec, sat: Satellite | None = None, noise: bool = Tr
     s = sat or spec.sat
     period = 2 * math.pi / ref.u_dot
     sig_d, sig_v = nav_sigmas(spec)
-    common = {"deadband_m": float(spec.deadband_m), "requirement_m": float(spec.requirement_m or spec.deadband_m),
+    common: dict[str, Any] = {
+              "deadband_m": float(spec.deadband_m), "requirement_m": float(spec.requirement_m or spec.deadband_m),
               "reference": ref, "gain_ctrl_per_s": drift_rate_change_per_delta_a(ref), "isp_s": s.isp_s,
               "nav_sigma_d_m": sig_d if noise else 0.0,
               "nav_sigma_ddot_mps": sig_v / SECONDS_PER_DAY if noise else 0.0,
@@ -1042,7 +1047,7 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
         k1 = int(math.ceil(t_end / h)) if t_end < horizon_s else int(math.floor(horizon_s / h)) + 1
         if k1 > k0:
             seg = d_grid(k0, k1)
-            outside += float(np.count_nonzero(np.abs(seg) > req)) * h
+            outside += float(np.count_nonzero(np.abs(seg) > req + ONE_MICROMETRE_M)) * h
             d_max_seen = max(d_max_seen, float(seg.max()))
             d_min_seen = min(d_min_seen, float(seg.min()))
 
@@ -1138,7 +1143,8 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
             checks += 1
             # the correction only when the predicted bottom leaves the band; it then aims at the reserve
             r_chk = ratio_at(t_trig)
-            leaves = size_min_fuel(t_trig, d_est, v_est, r_chk, -band, 0.0, 0.0, bottom_only=True) < -band
+            bottom = size_min_fuel(t_trig, d_est, v_est, r_chk, -band, 0.0, 0.0, bottom_only=True)
+            leaves = bottom < -band - CORRECTION_TOLERANCE * band
             da = (size_min_fuel(t_trig, d_est, v_est, r_chk, -band + ctl.bottom_reserve_m, -MAX_DELTA_A_M, 0.0)
                   if leaves else math.nan)
             if not math.isfinite(da) or da >= 0.0:
@@ -1340,6 +1346,8 @@ class BudgetResult:
                         "maneuvers": self.nominal.maneuver_count, "total_delta_a_m": self.nominal.total_delta_a_m,
                         "time_outside_band_s": self.nominal.time_outside_band_s},
             "cumulative_propellant_kg": {"t_days": [float(x) / SECONDS_PER_DAY for x in self.fan_nodes_s],
+                                         "nominal": [float(v) for v in
+                                                     self.nominal.cumulative_propellant(self.fan_nodes_s)],
                                          **{f"p{p:g}": [float(v) for v in row] for p, row in zip(FAN_PERCENTILES, fan,
                                                                                                  strict=True)}},
             "settings": spec.to_dict(),
@@ -1436,25 +1444,74 @@ def run_budget(spec: BudgetSpec, client: Any = None, progress: ProgressHook | No
 # --------------------------------------------------------------------------------------------------
 def fan_chart(result: BudgetResult, path: str) -> str:
     """PNG fan chart of cumulative propellant (P1-P99, P10-P90 bands, P50, the nominal) over time."""
+    with open(path, "wb") as fh:
+        fh.write(fan_chart_png(result.to_dict()))
+    return path
+
+
+def fan_chart_png(budget: dict[str, Any]) -> bytes:
+    """The fan chart of a budget's JSON (``BudgetResult.to_dict()``: its ``cumulative_propellant_kg``
+    percentiles and nominal run) as PNG bytes."""
+    import io
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    t_years = result.fan_nodes_s / JULIAN_YEAR_S
-    q = np.percentile(result.samples["cumulative_kg"], FAN_PERCENTILES, axis=0)
+    fan = budget.get("cumulative_propellant_kg")
+    if not isinstance(fan, dict) or "t_days" not in fan:
+        raise InputError("budget: no cumulative_propellant_kg percentiles (not a Monte Carlo budget)")
+    t_years = np.asarray(fan["t_days"], dtype=float) * SECONDS_PER_DAY / JULIAN_YEAR_S
+    q = [np.asarray(fan[f"p{p:g}"], dtype=float) for p in FAN_PERCENTILES]
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.fill_between(t_years, q[0], q[4], color="tab:blue", alpha=0.18, label="P1-P99")
     ax.fill_between(t_years, q[1], q[3], color="tab:blue", alpha=0.35, label="P10-P90")
     ax.plot(t_years, q[2], color="tab:blue", lw=2, label="P50")
-    ax.plot(t_years, result.nominal.cumulative_propellant(result.fan_nodes_s), "k--", lw=1, label="nominal")
-    spec = result.spec
-    ax.set_xlabel(f"years from {spec.epoch.date().isoformat()}")
+    nominal = fan.get("nominal")
+    if nominal is not None:
+        ax.plot(t_years, np.asarray(nominal, dtype=float), "k--", lw=1, label="nominal")
+    st = budget.get("settings", {})
+    ax.set_xlabel(f"years from {st.get('start', '?')}")
     ax.set_ylabel("cumulative propellant (kg)")
-    ax.set_title(f"{spec.strategy}, ±{spec.deadband_m:g} m, {spec.samples} samples, seed {spec.seed}")
+    ax.set_title(f"{st.get('strategy', '?')}, ±{float(st.get('deadband_m', math.nan)):g} m, "
+                 f"{budget.get('samples', '?')} samples, seed {st.get('seed', '?')}")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
-    return path
+    return buf.getvalue()
+
+
+def budget_report_html(budget: dict[str, Any], title: str = "Fuel budget") -> str:
+    """A self-contained HTML page of a Monte Carlo budget: percentiles, per-year table, fan chart, provenance."""
+    import base64
+    import html
+    import json
+
+    def row(name: str, p: dict[str, float], fmt: str) -> str:
+        return (f"<tr><td>{html.escape(name)}</td>" + "".join(f"<td>{fmt.format(p[k])}</td>"
+                                                             for k in ("p50", "p90", "p99", "mean")) + "</tr>")
+
+    png = base64.b64encode(fan_chart_png(budget)).decode("ascii")
+    years = "".join(
+        f"<tr><td>{y['year']}</td><td>{y['days']:.1f}</td><td>{y['propellant_kg']['p50']:.3f} / "
+        f"{y['propellant_kg']['p90']:.3f} / {y['propellant_kg']['p99']:.3f}</td><td>{y['dv_mps']['p50']:.3f} / "
+        f"{y['dv_mps']['p90']:.3f} / {y['dv_mps']['p99']:.3f}</td><td>{y['maneuvers']['p50']:.0f} / "
+        f"{y['maneuvers']['p90']:.0f} / {y['maneuvers']['p99']:.0f}</td></tr>" for y in budget["per_year"])
+    prov = html.escape(json.dumps(budget.get("provenance", {}), indent=1, default=str))
+    return (
+        f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title></head><body>"
+        f"<h1>{html.escape(title)}</h1><p>{budget['samples']} samples, strategy {html.escape(str(budget['strategy']))}"
+        f", {budget['mission']['start']} .. {budget['mission']['end']}. Probability of leaving the band "
+        f"{budget['probability_outside_band']:.3f}; expected days outside {budget['expected_days_outside_band']:.2f}."
+        "</p><table border='1'><tr><th>mission</th><th>P50</th><th>P90</th><th>P99</th><th>mean</th></tr>"
+        + row("propellant (kg)", budget["propellant_kg"], "{:.3f}") + row("ΔV (m/s)", budget["dv_mps"], "{:.3f}")
+        + row("maneuvers", budget["maneuvers"], "{:.0f}")
+        + row("days outside the band", budget["time_outside_band_days"], "{:.2f}")
+        + "</table><h2>Per year (P50 / P90 / P99)</h2><table border='1'><tr><th>year</th><th>days</th>"
+        "<th>propellant kg</th><th>ΔV m/s</th><th>maneuvers</th></tr>" + years + "</table>"
+        f"<h2>Cumulative propellant</h2><p><img id='fan-chart' alt='fan chart' src='data:image/png;base64,{png}'></p>"
+        f"<h2>Provenance</h2><pre>{prov}</pre></body></html>")

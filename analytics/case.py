@@ -29,7 +29,14 @@ from analytics.schema import (
 )
 from models.constants import OMEGA_EARTH, R_EARTH, SECONDS_PER_DAY
 from models.drift import ReferenceTrack, drift_from_grid_m
-from models.elements import Keplerian, NonSingular, cartesian_from_keplerian, true_from_mean
+from models.elements import (
+    Keplerian,
+    NonSingular,
+    cartesian_from_keplerian,
+    cartesian_from_nonsingular,
+    nonsingular_from_cartesian,
+    true_from_mean,
+)
 from models.errors import InputError
 from models.reference import ReferenceOrbit, design_reference, parse_local_time, secular_rates
 from models.satellite import Satellite
@@ -170,7 +177,13 @@ def _initial_state(spec: PlanRequest, sat: Satellite, ref: ReferenceOrbit,
         u_ref0 = math.radians(st.argument_of_latitude_deg)
         du = d0 * revs / R_EARTH
         ini = initial_state_on_reference(ref, epoch, u_ref0 + du)
-        return np.asarray(ini.y0, dtype=float), ini.mean, ReferenceTrack(ref, raan0, u_ref0), d0
+        y0, mean = np.asarray(ini.y0, dtype=float), ini.mean
+        if st.mean_a_offset_m:  # the osculating a moved by the offset (short-period terms change by O(J2 da/a))
+            osc = nonsingular_from_cartesian(y0[:3], y0[3:])
+            r, v = cartesian_from_nonsingular(NonSingular(osc.a_m + st.mean_a_offset_m, *osc.as_array()[1:].tolist()))
+            y0 = np.concatenate([r, v])
+            mean = NonSingular(mean.a_m + st.mean_a_offset_m, *mean.as_array()[1:].tolist())
+        return y0, mean, ReferenceTrack(ref, raan0, u_ref0), d0
     if isinstance(st, ElementsState):
         e = st.eccentricity
         m = math.radians(st.mean_anomaly_deg)

@@ -4,7 +4,7 @@ strategies on one case."""
 from __future__ import annotations
 
 import math
-from datetime import timedelta
+from datetime import UTC, datetime, timedelta
 from typing import Any
 
 from analytics.case import build_satellite
@@ -23,15 +23,64 @@ def _strategy_from(ctx: JobContext, name: str) -> StrategyFn:
     return strategy
 
 
-def budget_job(inputs: dict[str, Any], ctx: JobContext) -> dict[str, Any]:
-    """Propellant over ``years``: the scenario's strategy planned period after period of ``horizon_days``.
+def budget_spec(req: BudgetRequest) -> Any:
+    """The Monte Carlo budget (``analytics.budget.BudgetSpec``) of a request: the scenario's satellite, reference,
+    band, initial D, epoch (its UTC day) and solar profile over the whole mission, the request's uncertainty."""
+    from analytics import budget as budget_mod
+    from analytics.case import build_profile, build_reference
 
-    Each period starts from the reference orbit at the ground-track position where the previous one
-    ended (clamped into the band), with the mass left after the previous period. Preset profiles are
-    regenerated per period from its start (they are one-period shapes); CelesTrak and inline profiles
-    must cover the whole budget (checked at submission).
+    sc = req.scenario
+    band = sc.deadband
+    if abs(band.min_m + band.max_m) > 1e-9 * max(abs(band.max_m), 1.0):
+        raise InputError(f"scenario.deadband: [{band.min_m:g}, {band.max_m:g}] m is not symmetric; the Monte Carlo "
+                         "budget needs min_m = -max_m")
+    sat, _ = build_satellite(sc)
+    epoch = sc.epoch.astimezone(UTC)
+    day = datetime(epoch.year, epoch.month, epoch.day, tzinfo=UTC)
+    profile = build_profile(sc.model_copy(update={"initial_state": sc.initial_state.model_copy(update={"epoch": day})}),
+                            span_days=req.years * DAYS_PER_YEAR + 4.0)
+    strategy = req.strategy or sc.strategy
+    u = req.uncertainty
+    return budget_mod.BudgetSpec(
+        years=req.years, samples=req.samples, seed=req.seed, start=day, profile=profile, deadband_m=band.max_m,
+        strategy="nlp" if strategy == "milp" else strategy, satellite=sat, reference=build_reference(sc),
+        drift0_m=sc.initial_state.drift_m, solar_uncertainty=u.solar_forecast_error,
+        geomagnetic_storms=u.geomagnetic_storms, storm_rate_per_year=u.storm_rate_per_year,
+        drag_sigma_pct=u.drag_area_cd_sigma_pct, isp_sigma_pct=u.isp_sigma_pct,
+        magnitude_error_pct=u.magnitude_error_pct, pointing_sigma_deg=u.pointing_sigma_deg,
+        nav_sigma_d_m=u.navigation_sigma_d_m, nav_sigma_ddot_m_per_day=u.navigation_sigma_d_dot_m_per_day)
+
+
+def monte_carlo_budget_job(req: BudgetRequest, ctx: JobContext) -> dict[str, Any]:
+    """The Monte Carlo budget of ``req`` (``samples`` >= 1) in this worker process."""
+    from analytics import budget as budget_mod
+
+    spec = budget_spec(req)
+    ctx.progress(0.0, "basis")
+    res = budget_mod.run_budget(spec, progress=lambda done, total: ctx.progress(done / total, f"{done}/{total} tasks"))
+    out = res.to_dict()
+    out["provenance"].update({"request_sha256": request_hash(req), "random_seed": req.seed,
+                              "epoch_note": f"the mission starts at {spec.epoch.isoformat()} (the scenario epoch's "
+                                            "UTC day), on the reference orbit at the scenario's D"})
+    if (req.strategy or req.scenario.strategy) == "milp":
+        out["provenance"]["strategy_note"] = "milp budgets with the nlp stand-in (the same minimum-fuel structure)"
+    return {"kind": "budget", "method": "monte_carlo", **out,
+            "links": {"fan_chart": f"/v1/jobs/{ctx.job_id}/fan.png"}}
+
+
+def budget_job(inputs: dict[str, Any], ctx: JobContext) -> dict[str, Any]:
+    """Propellant over ``years``. ``samples`` >= 1: the Monte Carlo budget (``monte_carlo_budget_job``).
+    Otherwise the scenario's strategy planned period after period of ``horizon_days``.
+
+    Each period starts from the state the previous one left: its ground-track position D (clamped into the
+    band), its mean semi-major axis offset (hence D-dot) as the plan's prediction ends, and the mass left.
+    The solar profile is built once for the whole budget (a preset's shape runs on across periods) and each
+    period plans on its slice; CelesTrak and inline profiles must cover the whole budget (checked at
+    submission).
     """
     req = BudgetRequest.model_validate(inputs["request"])
+    if req.samples >= 1:
+        return monte_carlo_budget_job(req, ctx)
     sc = req.scenario
     fn = _strategy_from(ctx, sc.strategy)
     total_days = req.years * DAYS_PER_YEAR
@@ -42,6 +91,8 @@ def budget_job(inputs: dict[str, Any], ctx: JobContext) -> dict[str, Any]:
     mass = sat0.mass_kg
     epoch = sc.epoch
     drift = sc.initial_state.drift_m
+    a_offset = 0.0
+    whole = _whole_profile(req)
     periods: list[dict[str, Any]] = []
     spent = dv_total = 0.0
     count = 0
@@ -54,7 +105,10 @@ def budget_job(inputs: dict[str, Any], ctx: JobContext) -> dict[str, Any]:
         body["horizon_days"] = days
         body["fuel_budget_kg"] = None
         if k > 0:
-            body["initial_state"] = {"kind": "on_reference", "epoch": epoch.isoformat(), "drift_m": drift}
+            body["initial_state"] = {"kind": "on_reference", "epoch": epoch.isoformat(), "drift_m": drift,
+                                     "mean_a_offset_m": a_offset}
+        if whole is not None:
+            body["solar_profile"] = _inline_slice(whole, epoch, days)
         sat = dict(base["satellite"])
         sat["mass_kg"] = mass
         body["satellite"] = sat
@@ -77,6 +131,8 @@ def budget_job(inputs: dict[str, Any], ctx: JobContext) -> dict[str, Any]:
             exhausted_at = epoch.isoformat()
         if result.prediction is not None and result.prediction.drift_m:
             drift = min(max(result.prediction.drift_m[-1], sc.deadband.min_m), sc.deadband.max_m)
+            if result.prediction.mean_a_offset_m:
+                a_offset = min(max(float(result.prediction.mean_a_offset_m[-1]), -5000.0), 5000.0)
         epoch = epoch + timedelta(days=days)
         ctx.progress((k + 1) / n, f"{k + 1}/{n} periods")
     return {
@@ -88,9 +144,33 @@ def budget_job(inputs: dict[str, Any], ctx: JobContext) -> dict[str, Any]:
         "budget_exceeded_in_period_starting": exhausted_at,
         "provenance": {"versions": versions(), "request_sha256": request_hash(req), "random_seed": None,
                        "space_weather": [space_weather[0], space_weather[-1]] if space_weather else [],
-                       "method": "strategy planned per period from the reference orbit; drift carried over; "
-                                 "no closed-loop verification"},
+                       "method": "strategy planned per period, each from the state the previous left (D, mean a "
+                                 "offset from the plan's prediction, mass; the e vector restarts frozen); one solar "
+                                 "profile across periods; no closed-loop verification per period (samples >= 1 for "
+                                 "the Monte Carlo)"},
     }
+
+
+def _whole_profile(req: BudgetRequest) -> Any:
+    """A preset profile built once over the whole budget (None for CelesTrak and inline profiles, which already
+    are absolute series)."""
+    from analytics.case import build_profile
+    from analytics.schema import PresetProfile
+
+    sc = req.scenario
+    if not isinstance(sc.solar_profile, PresetProfile):
+        return None
+    return build_profile(sc, span_days=req.years * DAYS_PER_YEAR + 4.0)
+
+
+def _inline_slice(profile: Any, epoch: datetime, days: float) -> dict[str, Any]:
+    """The days of ``profile`` covering ``epoch`` .. ``epoch + days`` (+2) as an inline profile (3-hourly ap)."""
+    d0 = int((datetime(epoch.year, epoch.month, epoch.day, tzinfo=UTC) - profile.start).days)
+    n = min(int(math.ceil(days)) + 3, profile.n_days - d0)
+    rows = [{"date": profile.date_of(d0 + j).isoformat(), "f107_sfu": float(profile.f107_sfu[d0 + j]),
+             "f107a_sfu": float(profile.f107a_sfu[d0 + j]), "ap_3h": [float(x) for x in profile.ap[d0 + j]]}
+            for j in range(n)]
+    return {"kind": "inline", "name": "budget-period", "flag": "predicted", "days": rows}
 
 
 def comparison_job(inputs: dict[str, Any], ctx: JobContext) -> dict[str, Any]:

@@ -243,6 +243,8 @@ class OnReferenceState(_Tagged):
     epoch: IsoEpoch = Field(default=DEFAULT_EPOCH, description="ISO-8601 with offset; converted to UTC")
     argument_of_latitude_deg: float = phys(0.0, 0.0, 360.0, "deg", "mean argument of latitude", hi_open=True)
     drift_m: float = _drift_field()
+    mean_a_offset_m: float = phys(0.0, -5000.0, 5000.0, "m", "mean semi-major axis above the reference's (the "
+                                  "state a previous period left; D-dot follows from it)")
 
     @field_validator("epoch")
     @classmethod
@@ -693,8 +695,34 @@ class PlanRequest(_Request):
         return self.initial_state.epoch
 
 
+BudgetStrategyName = Literal["nlp", "milp", "kuga", "galski", "constant", "nlp-mpc"]
+MAX_BUDGET_SAMPLES = 10_000  # Monte Carlo samples per budget (analytics.budget.MAX_SAMPLES; the server's may be lower)
+
+
+class BudgetUncertainty(_Request):
+    """The Monte Carlo's uncertainty model (analytics.budget); every field is in the result's provenance."""
+
+    solar_forecast_error: bool = Field(default=True, strict=True, description=(
+        "F10.7 forecast error by lead time, sized by a hindcast over the CelesTrak observed record"))
+    geomagnetic_storms: bool = Field(default=True, strict=True, description=(
+        "storm days (daily Ap >= 30) drawn on forecast days, their Ap from the CelesTrak record's storm days"))
+    storm_rate_per_year: float | None = phys(None, 0.0, 365.0, "days/year",
+                                             "storm days per year (null: the CelesTrak record's rate)")
+    drag_area_cd_sigma_pct: float = phys(10.0, 0.0, 30.0, "%", "1-σ of drag area × C_D per sample")
+    isp_sigma_pct: float = phys(3.0, 0.0, 30.0, "%", "1-σ of the specific impulse per sample")
+    magnitude_error_pct: float = phys(2.0, 0.0, 50.0, "%", "1-σ burn magnitude execution error")
+    pointing_sigma_deg: float = phys(1.0, 0.0, 30.0, "deg", "1-σ per axis of a burn's thrust direction")
+    navigation_sigma_d_m: float | None = phys(None, 0.0, 1e4, "m",
+                                              "1-σ of the D a decision uses (null: the strategy's default)")
+    navigation_sigma_d_dot_m_per_day: float | None = phys(
+        None, 0.0, 1e4, "m/day", "1-σ of the D-dot a decision uses (null: the strategy's default)")
+
+
 class BudgetRequest(_Request):
-    """Propellant over ``years``: the scenario's strategy planned period after period of ``horizon_days``."""
+    """Propellant over ``years``. ``samples`` = 0: the scenario's strategy planned period after period of
+    ``horizon_days``, each period from the state the previous one left. ``samples`` >= 1: a Monte Carlo
+    budget (the fast model of analytics.budget, one continuous run per sample over the whole mission) of
+    ``strategy`` (default the scenario's) under ``uncertainty``, deterministic for ``seed``."""
 
     scenario: PlanRequest = Field(default_factory=PlanRequest)
     years: float = Field(
@@ -702,6 +730,13 @@ class BudgetRequest(_Request):
         description="length of the budget (the server's limit may be lower); allowed range (0, 30] years",
         json_schema_extra={"x-unit": "years"},
     )
+    samples: int = Field(default=0, ge=0, le=MAX_BUDGET_SAMPLES, strict=True, description=(
+        "Monte Carlo samples (0: the deterministic period-by-period plans; the server's limit may be lower)"))
+    seed: int = Field(default=1, ge=0, le=2**31 - 1, strict=True, description="random seed of the Monte Carlo")
+    strategy: BudgetStrategyName | None = Field(default=None, description=(
+        "the Monte Carlo's law (null: the scenario's strategy); nlp, milp and nlp-mpc run the fast model's "
+        "minimum-fuel stand-in, not a solve per sample"))
+    uncertainty: BudgetUncertainty = Field(default_factory=BudgetUncertainty)
 
     @field_validator("years")
     @classmethod

@@ -10,6 +10,8 @@ Endpoints (OpenAPI at ``/docs`` and ``/openapi.json``)::
     POST /v1/budgets              start a propellant-budget job, 202 + the job
     POST /v1/comparisons          start a strategy comparison job, 202 + the job
     GET  /v1/jobs/{id}            job status, progress, result or error
+    GET  /v1/jobs/{id}/fan.png    a Monte Carlo budget's fan chart of cumulative propellant (PNG)
+    GET  /v1/jobs/{id}/report     a Monte Carlo budget's HTML report (percentiles, per year, fan chart)
     DELETE /v1/jobs/{id}          cancel a queued or running job (the computation is stopped)
     GET  /healthz                 database, registered strategies and job kinds, limits (never waits)
 
@@ -432,6 +434,18 @@ def create_comparison(body: ComparisonRequest, response: Response, svc: ServiceD
           summary="Job status and result")
 def get_job(job_id: str, svc: ServiceDep) -> JobResponse:
     return svc.get_job(job_id)
+
+
+@jobs.get("/jobs/{job_id}/fan.png", response_class=Response, responses=_READ_ERRORS, dependencies=_READ,
+          summary="Fan chart (PNG) of a Monte Carlo budget's cumulative propellant")
+def budget_fan(job_id: str, svc: ServiceDep) -> Response:
+    return Response(svc.budget_fan_png(job_id), media_type="image/png")
+
+
+@jobs.get("/jobs/{job_id}/report", response_class=HTMLResponse, responses=_READ_ERRORS, dependencies=_READ,
+          summary="Self-contained HTML report of a Monte Carlo budget")
+def budget_report(job_id: str, svc: ServiceDep) -> HTMLResponse:
+    return HTMLResponse(svc.budget_report(job_id))
 
 
 @jobs.delete("/jobs/{job_id}", response_model=JobResponse,

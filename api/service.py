@@ -348,7 +348,13 @@ class PlanService:
     # --- jobs --------------------------------------------------------------------------------------
     def submit_budget(self, req: BudgetRequest, idempotency_key: str | None) -> tuple[JobResponse, bool]:
         self._check_plan_limits(req.scenario, ["body", "scenario"])
-        self._strategy(req.scenario.strategy, ["body", "scenario", "strategy"])
+        if req.samples >= 1:  # the Monte Carlo runs the fast model's law, not a registered strategy
+            cap = self.settings.max_monte_carlo_samples
+            if req.samples > cap:
+                raise _rejected("samples", ["body", "samples"], req.samples, f"[0, {cap}]",
+                                f"samples = {req.samples} is beyond this server's limit {cap}", "limit_exceeded")
+        else:
+            self._strategy(req.scenario.strategy, ["body", "scenario", "strategy"])
         lim = self.settings.max_budget_years
         if req.years > lim:
             raise _rejected("years", ["body", "years"], req.years, f"(0, {lim}] years",
@@ -420,6 +426,28 @@ class PlanService:
         if row is None:
             raise NotFound(f"job {job_id} not found")
         return _job_response(row)
+
+    def _budget_result(self, job_id: str) -> dict[str, Any]:
+        row = self.storage.get_job(job_id)
+        if row is None:
+            raise NotFound(f"job {job_id} not found")
+        res = row.result
+        if row.kind != "budget" or not isinstance(res, dict) or res.get("method") != "monte_carlo":
+            raise NotFound(f"job {job_id} has no fan chart: it is a {row.kind} job, {row.status}"
+                           + ("" if row.kind != "budget" or res is None else ", not a Monte Carlo budget (samples 0)"))
+        return res
+
+    def budget_fan_png(self, job_id: str) -> bytes:
+        """``GET /v1/jobs/{id}/fan.png``: the fan chart of a finished Monte Carlo budget."""
+        from analytics.budget import fan_chart_png
+
+        return fan_chart_png(self._budget_result(job_id))
+
+    def budget_report(self, job_id: str) -> str:
+        """``GET /v1/jobs/{id}/report``: the HTML page of a finished Monte Carlo budget."""
+        from analytics.budget import budget_report_html
+
+        return budget_report_html(self._budget_result(job_id), title=f"Fuel budget {job_id}")
 
     def cancel_job(self, job_id: str) -> JobResponse:
         """``DELETE /v1/jobs/{id}``: a queued job never runs, a running one is stopped (its worker restarted)."""

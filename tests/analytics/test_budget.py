@@ -229,10 +229,131 @@ def test_reduced_density_table_reads_the_truth_table() -> None:
 
     epoch = datetime(2001, 1, 1, tzinfo=UTC)
     prof = spaceweather.preset("moderate", epoch, 25)
-    ref, ini, rp = B._reference_setup(epoch.isoformat())
+    ref, ini, rp = B._reference_setup(epoch.isoformat(), REF)
     full = MeanElementPropagator(default_truth(preset("cbers"), epoch, prof, ref), rp)
     cut = MeanElementPropagator(B.reduced_truth(preset("cbers"), epoch, prof, ref), rp)
     x = np.array(ini.mean.as_array())
     for t in np.linspace(0.0, 20 * SECONDS_PER_DAY, 41):
         x[5] = ref.u_dot * t
         assert cut.rates(float(t), x)[0] == pytest.approx(full.rates(float(t), x)[0], rel=1e-12)
+
+
+# --------------------------------------------------------------------------------------------------
+# nlp / nlp-mpc stand-ins, the uncertainty model, any satellite
+# --------------------------------------------------------------------------------------------------
+def test_nlp_law_is_kugas_boundary_optimum_for_constant_decay() -> None:
+    """With D'' constant the minimum-fuel arc runs from D_max to D_min: Kuga Eq 11 offsets and Eq 12 cycles
+    (independent closed forms, ``kuga_brute_force``)."""
+    horizon = B.JULIAN_YEAR_S
+    run = B.simulate_fast(constant_basis(), ideal_control(3900.0, "nlp"), horizon)
+    t_ref, da_ref = kuga_brute_force(3900.0, horizon)
+    assert run.maneuver_count == t_ref.size
+    np.testing.assert_allclose(run.t_s, t_ref, atol=1.0)
+    np.testing.assert_allclose(run.delta_a_m, da_ref, rtol=1e-5)
+    assert run.min_drift_m == pytest.approx(-3900.0, abs=0.5) and run.time_outside_band_s == 0.0
+
+
+def test_constant_decay_budget_is_the_rocket_equation_of_the_decay() -> None:
+    """Closed form: over T the burns make up the decay |a_dot| T, to within the offset of the cycle's phase at
+    the ends (one Kuga Eq 11 swing 2 da0); propellant = m0 (1 - exp(-V dA / (2 a g0 Isp))) (Galski Eq 14 +
+    Tsiolkovsky)."""
+    horizon = B.JULIAN_YEAR_S
+    run = B.simulate_fast(constant_basis(), ideal_control(100.0, "nlp"), horizon)
+    da0 = kuga.optimal(DECAY_MPS, 200.0, REF.a_m).offset_m
+
+    def rocket(delta_a: float) -> float:
+        return MASS0_KG * (1.0 - math.exp(-REF.speed_mps * delta_a / (2.0 * REF.a_m) / (G0 * ISP_S)))
+
+    decay = abs(DECAY_MPS) * horizon
+    assert rocket(decay - 2.0 * da0) <= run.total_propellant_kg <= rocket(decay + 2.0 * da0)
+    assert run.total_propellant_kg == pytest.approx(rocket(decay), rel=0.01)
+
+
+def test_nlp_mpc_keeps_its_reserves() -> None:
+    """nlp-mpc (planner.mpc.MpcSettings): arcs after a burn bottom out 2.5 % of the band width above D_min,
+    and the top is lowered by the rise during the 6000 s execution latency."""
+    band = 3900.0
+    run = B.simulate_fast(constant_basis(), ideal_control(band, "nlp-mpc"), B.JULIAN_YEAR_S)
+    assert run.min_drift_m == pytest.approx(-band + 0.025 * 2 * band, abs=1.0)
+    ddot = K * abs(DECAY_MPS)
+    v_top = math.sqrt(2.0 * ddot * (2.0 * band - 0.025 * 2 * band))  # rise rate at the top of a full arc
+    assert run.max_drift_m == pytest.approx(band - v_top * 6000.0, rel=0.002)
+    assert run.time_outside_band_s == 0.0
+
+
+def test_nlp_mpc_corrects_execution_errors_that_galski_leaves_outside() -> None:
+    """5 % burn magnitude errors: the re-planning law makes lowering corrections and holds the band; the
+    Galski law (no correction) leaves it."""
+    basis = constant_basis()
+    ctl = replace(ideal_control(3900.0, "nlp-mpc"), magnitude_error_pct=5.0)
+    run = B.simulate_fast(basis, ctl, B.JULIAN_YEAR_S, rng=np.random.default_rng(3))
+    assert np.any(run.delta_a_m < 0.0)
+    assert run.time_outside_band_s == 0.0
+    gal = B.simulate_fast(basis, replace(ideal_control(3900.0, "galski"), magnitude_error_pct=5.0), B.JULIAN_YEAR_S,
+                          rng=np.random.default_rng(3))
+    assert gal.time_outside_band_s > 0.0
+
+
+def test_drag_and_isp_factors_scale_as_physics_says() -> None:
+    """Decay proportional to drag area x C_D: 10 % more drag, 10 % more Delta a over many cycles; Isp only
+    enters the rocket equation: the same burns, propellant by hand with 0.97 Isp."""
+    basis = constant_basis()
+    ctl = ideal_control(100.0, "nlp")
+    nom = B.simulate_fast(basis, ctl, B.JULIAN_YEAR_S)
+    more = B.simulate_fast(basis, ctl, B.JULIAN_YEAR_S, adot_ln_factor=np.full(basis.n, math.log(1.1)))
+    assert more.total_delta_a_m / nom.total_delta_a_m == pytest.approx(1.1, rel=0.01)
+    low = B.simulate_fast(basis, ctl, B.JULIAN_YEAR_S, isp_factor=0.97)
+    np.testing.assert_allclose(low.dv_mps, nom.dv_mps, rtol=relative_1e12)
+    m, hand = MASS0_KG, 0.0
+    for dv in nom.dv_mps:
+        dm = m * (1.0 - math.exp(-dv / (G0 * ISP_S * 0.97)))
+        hand, m = hand + dm, m - dm
+    assert low.total_propellant_kg == pytest.approx(hand, rel=1e-11)
+
+
+def test_storm_factor_is_linear_in_ap_through_the_storm_table() -> None:
+    n = 16
+    basis = replace(constant_basis(days=1.0), storm_ln_ratio=np.full(n, math.log(2.0))[: constant_basis(days=1.0).n],
+                    ap_daily=np.full(4, 15.0))
+    ap = np.array([B.STORM_TABLE_AP, np.nan, 57.5, 10.0])  # a table-level storm, quiet, half-way, below nominal
+    f = B.storm_ln_factor(basis, ap)
+    day = (np.arange(basis.n) * basis.step_s // SECONDS_PER_DAY).astype(int)
+    expect = np.array([math.log(2.0), 0.0, 0.5 * math.log(2.0), 0.0])[np.minimum(day, 3)]
+    np.testing.assert_allclose(f, expect, atol=1e-15)
+
+
+def test_any_satellite_decays_with_its_ballistic_coefficient() -> None:
+    """Drag acceleration = rho B v^2 / 2, B = C_D A / m: a satellite with twice CBERS's drag area has twice the
+    decay rate on the same density table (drag_task with a Satellite object and a ReferenceOrbit)."""
+    from datetime import UTC, datetime
+
+    from models import spaceweather
+    from models.satellite import preset
+
+    epoch = datetime(2001, 1, 1, tzinfo=UTC)
+    prof = spaceweather.preset("moderate", epoch, 6)
+    cbers = preset("cbers")
+    big = replace(cbers, name="big", drag_area_m2=2.0 * cbers.drag_area_m2)
+    span = 2 * SECONDS_PER_DAY
+    a1 = B.drag_task(prof, epoch.isoformat(), span, cbers, REF, 0.0)
+    a2 = B.drag_task(prof, epoch.isoformat(), span, big, REF, 0.0)
+    np.testing.assert_allclose(a2 / a1, 2.0, rtol=1e-9)
+    storm = B.drag_task(prof, epoch.isoformat(), span, cbers, REF, 0.0, storm_ap=B.STORM_TABLE_AP)
+    assert np.all(storm / a1 > 1.2)  # NRLMSIS: a storm heats the thermosphere, denser at 780 km
+
+
+def test_budget_spec_takes_a_satellite_and_a_reference() -> None:
+    from models.satellite import preset
+
+    sat = replace(preset("cbers"), name="other", isp_s=230.0)
+    ref = design_reference(15, 1, 5, 9.5)
+    spec = B.BudgetSpec(years=0.1, samples=2, satellite=sat, reference=ref, strategy="nlp-mpc")
+    assert spec.sat is sat and spec.ref is ref
+    ctl = B.control_for(spec)
+    assert ctl.isp_s == 230.0 and ctl.a_ref_m == ref.a_m and ctl.v_ref_mps == ref.speed_mps
+    d = spec.to_dict()
+    assert d["satellite"]["name"] == "other" and d["reference"]["revs_per_day"] == pytest.approx(15.2)
+    with pytest.raises(InputError, match="satellite"):
+        B.BudgetSpec(satellite="nonesuch")
+    with pytest.raises(InputError, match="drag_sigma_pct"):
+        B.BudgetSpec(drag_sigma_pct=-1.0)

@@ -285,6 +285,35 @@ def test_budget_job_runs_in_a_worker_with_progress(client: TestClient) -> None:
     assert res["periods"][1]["mass_start_kg"] == pytest.approx(res["periods"][0]["mass_end_kg"])
 
 
+def test_monte_carlo_budget_job_percentiles_fan_chart_and_report(client: TestClient) -> None:
+    """samples >= 1: the Monte Carlo budget (analytics.budget) of any strategy (galski is not registered as a plan
+    strategy here: the fast model's law needs none), deterministic for a seed, with its fan chart and report."""
+    body = {"years": 0.1, "samples": 12, "seed": 5, "strategy": "galski",
+            "scenario": {"deadband": {"min_m": -500.0, "max_m": 500.0}}}
+    jobs = [client.post("/v1/budgets", json=body, headers={"Idempotency-Key": f"mc-{k}"}).json() for k in range(2)]
+    done = [_wait(client, j["links"]["self"], 120.0) for j in jobs]
+    assert all(d["status"] == "succeeded" for d in done), done
+    res = done[0]["result"]
+    assert res["method"] == "monte_carlo" and res["samples"] == 12 and res["strategy"] == "galski"
+    for key in ("propellant_kg", "dv_mps", "maneuvers"):
+        p = res[key]
+        assert 0.0 < p["p50"] <= p["p90"] <= p["p99"]
+        assert {"p50", "p90", "p99"} <= set(res["per_year"][0][key])
+    assert 0.0 <= res["probability_outside_band"] <= 1.0 and res["expected_days_outside_band"] >= 0.0
+    unc = res["provenance"]["uncertainty"]
+    assert unc["drag_area_cd_sigma_pct"] == 10.0 and unc["isp_sigma_pct"] == 3.0 and unc["geomagnetic_storms"]
+    assert res["settings"]["satellite"]["name"] == "cbers" and res["settings"]["deadband_m"] == 500.0
+    # the same seed, another job: the same figures
+    assert done[1]["result"]["propellant_kg"] == res["propellant_kg"]
+    assert done[1]["result"]["maneuvers"] == res["maneuvers"]
+    png = client.get(res["links"]["fan_chart"])
+    assert png.status_code == 200 and png.headers["content-type"] == "image/png"
+    assert png.content[:8] == b"\x89PNG\r\n\x1a\n"
+    page = client.get(f"/v1/jobs/{jobs[0]['id']}/report")
+    assert page.status_code == 200 and "fan-chart" in page.text and "Probability of leaving the band" in page.text
+    assert client.get("/v1/jobs/job_nonexistent/fan.png").status_code == 404
+
+
 def test_budget_limits(client: TestClient) -> None:
     r = client.post("/v1/budgets", json={"years": 5.0})
     assert r.status_code == 422 and r.json()["detail"][0]["field"] == "years"
