@@ -38,6 +38,15 @@ The control is applied analytically, mirroring the closed loop's controllers:
   nowcast of the drag term (the current solar flux is observed when the burn is computed); the closed
   loop's ``PhysicsDdot`` also has the luni-solar terms (±4-9 m/day² with the half-month lunar period),
   which average out over the months a budget spans;
+* nlp / nlp-mpc (stand-ins, no solve per sample): a burn when D reaches the top (nlp-mpc: lowered by
+  the rise during its 6000 s execution latency), sized so that the arc's lowest point under the
+  forecast D'' touches the bottom (nlp-mpc: 2.5 % of the band width above it) -- the structure of the
+  minimum-fuel plan while D'' > 0 (with constant D'' it is Kuga's Eq 11 optimum). The forecast is the
+  nominal profile's D'' with its drag part re-anchored on the observed/forecast decay ratio of the last
+  3 days (a sample's solar, drag-area and storm errors are otherwise unknown to it). Re-planning is
+  represented by checks of the current arc 1, 3, 7, 15... days after a burn: when its predicted bottom
+  leaves the band by more than 0.5 % of it, a correction (a lowering burn) puts it back at the reserve,
+  as nlp-mpc's lowering burns do in the closed loop;
 * execution: one tangential burn, Delta V = V Delta a / (2 a) (Galski Eq 14), with a magnitude error;
   propellant by the rocket equation with the mass decreasing burn after burn
   (``models.satellite.propellant_for_dv``). Kuga Eq 12 (the cycle) is *not* assumed: cycles follow
@@ -60,13 +69,21 @@ state), so results are identical whatever the number of workers or the chunking.
   (the smoothed value is 6 months old when issued) = 0.06 at 0 months, ~0.14 at 1 year, ~0.28 after
   4-5 years. Sampled as a random walk whose variance follows that curve. *Month*: the scatter of
   monthly means about the smoothed cycle, AR(1) at monthly steps (sigma ~ 0.086, lag-1
-  correlation ~ 0.38), which a smoothed prediction cannot forecast. Geomagnetic activity is not
-  perturbed (monthly predictions carry ap = 15; storms are a known omission). The density response
+  correlation ~ 0.38), which a smoothed prediction cannot forecast. The density response
   is interpolated (cubic spline in ln(scale), per time) between NRLMSIS tables of uniformly
   perturbed profiles 0.25 apart in ln(scale) (``perturbed_f107``: F s, bending smoothly onto a
   ~60 sfu floor and a 390 sfu cap, exact for s = 1).
+* Geomagnetic storms: on forecast days a day is a storm day (daily Ap >= 30, NOAA's old "minor storm"
+  and above) with the CelesTrak record's frequency (``storm_rate_per_year`` overrides it), its Ap drawn
+  from the record's storm days; ln(density) is taken linear in Ap through the nominal table and one
+  NRLMSIS table at Ap = 100 (``STORM_TABLE_AP``). Quiet days keep the forecast's Ap (monthly
+  predictions carry ap = 15, a climatological mean: the storms come on top, a conservative choice).
+* Drag area x C_D: one factor per sample, 1-sigma ``drag_sigma_pct`` (default 10 %, normal truncated at
+  3 sigma) on the truth's decay; the controllers' forecast does not know it. Isp: one factor per sample,
+  1-sigma ``isp_sigma_pct`` (default 3 %), in the rocket equation.
 * Execution: the magnitude of every burn, 1-sigma ``magnitude_error_pct`` (default 2 %; CBERS figures
-  are not published).
+  are not published), and its thrust direction, 1-sigma ``pointing_sigma_deg`` per axis (default 1 deg):
+  the along-track part is cos(theta) of the burn (the propellant is the whole burn's).
 * Navigation: the smoothed D and D-dot the controller triggers and sizes a burn with carry errors
   of 1-sigma ``nav_sigma_d_m`` and ``nav_sigma_ddot_m_per_day``. Default: the rms residuals of the
   closed-loop controller's estimates (GPS + Kalman navigator) after removing the lag, measured on

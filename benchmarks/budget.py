@@ -158,6 +158,158 @@ def accuracy(quick: bool) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     return out, {"wall_closed_loop_s": wall_cl, **noise}
 
 
+# issue 20: every strategy's fast model against closed-loop truth runs of the same law: the four Galski & Orlando
+# cases and two real CelesTrak years (2014 near the cycle-24 maximum, 2019 at the minimum) at +-3.9 km
+ACCURACY_CELLS = ([(p, 3900.0, law) for law in ("nlp-mpc", "galski", "kuga")
+                   for p in ("moderate", "critical", "2014", "2019")]
+                  + [(p, 100.0, law) for law in ("nlp-mpc", "galski", "kuga") for p in ("moderate", "critical")]
+                  + [("moderate", 100.0, "constant-amplitude")])
+FAST_LAW = {"constant-amplitude": "constant"}
+
+
+def _closed_loop_row(cell: tuple[str, float, str]) -> dict[str, Any]:
+    prof, band, law = cell
+    r = closed_loop_task(C.Cell(prof, band, law, 365.0, 1))
+    return {"profile": prof, "deadband_m": band, "law": law, **r, "t_s": [float(x) for x in r["t_s"]],
+            "propellant_per_burn_kg": [float(x) for x in r["propellant_per_burn_kg"]]}
+
+
+def accuracy_all(cache: str | None) -> list[dict[str, Any]]:
+    """Closed-loop rows (from ``cache``, a JSONL of ``_closed_loop_row`` results, when given and present; else run
+    on 2 workers and written there) against the fast model's nominal run of the same law."""
+    import json
+
+    rows: list[dict[str, Any]] = []
+    if cache and os.path.exists(cache):
+        with open(cache) as fh:
+            rows = [json.loads(line) for line in fh if line.strip()]
+    have = {(r["profile"], r["deadband_m"], r["law"]) for r in rows}
+    todo = [c for c in ACCURACY_CELLS if c not in have]
+    if todo:
+        with dask_client(n_workers=2) as client:
+            new = client.gather([client.submit(_closed_loop_row, c, pure=False) for c in todo])
+        rows += new
+        if cache:
+            with open(cache, "a") as fh:
+                for r in new:
+                    fh.write(json.dumps(r) + "\n")
+    bases: dict[str, B.DriftBasis] = {}
+    out = []
+    for r in sorted(rows, key=lambda x: ACCURACY_CELLS.index((x["profile"], x["deadband_m"], x["law"]))
+                    if (x["profile"], x["deadband_m"], x["law"]) in ACCURACY_CELLS else 99):
+        law = FAST_LAW.get(r["law"], r["law"])
+        spec = _fast_spec(r["profile"], r["deadband_m"], law, 365.0, solar_uncertainty=False, geomagnetic_storms=False)
+        if r["profile"] not in bases:
+            bases[r["profile"]] = B.build_basis(spec, B.load_budget_profile(spec), np.array([0.0]))
+        t1 = time.perf_counter()
+        run = B.simulate_fast(bases[r["profile"]], B.control_for(spec, noise=False), spec.horizon_s)
+        out.append({"cl": r, "fast": run, "fast_ms": 1e3 * (time.perf_counter() - t1),
+                    "steady_cl": steady_rate_kg_per_year(np.array(r["t_s"]), np.array(r["propellant_per_burn_kg"])),
+                    "steady_fast": steady_rate_kg_per_year(run.t_s, run.propellant_kg)})
+    return out
+
+
+def print_accuracy_all(rows: list[dict[str, Any]]) -> None:
+    print("## Fast model vs closed-loop truth, every strategy (issue 20)\n")
+    print("Closed loop: `analytics.scenario.run_scenario` (Cowell truth J2..J6 + NRLMSIS 2.1 + Sun/Moon, GPS + Kalman "
+          "navigator, seed 1, 365 days from 2001-01-01; `2014`/`2019`: CelesTrak observed years from 1 January), "
+          "the law's own closed-loop controller (nlp-mpc: the receding-horizon NLP, planner/mpc.py). Fast model: the "
+          "nominal run (no Monte Carlo draws) of the same law (analytics/budget.py; nlp-mpc: its stand-in, the "
+          "minimum-fuel arc with nlp-mpc's reserves); forecast = truth profile in both. Differences: fast - closed "
+          "loop. Steady rate = propellant of burns 2..N over t_N - t_1 (free of where the cycle stands on day "
+          "365).\n")
+    print("| case | law | maneuvers CL / fast | propellant kg CL / fast | diff | steady kg/yr CL / fast (diff) | "
+          "days outside CL / fast | CL wall s | fast ms |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        cl, f = r["cl"], r["fast"]
+        diff = f.total_propellant_kg / cl["propellant_kg"] - 1.0
+        sc, sf = r["steady_cl"], r["steady_fast"]
+        print(f"| {cl['profile']} ±{cl['deadband_m']:g} m | {cl['law']} | {cl['maneuver_count']} / "
+              f"{f.maneuver_count} | {cl['propellant_kg']:.4f} / {f.total_propellant_kg:.4f} | {100 * diff:+.2f} % | "
+              f"{sc:.4f} / {sf:.4f} ({100 * (sf / sc - 1):+.2f} %) | {cl['time_outside_band_s'] / 86400:.2f} / "
+              f"{f.time_outside_band_s / 86400:.2f} | {cl['wall_s']:.0f} | {r['fast_ms']:.0f} |")
+    big = [r for r in rows if r["cl"]["deadband_m"] == 3900.0]
+    for law in sorted({r["cl"]["law"] for r in big}):
+        sel = [r for r in big if r["cl"]["law"] == law]
+        d = [100 * (r["fast"].total_propellant_kg / r["cl"]["propellant_kg"] - 1) for r in sel]
+        n = [r["fast"].maneuver_count - r["cl"]["maneuver_count"] for r in sel]
+        print(f"\n{law} at ±3.9 km: propellant within {max(map(abs, d)):.2f} % (target 3 %: "
+              f"{'met' if max(map(abs, d)) <= 3 else 'NOT met'}), count within ±{max(map(abs, n))} (target ±1: "
+              f"{'met' if max(map(abs, n)) <= 1 else 'NOT met'}).", end="")
+    print("\n")
+
+
+def target_speed() -> dict[str, Any]:
+    """The issue 20 target: ``trackkeeper budget --strategy nlp-mpc --samples 1000`` (1 year) on 2 workers, twice
+    (deterministic for the seed), and the ±100 m case; wall including the cluster start."""
+    from analytics import cli_support
+
+    out: dict[str, Any] = {}
+    for band in (3900.0, 100.0):
+        runs = [cli_support.run_budget(years=1.0, samples=1000, seed=1, deadband_m=band, strategy="nlp-mpc",
+                                       progress=False, n_workers=2) for _ in range(2 if band == 3900.0 else 1)]
+        out[f"{band:g}"] = {"runs": runs, "load": os.getloadavg()[0],
+                            "deterministic": all(r["propellant_kg"] == runs[0]["propellant_kg"]
+                                                 and r["maneuvers"] == runs[0]["maneuvers"] for r in runs)}
+    return out
+
+
+def print_target_speed(res: dict[str, Any]) -> None:
+    print("## Target: 1000 one-year samples of nlp-mpc on 2 workers (issue 20)\n")
+    print("`analytics.cli_support.run_budget(years=1, samples=1000, seed=1, strategy='nlp-mpc', n_workers=2)` (what "
+          "`trackkeeper budget --strategy nlp-mpc --samples 1000` runs): CelesTrak from the first forecast day, every "
+          "uncertainty on (defaults below). Wall includes the cluster start.\n")
+    print("| band | wall s (runs) | load avg | deterministic | propellant P50/P90/P99 kg | ΔV P50/P90/P99 m/s | "
+          "maneuvers P50/P90/P99 | P(leave band) | expected days outside |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for band, r in res.items():
+        o = r["runs"][0]
+        walls = " / ".join(f"{x['wall_s']:.1f}" for x in r["runs"])
+        print(f"| ±{band} m | {walls} | {r['load']:.1f} | "
+              f"{'yes' if r['deterministic'] else 'NO'} | {_pct(o['propellant_kg'])} | {_pct(o['dv_mps'])} | "
+              f"{_pct(o['maneuvers'], '{:.0f}')} | {o['probability_outside_band']:.3f} | "
+              f"{o['expected_days_outside_band']:.2f} |")
+    o = next(iter(res.values()))["runs"][0]
+    walls = [x["wall_s"] for x in next(iter(res.values()))["runs"]]
+    print(f"\nTarget <= 60 s: {'met' if max(walls) <= 60 else 'NOT met'} ({max(walls):.1f} s). Uncertainty model: "
+          f"{o['provenance']['uncertainty']}; storms: {o['provenance']['geomagnetic_storms']}.\n")
+
+
+def chain() -> dict[str, Any]:
+    """A one-year nlp budget as one 365.25-day plan and as 4 chained periods (the budget job, samples 0)."""
+    from analytics.jobs import budget_job
+    from analytics.outcome import JobContext
+    from analytics.registry import default_registry
+
+    reg = default_registry()
+    ctx = JobContext(job_id="bench", progress=lambda f, m: None, strategies=reg.strategies)
+    out = {}
+    for n in (1, 4):
+        t0 = time.perf_counter()
+        res = budget_job({"request": {"years": 1.0, "scenario": {
+            "strategy": "nlp", "horizon_days": 365.25 / n, "deadband": {"min_m": -3900.0, "max_m": 3900.0},
+            "rehearsal": {"enabled": False}}}}, ctx)
+        out[n] = {**res, "wall_s": time.perf_counter() - t0}
+    return out
+
+
+def print_chain(res: dict[str, Any]) -> None:
+    print("## Chained periods (issue 20): one-year nlp budget, moderate, ±3.9 km\n")
+    print("`POST /v1/budgets` with `samples` 0 (`analytics.jobs.budget_job`): the nlp plan path per period (truth "
+          "targeting on, no rehearsal), each period from the state the previous left (D, mean a offset, mass; one "
+          "preset profile across periods).\n")
+    print("| periods | maneuvers | propellant kg | ΔV m/s | statuses | wall s |")
+    print("|---|---|---|---|---|---|")
+    for n, r in res.items():
+        print(f"| {n} | {r['maneuver_count']} | {r['total_propellant_kg']:.4f} | {r['total_dv_mps']:.4f} | "
+              f"{', '.join(p['status'] for p in r['periods'])} | {r['wall_s']:.0f} |")
+    one, four = res[1]["total_propellant_kg"], res[4]["total_propellant_kg"]
+    print(f"\n4 periods / 1 period: {100 * (four / one - 1):+.2f} % (target within 2 %: "
+          f"{'met' if abs(four / one - 1) <= 0.02 else 'NOT met'}); before chaining: 15 burns / 0.864 kg vs "
+          "10 / 0.697 kg (issue 20).\n")
+
+
 def interpolation() -> list[tuple[str, float, float, float]]:
     rows = []
     for start in ("2026-07-01", "2019-06-01", "2014-01-01"):
@@ -168,7 +320,7 @@ def interpolation() -> list[tuple[str, float, float, float]]:
         ls = B._scale_grid(B.forecast_error_model(), lead)
         basis = B.build_basis(spec, prof, ls)
         for x in (0.5 * (ls[3] + ls[4]), 0.5 * (ls[2] + ls[3]), 0.5 * (ls[0] + ls[1])):
-            direct = B.drag_task(prof, spec.epoch.isoformat(), spec.horizon_s, spec.satellite, float(x))
+            direct = B.drag_task(prof, spec.epoch.isoformat(), spec.horizon_s, spec.sat, spec.ref, float(x))
             rel = B.sample_adot(basis, np.full(basis.n, x)) / direct - 1.0
             rows.append((start, float(x), float(np.max(np.abs(rel))), float(np.mean(rel))))
     return rows
@@ -298,8 +450,22 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="one speed case and one validation case")
     ap.add_argument("--fan", default=None, help="write the 5-year fan chart PNG here")
-    ap.add_argument("--only", choices=("speed", "accuracy"), default=None, help="run one section")
+    ap.add_argument("--only", choices=("speed", "accuracy", "strategies", "target", "chain"), default=None,
+                    help="run one section")
+    ap.add_argument("--closed-loop-cache", default=None,
+                    help="JSONL of closed-loop rows (read if present, else written)")
     args = ap.parse_args()
+    if args.only in ("strategies", "target", "chain"):
+        print("# Fuel budgets: issue 20 sections\n")
+        print(f"Command: `PYTHONPATH=. python -m benchmarks.budget --only {args.only}` "
+              f"({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, load {os.getloadavg()[0]:.1f})\n")
+        if args.only == "strategies":
+            print_accuracy_all(accuracy_all(args.closed_loop_cache))
+        elif args.only == "target":
+            print_target_speed(target_speed())
+        else:
+            print_chain(chain())
+        return
     t_all = time.perf_counter()
     load0 = os.getloadavg()[0]
     speed_rows, starts, five = speed(args.quick) if args.only != "accuracy" else ([], {}, None)
