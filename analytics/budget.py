@@ -44,7 +44,8 @@ The control is applied analytically, mirroring the closed loop's controllers:
   minimum-fuel plan while D'' > 0 (with constant D'' it is Kuga's Eq 11 optimum). The forecast is the
   nominal profile's D'' with its drag part re-anchored on the observed/forecast decay ratio of the last
   3 days (a sample's solar, drag-area and storm errors are otherwise unknown to it). Re-planning is
-  represented by checks of the current arc 1, 3, 7, 15... days after a burn: when its predicted bottom
+  represented by checks of the current arc from the lock-out's end, each half-way to its predicted bottom
+  (at least a day apart): when its predicted bottom
   leaves the band by more than 0.5 % of it, a correction (a lowering burn) puts it back at the reserve,
   as nlp-mpc's lowering burns do in the closed loop;
 * execution: one tangential burn, Delta V = V Delta a / (2 a) (Galski Eq 14), with a magnitude error;
@@ -194,14 +195,37 @@ MAX_DELTA_A_M = 1000.0  # m, planner.mpc.MpcSettings.max_delta_a_m
 ONE_MICROMETRE_M = 1e-6  # m, D on the band edge to round-off is inside it
 CORRECTION_TOLERANCE = 0.005  # nlp laws: a correction when the predicted bottom is this fraction of the band below it
 RATIO_WINDOW_S = 3 * SECONDS_PER_DAY  # s, nlp laws: the forecast is re-anchored on the decay of these last days
-CHECK_INTERVALS_S = (2 * SECONDS_PER_DAY, 4 * SECONDS_PER_DAY, 8 * SECONDS_PER_DAY)
+CHECK_MIN_S = SECONDS_PER_DAY  # s, nlp laws: the shortest interval between two checks of the current arc
 # nlp / nlp-mpc estimate D and D-dot from a 2-day least-squares fit at the current time (no smoothing lag);
-# its residual sigmas are assumed (not measured here): 3 m and 5 m/day
-NLP_NAV_SIGMAS = (3.0, 5.0)
+# its residual sigmas are assumed (not measured here: chosen so that navigation alone adds the ~2 burns a year
+# at +-100 m the closed loop's nlp-mpc makes over the fast model's nominal run, 65 vs 63): 1 m and 1 m/day
+NLP_NAV_SIGMAS = (1.0, 1.0)
 PERCENTILES = (50.0, 90.0, 99.0)
 # the fast model's measured error against closed-loop truth runs of the same law (benchmarks/results/budget.md,
 # moderate/critical x +-3900/+-100 m and CelesTrak 2014/2019 at +-3900 m, 365 days, seed 1): fast - closed loop
-FAST_MODEL_ERROR: dict[str, dict[str, Any]] = {}
+# (nominal runs, forecast = truth): propellant difference in %, maneuver-count difference, days outside CL / fast
+_CASES = ("moderate ±3900 m", "critical ±3900 m", "2014 ±3900 m", "2019 ±3900 m", "moderate ±100 m", "critical ±100 m")
+FAST_MODEL_ERROR: dict[str, dict[str, Any]] = {
+    law: {"method": "fast model's nominal run vs the closed-loop truth run of the same law (benchmarks/results/"
+                    "budget.md, 2026-12-18): propellant % and count differences, fast - closed loop",
+          "cases": list(_CASES), "propellant_diff_pct": prop, "count_diff": count, "days_outside_closed_loop": cl,
+          "days_outside_fast": fast, "note": note}
+    for law, prop, count, cl, fast, note in (
+        ("nlp-mpc", [-0.07, -0.15, 0.67, -20.02, -0.46, -0.56], [0, 0, 0, -1, -2, -3], [0, 0, 0, 0, 0.53, 0.05],
+         [0, 0, 0, 0, 0, 0], "2019 (solar minimum, 4-5 burns a year): one burn less at the year's end is -20 %; "
+                             "its steady rate differs by -5.7 %"),
+        ("galski", [-0.38, -1.88, -1.03, 2.17, -0.07, -0.45], [0, -1, 0, 0, -1, -2],
+         [89.7, 66.0, 101.5, 118.8, 23.8, 33.2], [74.8, 50.0, 90.3, 113.9, 29.6, 54.4], ""),
+        ("kuga", [1.85, 0.68, -6.00, 5.64, 0.07, -0.22], [0, -1, -1, 0, -2, -6], [42.4, 75.3, 60.9, 85.0, 24.6, 45.6],
+         [74.8, 74.5, 90.5, 113.8, 29.1, 51.5], "2014/2019: a burn more or less at the year's end; steady rates "
+                                                "within 1.2 %"),
+        ("constant", [None, None, None, None, -2.55, None], [None, None, None, None, -18, None],
+         [None, None, None, None, 285.9, None], [None, None, None, None, 94.1, None],
+         "moderate ±100 m only; the closed loop's limit cycle far outside the band is not reproduced"),
+    )
+}
+FAST_MODEL_ERROR["nlp"] = {**FAST_MODEL_ERROR["nlp-mpc"], "note": "nlp budgets run the nlp-mpc stand-in without its "
+                           "reserves; measured here through nlp-mpc's closed loop (the rehearsal of nlp plans)"}
 FAN_PERCENTILES = (1.0, 10.0, 50.0, 90.0, 99.0)
 
 
@@ -1121,7 +1145,6 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
         return min(tau, max(t - t_restart, 0.0) / 2.0)
 
     t_check = math.inf  # nlp laws: next check of the current arc's bottom (re-planning sees it leave the band)
-    checks = 0  # checks of the current arc so far
     cached: tuple[Any, float | None] = (None, None)
 
     def ratio_at(t: float) -> float:
@@ -1157,7 +1180,6 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
             if v_est >= 0.0:  # the arc has turned: no bottom ahead
                 t_check = math.inf
                 continue
-            checks += 1
             # the correction only when the predicted bottom leaves the band; it then aims at the reserve
             r_chk = ratio_at(t_trig)
             bottom = size_min_fuel(t_trig, d_est, v_est, r_chk, -band, 0.0, 0.0, bottom_only=True)
@@ -1165,7 +1187,11 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
             da = (size_min_fuel(t_trig, d_est, v_est, r_chk, -band + ctl.bottom_reserve_m, -MAX_DELTA_A_M, 0.0)
                   if leaves else math.nan)
             if not math.isfinite(da) or da >= 0.0:
-                t_check = t_trig + CHECK_INTERVALS_S[min(checks, len(CHECK_INTERVALS_S) - 1)]
+                k_c = min(int(t_trig // h), n - 1)
+                ddot_c = max(float(dd_g[k_c] + c * r_chk * dd_f[k_c]), 1e-14)
+                # the next check half-way to the predicted bottom, at least a day on (re-planning matters most
+                # near the bottom, where the arc's error has grown)
+                t_check = t_trig + max(CHECK_MIN_S, 0.5 * (-v_est / ddot_c))
                 continue
             w_x = rng.standard_normal() if noisy else 0.0  # type: ignore[union-attr]
         if t_trig >= horizon_s:
@@ -1219,7 +1245,6 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
         t_restart = t_b
         t_allowed = t_b + max(ctl.lockout_s, ctl.warmup_s, ctl.min_spacing_s)
         t_check = t_b + ctl.lockout_s if nlp_law else math.inf
-        checks = 0
         e_d = sig_d * rng.standard_normal() if noisy else 0.0  # type: ignore[union-attr]
     close_arc(horizon_s)
     return FastRun(np.array(times), np.array(das), np.array(dvs), np.array(dms), outside, d_max_seen, d_min_seen,
