@@ -138,7 +138,10 @@ def budget_job(inputs: dict[str, Any], ctx: JobContext) -> dict[str, Any]:
     return {
         "kind": "budget", "strategy": sc.strategy, "years": req.years, "period_days": period, "periods": periods,
         "maneuver_count": count, "total_dv_mps": dv_total, "total_propellant_kg": spent,
-        "propellant_per_year_kg": spent / req.years, "initial_mass_kg": sat0.mass_kg, "final_mass_kg": mass,
+        # a rate over whole years only: a fraction of a year is no sample of a year's activity (91 days of a
+        # high-flux preset extrapolated x4 overstated it)
+        "propellant_per_year_kg": spent / req.years if req.years >= 1.0 else None,
+        "initial_mass_kg": sat0.mass_kg, "final_mass_kg": mass,
         "fuel_budget_kg": sc.fuel_budget_kg,
         "within_budget": None if sc.fuel_budget_kg is None else spent <= sc.fuel_budget_kg,
         "budget_exceeded_in_period_starting": exhausted_at,
