@@ -112,8 +112,8 @@ from models.drift import drift_rate_change_per_delta_a
 from models.errors import InputError
 from models.mean_elements import N_AVG, MeanElementPropagator
 from models.propagator import DensitySource, ForceModel, TruthPropagator, vallado_exponential_table
-from models.reference import ReferenceOrbit, design_reference
-from models.satellite import Satellite, propellant_for_dv
+from models.reference import ReferenceOrbit, reference_preset
+from models.satellite import DEFAULT_PRESET, Satellite, propellant_for_dv
 from models.satellite import preset as satellite_preset
 from models.spaceweather import SolarProfile, ValueFlag
 from models.truth import U_GRID, alt_grid_m, default_truth, initial_state_on_reference, radius_profile
@@ -173,7 +173,7 @@ F107_SOFT_FLOOR_SFU = 60.0  # sfu, perturbed F10.7 bends smoothly onto this floo
 F107_SOFT_CAP_SFU = 390.0  # sfu, ... and under this cap (NRLMSIS input limit 400 sfu)
 SOFT_WIDTH_SFU = 5.0  # sfu, width of the smooth bends
 F107_CAP_SFU = spaceweather.F107_RANGE_SFU[1]  # sfu, NRLMSIS input limit
-REDUCED_ALT_FLOOR_M = 700e3  # m, lowest altitude node of the fast model's density table
+REDUCED_ALT_MARGIN_M = 75e3  # m: the fast model's density table starts this far below the reference's a - R_E
 SMOOTHING_DELAY_MONTHS = 6  # a centred 13-month smoothed value is 6 months old when it is known
 # closed-loop residuals of the controller's smoothed estimates after removing the lag (moderate, galski,
 # 60 days at +-3.9 km and 30 days at +-100 m, seed 1; see the module docstring)
@@ -286,7 +286,7 @@ class BudgetSpec:
     """A fuel-budget request. Validated on construction (InputError names field, value and range).
 
     ``satellite``: a ``models.satellite.Satellite`` or a preset name (default CBERS); ``reference``: any
-    ``ReferenceOrbit`` (default CBERS's ``design_reference(14, 9, 26, 10.5)``).
+    ``ReferenceOrbit`` (default the preset's, ``models.reference.reference_preset``).
     ``profile``: ``'celestrak'`` (CelesTrak observed record and monthly predictions from ``start``),
     a preset name (``moderate``, ``critical``, ``critical_360``, ``quiet``) or a user
     ``SolarProfile`` covering the horizon. ``start``: a date (default: the first forecast day of the
@@ -312,7 +312,7 @@ class BudgetSpec:
     requirement_m: float | None = None
     strategy: str = "galski"
     step_m: float = 3.0
-    satellite: Satellite | str = "cbers"
+    satellite: Satellite | str = DEFAULT_PRESET
     reference: ReferenceOrbit | None = None
     drift0_m: float = 0.0
     solar_uncertainty: bool = True
@@ -361,7 +361,7 @@ class BudgetSpec:
         elif not isinstance(self.satellite, Satellite):
             raise InputError(f"satellite: {self.satellite!r} is not a Satellite or a preset name")
         if self.reference is None:
-            object.__setattr__(self, "reference", _cbers_reference())
+            object.__setattr__(self, "reference", reference_preset(DEFAULT_PRESET))
         elif not isinstance(self.reference, ReferenceOrbit):
             raise InputError(f"reference: {self.reference!r} is not a ReferenceOrbit")
         if self.start is not None:
@@ -415,11 +415,6 @@ class BudgetSpec:
                 "reference": {"a_m": float(ref.a_m), "inclination_deg": math.degrees(ref.i_rad), "ltdn_h": ref.ltdn_h,
                               "revs_per_day": ref.revs_per_day},
                 "uncertainty": self.uncertainty(), "smoothing_lag": self.smoothing_lag}
-
-
-def _cbers_reference() -> ReferenceOrbit:
-    """CBERS's reference orbit: N = 14, P/Q = 9/26, descending node at 10:30 (the default case)."""
-    return design_reference(14, 9, 26, 10.5)
 
 
 def nav_sigmas(spec: BudgetSpec) -> tuple[float, float]:
@@ -700,7 +695,7 @@ def geometry_task(epoch_iso: str, span_s: float, sat: Satellite, reference: Refe
 def reduced_truth(sat: Satellite, epoch: datetime, profile: SolarProfile, ref: ReferenceOrbit) -> TruthPropagator:
     """``models.truth.default_truth`` with the NRLMSIS table cut to what the mean-element model reads:
     its N_AVG arguments of latitude (every third node of the truth's 72-point u grid) and the altitude
-    nodes from 700 km up (the reference sits at ~770-800 km above the ellipsoid). The table is
+    nodes from 75 km below the reference's a - R_E up (for CBERS from 700 km: it sits at ~770-800 km). The table is
     trilinear in (day, u, altitude), so at those u and altitudes the density is the truth table's
     (tests/analytics/test_budget.py checks it); it costs 1/8 of the NRLMSIS calls."""
     from models.atmosphere import build_density_table
@@ -710,7 +705,7 @@ def reduced_truth(sat: Satellite, epoch: datetime, profile: SolarProfile, ref: R
         raise RuntimeError("the mean-element model's u samples are not nodes of the truth's density grid")
     u = U_GRID[::step]
     alt = alt_grid_m(ref)
-    alt = alt[alt >= REDUCED_ALT_FLOOR_M]
+    alt = alt[alt >= ref.a_m - R_EARTH - REDUCED_ALT_MARGIN_M]
     table = build_density_table(profile, ref.i_rad, ref.ltan_h, u, alt, version=2.1)
     density = DensitySource(logrho=np.ascontiguousarray(table.log_rho, dtype=float), expo=vallado_exponential_table(),
                             table_t0_s=(epoch - profile.start).total_seconds(), du=float(u[1] - u[0]),

@@ -119,13 +119,13 @@ def run_compare(profiles: Sequence[str], deadbands_m: Sequence[float], strategie
 
 def run_budget(years: float = 5.0, samples: int = 200, seed: int = 1, start: Any = None, deadband_m: float = 3900.0,
                strategy: str = "galski", scheduler: str | None = None, progress: bool | None = None,
-               profile: Any = "celestrak", n_workers: int | None = None, satellite: Any = "cbers", ref: Any = None,
-               **options: Any) -> dict[str, Any]:
+               profile: Any = "celestrak", n_workers: int | None = None, satellite: Any = DEFAULT_PRESET,
+               ref: Any = None, **options: Any) -> dict[str, Any]:
     """The Monte Carlo fuel budget as a JSON-ready dict with ``propellant_kg`` and ``dv_mps``
     percentiles (p50, p90, p99), ``per_year``, ``samples``, ``wall_s`` (including the cluster start)
     and more (``analytics.budget.BudgetResult.to_dict``). ``satellite``: a ``models.satellite.Satellite`` or a
-    preset name (default the CBERS preset); ``ref``: a ``models.reference.ReferenceOrbit`` (default CBERS's
-    ``design_reference(14, 9, 26, 10.5)``). ``options``: other ``BudgetSpec`` fields.
+    preset name (default the CBERS preset); ``ref``: a ``models.reference.ReferenceOrbit`` (default the
+    preset's reference orbit). ``options``: other ``BudgetSpec`` fields.
     Validation (InputError) happens before any cluster is started."""
     t0 = time.perf_counter()
     allowed = set(budget_mod.BudgetSpec.__dataclass_fields__) - {"years", "samples", "seed", "start", "deadband_m",

@@ -77,13 +77,16 @@ def two_burn_law(delta_a_m: float, delta_ex: float, delta_ey: float, a_m: float)
     return d
 
 
-def budget_profile(spec: str) -> Any:
-    """The budget command's profile argument: a user series file (.csv/.json), else the name as given."""
-    if spec.endswith(".csv"):
-        return spaceweather.from_csv(spec)
-    if spec.endswith(".json"):
-        return spaceweather.from_json(spec)
-    return spec
+def budget_profile(spec: str, start: date | None, years: float) -> Any:
+    """The budget command's profile: ``celestrak`` and the presets by name (the budget knows their forecast
+    error), anything else in the one profile syntax (``models.solar_inputs.solar_profile_from_spec``) over the
+    mission from ``start``."""
+    from models.solar_inputs import solar_profile_from_spec
+
+    if spec in ("celestrak", *PRESETS):
+        return spec
+    epoch = datetime(start.year, start.month, start.day, tzinfo=UTC) if start else None
+    return solar_profile_from_spec(spec, epoch=epoch, days=years * 365.25 + 3.0)
 
 
 def osculating_elements(position_m: Any, velocity_mps: Any) -> Keplerian:

@@ -467,31 +467,37 @@ def compare(
 
 
 @app.command()
+@with_case
 def budget(
-    years: float = typer.Option(5.0),
-    samples: int = typer.Option(200),
-    seed: int = typer.Option(1),
-    deadband_m: float = typer.Option(3900.0),
-    strategy: str = typer.Option("galski"),
+    case: CaseFlags,
+    years: float = typer.Option(5.0, help="mission span in years"),
+    samples: int = typer.Option(200, help="Monte Carlo samples (forecast, drag, Isp, storms, execution, navigation)"),
+    seed: int = typer.Option(1, help="random seed (same seed, same budget)"),
+    deadband_m: float = typer.Option(DEFAULT_HALF_BAND_M, help=BAND_HELP),
+    strategy: str = typer.Option("galski", help="galski | constant | kuga | nlp | milp | nlp-mpc (the fast model's "
+                                 "stand-in laws; see analytics/budget.py)"),
     start: str | None = typer.Option(None, help="first day YYYY-MM-DD (default: CelesTrak's first forecast day)"),
-    profile: str = typer.Option("celestrak", help="celestrak | a preset name | a user series .csv/.json file"),
+    profile: str = typer.Option("celestrak", help="celestrak (with the forecast error by lead time) | " + PROFILE_HELP),
     scheduler: str | None = typer.Option(None, help="Dask scheduler tcp://HOST:8786 (default: local cluster)"),
-    as_json: bool = typer.Option(False, "--json"),
+    as_json: bool = typer.Option(False, "--json", help="print JSON"),
 ) -> None:
-    """Mission-life fuel budget: Monte Carlo over forecast, execution and navigation errors."""
+    """Mission-life fuel budget for any satellite and orbit: Monte Carlo over forecast, drag, Isp, storm,
+    execution and navigation errors."""
     from datetime import date
 
     from analytics.cli_support import run_budget
     from analytics.commands import budget_profile
 
+    req = case_request(case, profile="moderate", epoch=None, days=1.0, deadband_m=deadband_m)
+    sat, ref = case_objects(req)
     try:
-        prof = budget_profile(profile)
         try:
             first = date.fromisoformat(start) if start else None
         except ValueError as exc:
             raise InputError(f"start: '{start}' is not a date YYYY-MM-DD") from exc
+        prof = budget_profile(profile, first, years)
         out = run_budget(years=years, samples=samples, seed=seed, start=first, deadband_m=deadband_m,
-                         strategy=strategy, scheduler=scheduler, profile=prof)
+                         strategy=strategy, scheduler=scheduler, profile=prof, satellite=sat, ref=ref)
     except InputError as exc:
         _fail(exc)
     _emit(out, as_json=True) if as_json else _emit({k: v for k, v in out.items() if not isinstance(v, list)}, False)

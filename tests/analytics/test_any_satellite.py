@@ -65,3 +65,13 @@ def test_request_file_and_flags_are_not_mixed(tmp_path) -> None:
     req.write_text(json.dumps({"reference": {"kind": "repeat", "N": 15, "P": 1, "Q": 5}}))
     res = runner.invoke(app, ["simulate", "--request", str(req), "--N", "14", "--days", "2"])
     assert res.exit_code == 2 and "--n-revs" not in res.output and "not allowed with --request" in res.output
+
+
+def test_budget_on_a_non_cbers_case_puts_back_what_drag_takes() -> None:
+    # the fast model's nominal run over 36 days against the free truth's decay of mean a over the same days
+    free = _run(["propagate", *CASE[:-2], "--days", "36.5", "--json"])
+    out = _run(["budget", *[a for a in CASE if a not in ("--profile", "2016")], "--profile", "2016", "--start",
+                "2016-01-01", "--years", "0.1", "--samples", "4", "--strategy", "nlp", "--json"])
+    assert out["settings"]["reference"]["revs_per_day"] == pytest.approx(15.2)
+    assert out["settings"]["satellite"]["mass_kg"] == 800.0
+    assert out["nominal"]["total_delta_a_m"] == pytest.approx(-free["delta_mean_a_m"], rel=0.35)
