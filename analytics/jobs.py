@@ -119,6 +119,8 @@ def budget_job(inputs: dict[str, Any], ctx: JobContext) -> dict[str, Any]:
             "maneuvers": result.summary.maneuver_count, "total_dv_mps": result.summary.total_dv_mps,
             "propellant_kg": result.summary.propellant_kg, "mass_start_kg": mass,
             "mass_end_kg": result.summary.final_mass_kg, "message": result.message,
+            **{f"{part}_{k}": getattr(result.summary, f"{part}_{k}") for part in ("in_plane", "out_of_plane")
+               for k in ("count", "dv_mps", "propellant_kg")},
         })
         sw = result.provenance.get("space_weather")
         if isinstance(sw, dict):
@@ -138,6 +140,8 @@ def budget_job(inputs: dict[str, Any], ctx: JobContext) -> dict[str, Any]:
     return {
         "kind": "budget", "strategy": sc.strategy, "years": req.years, "period_days": period, "periods": periods,
         "maneuver_count": count, "total_dv_mps": dv_total, "total_propellant_kg": spent,
+        **{f"{part}_{k}": sum(p[f"{part}_{k}"] for p in periods) for part in ("in_plane", "out_of_plane")
+           for k in ("count", "dv_mps", "propellant_kg")},
         # a rate over whole years only: a fraction of a year is no sample of a year's activity (91 days of a
         # high-flux preset extrapolated x4 overstated it)
         "propellant_per_year_kg": spent / req.years if req.years >= 1.0 else None,
@@ -150,7 +154,11 @@ def budget_job(inputs: dict[str, Any], ctx: JobContext) -> dict[str, Any]:
                        "method": "strategy planned per period, each from the state the previous left (D, mean a "
                                  "offset from the plan's prediction, mass; the e vector restarts frozen); one solar "
                                  "profile across periods; no closed-loop verification per period (samples >= 1 for "
-                                 "the Monte Carlo)"},
+                                 "the Monte Carlo)"
+                                 + ("; LTDN (ltdn_band_min): each period starts at the reference local time, so "
+                                    "out-of-plane maneuvers are planned only within a period - give horizon_days "
+                                    "the mission's length for the mission's out-of-plane budget"
+                                    if sc.ltdn_band_min is not None else "")},
     }
 
 
