@@ -64,8 +64,36 @@ def monte_carlo_budget_job(req: BudgetRequest, ctx: JobContext) -> dict[str, Any
                                             "UTC day), on the reference orbit at the scenario's D"})
     if (req.strategy or req.scenario.strategy) == "milp":
         out["provenance"]["strategy_note"] = "milp budgets with the nlp stand-in (the same minimum-fuel structure)"
+    if req.scenario.ltdn_band_min is not None:
+        out["out_of_plane"] = mission_out_of_plane(req)
+        out["in_plane_propellant_kg"] = out["propellant_kg"]  # the Monte Carlo figures are the in-plane part
+        out["total_propellant_p50_kg"] = out["propellant_kg"]["p50"] + out["out_of_plane"]["propellant_kg"]
     return {"kind": "budget", "method": "monte_carlo", **out,
             "links": {"fan_chart": f"/v1/jobs/{ctx.job_id}/fan.png"}}
+
+
+def mission_out_of_plane(req: BudgetRequest) -> dict[str, Any]:
+    """The out-of-plane part of a mission budget (``scenario.ltdn_band_min``): the conservative LTDN law's
+    schedule over the whole mission from the scenario's state (analytics.ltdn_plan, the plans' own method),
+    deterministic - the fast model's Monte Carlo covers the in-plane part only."""
+    from dataclasses import replace
+
+    from analytics.case import build_case
+    from analytics.ltdn_plan import ltdn_part
+    from analytics.outcome import PlanOutcome
+    from planner.plan import Plan, PlanStatus
+
+    sc = replace(build_case(req.scenario, with_profile=False), horizon_s=req.years * DAYS_PER_YEAR * 86400.0)
+    empty = PlanOutcome(plan=Plan(strategy=req.scenario.strategy, status=PlanStatus.OPTIMAL, horizon_s=sc.horizon_s,
+                                  message="in-plane part not planned here"))
+    part = ltdn_part(req.scenario, empty, sc)
+    ms = part.schedule.maneuvers
+    return {"count": len(ms), "node_burns": sum(len(m.burns) for m in ms),
+            "dv_mps": float(sum(m.total_dv_mps for m in ms)), "propellant_kg": float(sum(m.propellant_kg for m in ms)),
+            "delta_i_deg": [math.degrees(m.delta_i_rad) for m in ms],
+            "max_excursion_min": part.report.max_excursion_min, "half_band_min": part.report.half_band_min,
+            "method": "conservative LTDN law over the mission (planner.ltdn_schedule; " + part.report.method
+                      + "); deterministic, propellant at the initial mass"}
 
 
 def budget_job(inputs: dict[str, Any], ctx: JobContext) -> dict[str, Any]:

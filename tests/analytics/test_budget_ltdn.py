@@ -28,3 +28,17 @@ def test_period_budget_splits_in_plane_and_out_of_plane() -> None:
     m0, isp = out["initial_mass_kg"], 215.0  # the cbers preset's Isp
     rocket = m0 * (1.0 - math.exp(-out["out_of_plane_dv_mps"] / (G0 * isp)))
     assert out["out_of_plane_propellant_kg"] == pytest.approx(rocket, rel=0.01)
+
+
+def test_monte_carlo_budget_adds_the_missions_out_of_plane_part() -> None:
+    # 5 years at ±10 min: one plane change about every law interval (~5 years for CBERS, docs/ltdn.md); the
+    # out-of-plane propellant follows the rocket equation of its ΔV (Tsiolkovsky) and adds to the in-plane p50
+    from analytics.jobs import mission_out_of_plane
+    from analytics.schema import BudgetRequest
+
+    req = BudgetRequest.model_validate({"years": 5.0, "samples": 1, "scenario": {"strategy": "nlp",
+                                                                                 "ltdn_band_min": 10.0}})
+    oop = mission_out_of_plane(req)
+    assert oop["count"] >= 1 and oop["max_excursion_min"] <= 10.0 + 1e-6
+    rocket = 1450.0 * (1.0 - math.exp(-oop["dv_mps"] / (G0 * 215.0)))
+    assert oop["propellant_kg"] == pytest.approx(rocket, rel=0.01)
