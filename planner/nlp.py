@@ -27,7 +27,8 @@ after each burn, ``Σ s_k ≤ budget``, ``s_k ≤ per-burn limit``, spacing ``t_
 inside allowed windows (blackouts removed). Scaling: days, km, km/day, Δa in 10 m, e in 1e-5, ΔV in mm/s.
 
 Solver: IPOPT with L-BFGS Hessian approximation first (fast to build, robust on this problem) and the
-exact Hessian as a retry (directly from ``PlanOptions.exact_hessian_min_count`` burns on); the arc
+exact Hessian as a retry (directly from ``PlanOptions.exact_hessian_min_count`` burns on when some arcs are
+non-convex, D̈ < 0; an exact-Hessian solve chosen that way that does not converge is retried with L-BFGS); the arc
 functions are SX graphs on uniform D̈ grids (MX otherwise) mapped over the arcs; the warm start is
 feasible, so ``mu_init`` is small and bounds are not pushed.
 Without an e tolerance Δe is fixed at the warm start's (towards the frozen point, free inside the two-burn
@@ -146,7 +147,8 @@ class PlanOptions:
     with the same count).
 
     Solver knobs: ``hessian`` (``'limited-memory'`` L-BFGS first, retried with the exact Hessian when it
-    fails, and the exact Hessian directly from ``exact_hessian_min_count`` burns on; ``'exact'`` only);
+    fails, and the exact Hessian directly from ``exact_hessian_min_count`` burns on if D'' < 0 somewhere (then
+    retried with L-BFGS when it fails); ``'exact'`` only);
     ``regularization`` ρ of the secondary objective ρ Σ(s² + (c_a Δa)²)/s_ref that
     removes the flat directions of the min-ΔV problem (the horizon ΔV only depends on the final drift rate);
     ``terminal``: ``'free'`` (minimise the ΔV spent inside the horizon, the literal request) or
@@ -179,7 +181,10 @@ class PlanOptions:
     hessian: Literal["limited-memory", "exact"] = "limited-memory"
     # from this count on 'limited-memory' starts with the exact Hessian: L-BFGS ran out of its 150 iterations on
     # every measured plan with >= 100 burns and non-convex arcs (2-5 years at ±100/±300 m; the retry then
-    # rebuilt and re-solved), while the 1-year plans (10-70 burns) converge as fast or faster with it
+    # rebuilt and re-solved), while the 1-year plans (10-70 burns) converge as fast or faster with it. Only with
+    # non-convex arcs (D'' < 0): on convex ones (solar maximum, ±100 m, 114-147 burns a year) the exact Hessian is
+    # strongly indefinite, IPOPT's inertia correction (lg rg 3.5-4.9) shrinks every step and 500 iterations end in
+    # Maximum_Iterations_Exceeded (CelesTrak 1991: 21 s, degraded), where L-BFGS converges in 40 (1.3 s)
     exact_hessian_min_count: int = 100
     regularization: float = 1e-3
     first_burn_late_weight: float = 0.0
@@ -993,8 +998,9 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
                                                 "the free drift leaves the dead-band and no burn is planned")
         return _finish(problem, opts, strategy, st, (), inf, "no burn needed over the horizon", lb, diag, t_wall,
                        satellite)
-    s_opts = opts  # the solver's options: the exact Hessian directly for large counts (PlanOptions)
-    if opts.hessian == "limited-memory" and K >= opts.exact_hessian_min_count:
+    s_opts = opts  # the solver's options: the exact Hessian directly for large counts with non-convex arcs
+    convex = _samples_per_arc(problem.model.ddot, opts) == 0
+    if opts.hessian == "limited-memory" and K >= opts.exact_hessian_min_count and not convex:
         s_opts = replace(opts, hessian="exact")
     built = _get_built(problem, K, s_opts, cache, _sampled(ws))
     diag["nlp_build_s"] = built.build_s
@@ -1031,6 +1037,17 @@ def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, c
                           "objective_mps": obj0 if math.isfinite(obj0) else None, "iterations": sol.iterations,
                           "solve_s": sol.solve_s, "verified": False, "hessian": "limited-memory (retried)"})
             sol = sol_x
+        elif sol.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and opts.hessian == "limited-memory":
+            # the exact Hessian chosen for a large count stalled (strongly indefinite: IPOPT's inertia correction
+            # shrinks every step): retry with L-BFGS, which needs no correction
+            built_l = _get_built(problem, K, opts, cache, _sampled(w))
+            sol_l = _solve_once(problem, built_l, w, "none", (1.0, 0.0, 0.0, 0.0, 0.0), *weights)
+            obj0 = float(np.sum(sol.x[sol.lay.s]) * SS)
+            tried.append({"source": w.source, "return_status": sol.return_status, "status": str(sol.status),
+                          "objective_mps": obj0 if math.isfinite(obj0) else None, "iterations": sol.iterations,
+                          "solve_s": sol.solve_s, "verified": False, "hessian": "exact (retried)"})
+            if sol_l.status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) or sol_l.f < sol.f:
+                sol = sol_l
         ep, da, dex, dey = _extract(sol)
         finite = bool(np.all(np.isfinite(sol.x))) and math.isfinite(sol.f)
         if finite:  # IPOPT relaxes bounds by 1e-8: snap the epochs back inside their windows

@@ -198,22 +198,38 @@ def test_nlp_jacobian_matches_finite_differences() -> None:
 
 def test_nlp_variants_agree_and_large_counts_start_with_the_exact_hessian() -> None:
     """The SX arc functions (uniform grid, fixed tables), the MX ones (parametric tables; a non-uniform grid) and
-    the exact Hessian from the start (``exact_hessian_min_count``) plan the same count and ΔV."""
+    the exact Hessian (``hessian='exact'``) plan the same count and ΔV."""
     t, dd = _samples(61.0)
     base = plan_optimal(REF, t, dd, 0.0, 0.0, (-100.0, 100.0), 60 * DAY, SAT)
     assert base.status == PlanStatus.OPTIMAL and base.diagnostics["hessian"] == "limited-memory"
     t2 = np.sort(np.append(t, t[10] + 1000.0))  # the same piecewise-linear D'' on a non-uniform grid
-    runs = [(t, dd, PlanOptions(fixed_tables=False)), (t, dd, PlanOptions(exact_hessian_min_count=base.maneuver_count)),
+    runs = [(t, dd, PlanOptions(fixed_tables=False)), (t, dd, PlanOptions(hessian="exact")),
             (t2, np.interp(t2, t, dd), PlanOptions())]
     for tt, dd_, opts in runs:
         plan = plan_optimal(REF, tt, dd_, 0.0, 0.0, (-100.0, 100.0), 60 * DAY, SAT, opts)
         assert plan.status == PlanStatus.OPTIMAL
         assert plan.maneuver_count == base.maneuver_count == plan.count_lower_bound
         assert plan.total_dv_mps == pytest.approx(base.total_dv_mps, rel=1e-4)
-        assert plan.diagnostics["hessian"] == ("exact" if opts.exact_hessian_min_count == base.maneuver_count
-                                               else "limited-memory")
+        assert plan.diagnostics["hessian"] == opts.hessian
     with pytest.raises(InputError, match="exact_hessian_min_count"):
         PlanOptions(exact_hessian_min_count=-1)
+
+
+def test_solar_maximum_plan_at_100_m_converges() -> None:
+    """Solar maximum at ±100 m (issue 18: a one-year ``nlp`` plan on CelesTrak 1991 ended ``degraded``, IPOPT
+    Maximum_Iterations_Exceeded after 500 exact-Hessian iterations). A D'' like that year's (CelesTrak 1991 through
+    the mean-element model: 6e-9 to 7e-8 m/s², mean ~3.5e-8, the 27-day rotation ±45 %) over 120 days, with the
+    count threshold of the exact Hessian lowered so this shorter horizon takes the same path as the year: the plan
+    converges (Solve_Succeeded, not the last iterate nor the warm start) with the proven minimum count."""
+    t = np.arange(0.0, 121 * DAY + 1.0, 6 * 3600.0)
+    dd = 3.5e-8 * (1.0 + 0.45 * np.sin(2 * np.pi * t / (27 * DAY)) + 0.2 * np.sin(2 * np.pi * t / (200 * DAY)))
+    plan = plan_optimal(REF, t, dd, 0.0, 0.0, (-100.0, 100.0), 120 * DAY, SAT,
+                        PlanOptions(e_tolerance=2e-4, exact_hessian_min_count=40))
+    assert plan.maneuver_count >= 40  # the threshold applies: a large count
+    assert plan.status == PlanStatus.OPTIMAL, plan.message
+    assert plan.diagnostics["ipopt"]["return_status"] == "Solve_Succeeded"
+    assert "fallback" not in plan.diagnostics
+    assert plan.maneuver_count == plan.count_lower_bound
 
 
 def test_status_vocabulary_and_input_errors() -> None:
