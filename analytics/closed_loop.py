@@ -636,22 +636,27 @@ def simulate(config: SimulationConfig, controller: Controller, truth_profile: So
             err2 = np.sum(((z - states[:, :3]) ** 2).reshape(m_blk, -1), axis=1)
             xs, ps, obs = nav.process_steps(times, z, sub, t_steps, loop.consts)
             obs_l = obs.tolist()
+            t_l = t_steps.tolist()
+            # the block's truth, estimates, fix count and error sums are stored up to the step it ends at (the
+            # controller sees none of them before; the GPS noise is consumed at the end, nothing draws it meanwhile)
+            truth_y[k:k + m_blk] = states[sub - 1::sub]
+            est_y[k:k + m_blk] = xs[:, :6]
+            i_end = m_blk - 1
             for i in range(m_blk):
                 kk = k + i
-                tk = float(t_steps[i])
+                tk = t_l[i]
                 loop.t_truth = tk
-                loop.gps.consume(sub)
-                gps_err2 += float(err2[i])
-                n_fix += sub
-                truth_y[kk] = states[(i + 1) * sub - 1]
-                est = xs[i, :6]
-                est_y[kk] = est
-                after_step(kk, tk, est, *obs_l[i])
+                after_step(kk, tk, est_y[kk], *obs_l[i])
                 if loop.truth_pending or loop.nav_pending:
                     if i < m_blk - 1:
                         nav.restore(tk, xs[i], ps[i], n_upd + (i + 1) * sub)
+                    i_end = i
                     break
-            k = kk + 1
+            loop.gps.consume(sub * (i_end + 1))
+            for e2 in err2[:i_end + 1].tolist():  # summed in step order, as step by step
+                gps_err2 += e2
+            n_fix += sub * (i_end + 1)
+            k = k + i_end + 1
             continue
         if nav is None:
             y = loop.truth_at(t_all[k:k + 1])[0]
