@@ -13,6 +13,13 @@ baseline's CPU seconds over today's.
         [--cases nlp3900,nlp100,galski] [--out benchmarks/results/closed_loop_speed.md]
 
 ``--out`` rewrites the table part of the file and keeps its notes from the heading "## What changed" on.
+
+Forecast-error runs (``--forecast-seeds 1,2,...``, issue 18): nlp-mpc years at ±1 km on the moderate truth with
+the controller's forecast wrong by a flux scale of 0.8 or 1.2 (``moderate@scale=k``) or a 9-day phase shift of
+the 27-day oscillation (``moderate@shift=9``), each seed once with the D'' ratio learning
+(``MpcSettings.learn_ddot_ratio``) and once without it, in this tree and the same run (``--workers`` subprocesses
+at a time). Reported: count, its ratio to the count lower bound of the truth's D'' (``planner.bounds``, the
+mean-element D'' of the truth profile at the reference a, hourly), days outside the band.
 """
 
 from __future__ import annotations
@@ -54,6 +61,106 @@ print("RESULT " + json.dumps({"wall_s": wall, "cpu_s": cpu, "count": s["maneuver
 """
 
 
+FORECASTS = ("moderate@scale=0.8", "moderate@scale=1.2", "moderate@shift=9")
+FORECAST_BAND_M = 1000.0
+
+_CHILD_FORECAST = r"""
+import json, sys, time
+from dataclasses import replace
+from analytics.closed_loop import SimulationConfig, simulate
+from analytics.scenario import Scenario, build_controller, ddot_model, load_profile
+from models import satellite as satellite_mod
+from models.reference import design_reference
+fc, band, seed, learn = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), sys.argv[4] == "1"
+sc = Scenario(law="nlp-mpc", profile="moderate", forecast=fc, deadband_m=band, days=365.0, seed=seed)
+w, c = time.perf_counter(), time.process_time()
+sat, ref = satellite_mod.preset(sc.satellite), design_reference(14, 9, 26, 10.5)
+truth = load_profile(sc.profile, sc.epoch, sc.days)
+forecast = load_profile(sc.forecast, sc.epoch, sc.days)
+ctl = build_controller(sc, ref, ddot_model(sc.ddot, forecast, sat, ref, sc.epoch, sc.days))
+ctl.settings = replace(ctl.settings, learn_ddot_ratio=learn)  # run_scenario's controller, learning on or off
+cfg = SimulationConfig(days=sc.days, deadband_m=sc.deadband_m, navigation=sc.navigation, seed=sc.seed)
+res = simulate(cfg, ctl, truth, sat, ref, sc.epoch, forecast_profile=forecast)
+s = res.summary
+print("RESULT " + json.dumps({"wall_s": time.perf_counter() - w, "cpu_s": time.process_time() - c,
+                              "count": s["maneuver_count"], "days_outside": s["time_outside_band_s"] / 86400.0,
+                              "ratio_end": ctl.ddot_ratio, "max_drift_m": s["max_drift_m"],
+                              "min_drift_m": s["min_drift_m"]}))
+"""
+
+
+def truth_count_bound(band_m: float, days: float = 365.0) -> int:
+    """The proven count lower bound of the truth's D'' (moderate, the default epoch) at ±band_m over the year."""
+    import numpy as np
+
+    from analytics.scenario import DEFAULT_EPOCH, load_profile
+    from models import satellite as satellite_mod
+    from models.reference import design_reference
+    from models.truth import default_truth, mean_element_model
+    from planner.bounds import count_lower_bound
+    from planner.prediction import (
+        ControlProblem,
+        DdotProfile,
+        DriftState,
+        PredictionModel,
+        ddot_profile_from_mean_model,
+        drift_rate_from_mean_model,
+    )
+
+    sat, ref = satellite_mod.preset("cbers"), design_reference(14, 9, 26, 10.5)
+    prof = load_profile("moderate", DEFAULT_EPOCH, days)
+    mp, ini = mean_element_model(default_truth(sat, DEFAULT_EPOCH, prof, ref), ref)
+    grid = np.arange(0.0, days * 86400.0 + 2 * 3600.0, 3600.0)
+    ddot = ddot_profile_from_mean_model(mp, ini, grid, hold_reference_a=True)
+    model = PredictionModel.from_reference(ref, DdotProfile(ddot.t_s, ddot.ddot_mps2, source="mean-element model"))
+    x0 = DriftState(0.0, 0.0, drift_rate_from_mean_model(mp, ini), float(ini.mean.ex), float(ini.mean.ey))
+    return int(count_lower_bound(ControlProblem(model, x0, -band_m, band_m, days * 86400.0)).count)
+
+
+def _run_child(code: str, args: list[str], tree: Path = ROOT) -> dict[str, Any]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(tree)
+    env.setdefault("NUMBA_CACHE_DIR", str(ROOT / ".numba_cache"))
+    proc = subprocess.run([sys.executable, "-c", code, *args], cwd=tree, env=env, capture_output=True, text=True)
+    for line in proc.stdout.splitlines():
+        if line.startswith("RESULT "):
+            out: dict[str, Any] = json.loads(line[7:])
+            return out
+    raise RuntimeError(f"{' '.join(args)} failed:\n{proc.stderr[-3000:]}")
+
+
+def forecast_runs(seeds: list[int], workers: int) -> list[str]:
+    """The forecast-error table (markdown lines): learning on and off side by side per forecast and seed."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    jobs = [(fc, seed, learn) for fc in FORECASTS for seed in seeds for learn in (False, True)]
+    with ThreadPoolExecutor(max(1, workers)) as ex:
+        futs = {j: ex.submit(_run_child, _CHILD_FORECAST, [j[0], str(FORECAST_BAND_M), str(j[1]), "1" if j[2]
+                                                            else "0"]) for j in jobs}
+        res = {j: f.result() for j, f in futs.items()}
+    for j, r in res.items():
+        print(f"forecast {j}: {json.dumps(r)}", file=sys.stderr, flush=True)
+    bound = truth_count_bound(FORECAST_BAND_M)
+    lines = [f"## Forecast-error runs (nlp-mpc, moderate truth, ±{FORECAST_BAND_M:g} m, 365 days)", "",
+             f"Count lower bound of the truth's D'' over the year: **{bound}** (the ratio's denominator; issue 18 "
+             "target: count ≤ 1.2 × bound and 0 days outside with learning). Each cell: without → with the learnt "
+             "D'' ratio (`MpcSettings.learn_ddot_ratio`), same tree, same run, same seed.", "",
+             "| forecast | seed | count | count / bound | days outside | learnt ratio at the end | CPU s |",
+             "|---|---|---|---|---|---|---|"]
+    for fc in FORECASTS:
+        for seed in seeds:
+            off, on = res[(fc, seed, False)], res[(fc, seed, True)]
+            lines.append(f"| {fc} | {seed} | {off['count']} → {on['count']} | {off['count'] / bound:.2f} → "
+                         f"{on['count'] / bound:.2f} | {off['days_outside']:.2f} → {on['days_outside']:.2f} | "
+                         f"{on['ratio_end']:.3f} | {off['cpu_s']:.0f} / {on['cpu_s']:.0f} |")
+        offs = [res[(fc, s_, False)] for s_ in seeds]
+        ons = [res[(fc, s_, True)] for s_ in seeds]
+        lines.append(f"| {fc} | worst | {max(r['count'] for r in offs)} → {max(r['count'] for r in ons)} | "
+                     f"{max(r['count'] for r in offs) / bound:.2f} → {max(r['count'] for r in ons) / bound:.2f} | "
+                     f"{max(r['days_outside'] for r in offs):.2f} → {max(r['days_outside'] for r in ons):.2f} | | |")
+    return [*lines, ""]
+
+
 def baseline_tree(rev: str) -> Path:
     """The baseline revision's files (``git archive``), extracted once into the temporary directory."""
     full = subprocess.run(["git", "rev-parse", rev], cwd=ROOT, check=True, capture_output=True,
@@ -90,8 +197,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--reps", type=int, default=1)
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--out", default=None, help="also write the markdown here")
+    ap.add_argument("--forecast-seeds", default="", help="seeds of the forecast-error runs (none: not run)")
+    ap.add_argument("--workers", type=int, default=2, help="forecast-error runs at a time")
     args = ap.parse_args(argv)
     keys = [k.strip() for k in args.cases.split(",") if k.strip()]
+    seeds = [int(x) for x in args.forecast_seeds.split(",") if x.strip()]
     for k in keys:
         if k not in CASES:
             ap.error(f"--cases: '{k}' is not one of {', '.join(CASES)}")
@@ -138,6 +248,8 @@ def main(argv: list[str] | None = None) -> None:
         "|---|---|---|---|---|---|---|---|---|---|",
         *rows, "",
     ]
+    if seeds:
+        lines += forecast_runs(seeds, args.workers)
     text = "\n".join(lines)
     print(text)
     if args.out:

@@ -59,6 +59,15 @@ dḊ/dΔa is learnt from the controller's own burns: once a full lock-out of pos
 burn's Ḋ jump is fitted without its prior from the data before and after it (``_fit(jump_prior=False)``);
 the gain is the least squares through the origin of the jumps against Δa, with the prior (``gain_per_s``,
 default Galski Eq 13) as one pseudo-burn of ``gain_prior_weight_m``.
+
+The bias of the D̈ forecast is learnt the same way (``learn_ddot_ratio``, :meth:`NlpMpcController._learn_ratio`):
+along an arc, the change of the fitted Ḋ̂ between decisions at least ``ratio_min_interval_s`` apart against the
+forecast's ∫D̈ over the same time gives a sample of the ratio ρ of the observed to the forecast D̈; ρ is their
+weighted least squares with exponential forgetting (``ratio_tau_s``, 10 days) and a prior ρ = 1 (1-σ
+``ratio_prior_sigma``). The planning forecast is the forecast times ρ, and the fit removes ρ times the forecast's
+double integral (computed from the one least-squares solve: the fit is linear in it, ``_Fit.scaled``). A forecast
+F10.7 20 % low or high (a scale error) is a constant ρ (≈ 1.25 or 0.8 on the drag D̈ at moderate activity); a
+9-day phase error of the 27-day oscillation a ρ the forgetting follows with a lag of days.
 """
 
 from __future__ import annotations
@@ -135,6 +144,13 @@ class MpcSettings:
     keep_min_lead_s: float = 5 * DAY  # ... only while the plan's first burn is at least this far
     keep_max_age_s: float = 7 * DAY  # ... and the plan at most this old
     keep_tolerance_fraction: float = 0.01  # ... and the estimate within this fraction of the band of its prediction
+    learn_ddot_ratio: bool = True  # learn the ratio of the observed to the forecast D̈ (NlpMpcController._learn_ratio)
+    ratio_tau_s: float = 10 * DAY  # ... its memory (exponential forgetting of the samples)
+    ratio_prior_sigma: float = 0.3  # ... prior 1-σ of the ratio about 1
+    ratio_min_interval_s: float = 0.5 * DAY  # ... a sample spans at least this long of one arc
+    ratio_model_sigma: float = 0.02  # ... relative 1-σ of a sample beyond the fits' (in-arc model error)
+    ratio_bounds: tuple[float, float] = (0.33, 3.0)  # ... clipped to this range
+    ratio_huber: float = 3.0  # ... samples further off than this many σ are down-weighted (Huber)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.d_min_m) and math.isfinite(self.d_max_m) and self.d_min_m < self.d_max_m):
@@ -156,7 +172,12 @@ class MpcSettings:
                   ("top_ddot_window_s", self.top_ddot_window_s, 0.0, 3660 * DAY),
                   ("keep_min_lead_s", self.keep_min_lead_s, 3 * DAY, 3660 * DAY),
                   ("keep_max_age_s", self.keep_max_age_s, 0.0, 3660 * DAY),
-                  ("keep_tolerance_fraction", self.keep_tolerance_fraction, 0.0, 0.1))
+                  ("keep_tolerance_fraction", self.keep_tolerance_fraction, 0.0, 0.1),
+                  ("ratio_tau_s", self.ratio_tau_s, 3600.0, 3660 * DAY),
+                  ("ratio_prior_sigma", self.ratio_prior_sigma, 1e-3, 10.0),
+                  ("ratio_min_interval_s", self.ratio_min_interval_s, 600.0, 30 * DAY),
+                  ("ratio_model_sigma", self.ratio_model_sigma, 0.0, 1.0),
+                  ("ratio_huber", self.ratio_huber, 0.5, 100.0))
         for name, value, lo, hi in checks:
             if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
                 raise InputError(f"settings.{name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
@@ -167,7 +188,12 @@ class MpcSettings:
                                                               and lo <= v <= hi)):
                 raise InputError(f"settings.{name} = {v!r} s is outside the allowed range [{lo:g}, {hi:g}] s (or None)")
         g = self.gain_per_s
-        for name in ("robust", "learn_gain", "fit_across_burns", "plan_with_ddot_offset", "keep_coasting_plans"):
+        lo_r, hi_r = self.ratio_bounds
+        if not (math.isfinite(lo_r) and math.isfinite(hi_r) and 0.0 < lo_r <= 1.0 <= hi_r <= 100.0):
+            raise InputError(f"settings.ratio_bounds = {self.ratio_bounds!r} is outside the allowed range: "
+                             "0 < low <= 1 <= high <= 100")
+        for name in ("robust", "learn_gain", "fit_across_burns", "plan_with_ddot_offset", "keep_coasting_plans",
+                     "learn_ddot_ratio"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"settings.{name} = {getattr(self, name)!r} is not a bool")
         if g is not None and not (isinstance(g, int | float) and math.isfinite(g) and -1e-3 <= g < 0.0):
@@ -192,6 +218,7 @@ class MpcDecision:
     gain_per_s: float = math.nan
     ddot_offset_mps2: float = 0.0
     first_arc_min_m: float = math.nan  # the plan's lowest D on the arc after its first burn (model)
+    ddot_ratio: float = 1.0  # the learnt ratio of the observed to the forecast D̈ the plan used
 
 
 @dataclass
@@ -213,6 +240,20 @@ class _Fit:
     ey: float
     ddot_offset_mps2: float
     last_jump_mps: float  # fitted Ḋ jump of the last executed burn (nan when it is not in the fit)
+    # the change of (D̂, Ḋ̂, last jump) per unit of the forecast's scale in the fit (the data minus ρ E: the fit is
+    # linear, so the fit with the forecast times ρ is this one plus (ρ − 1) times these)
+    d_per_ratio_m: float = 0.0
+    d_dot_per_ratio_mps: float = 0.0
+    jump_per_ratio_mps: float = 0.0
+
+    def scaled(self, ratio: float) -> _Fit:
+        """The fit with the forecast's D̈ times ``ratio`` (its double integral removed from the data)."""
+        if ratio == 1.0:
+            return self
+        k = ratio - 1.0
+        return replace(self, d_m=self.d_m + k * self.d_per_ratio_m,
+                       d_dot_mps=self.d_dot_mps + k * self.d_dot_per_ratio_mps,
+                       last_jump_mps=self.last_jump_mps + k * self.jump_per_ratio_mps)
 
 
 @dataclass
@@ -238,7 +279,10 @@ class NlpMpcController:
         self.ref = ref
         self._ddot_src = ddot
         self._samples: dict[int, float] = {}
-        self._obs: list[Observation] = []
+        # the observations of the fit window as rows (t, D, σ_D, e_x, e_y, u) of a growing array, rows [_n0, _n1)
+        self._ob = np.empty((4096, 6))
+        self._n0 = 0
+        self._n1 = 0
         self._last_burn_t = -math.inf
         self._next_decision_t = -math.inf
         self._pending: _Pending | None = None
@@ -253,9 +297,15 @@ class NlpMpcController:
         self._gain_den = settings.gain_prior_weight_m ** 2
         self.gain_samples: list[tuple[float, float, float]] = []  # (t_burn, Δa, measured jump / Δa)
         self._burns: list[_Burn] = []  # executed burns still inside the fit window
+        # the ratio of the observed to the forecast D̈ (_learn_ratio): forgetting sums, the prior kept apart
+        self._ratio_num = 0.0
+        self._ratio_den = 0.0
+        self._ratio_t = -math.inf
+        self._ratio_anchor: tuple[float, float, float, float, float] | None = None  # t, Ḋ̂, dḊ̂/dρ, σ_Ḋ, last burn
+        self.ratio_samples: list[tuple[float, float, float]] = []  # (t, ΔḊ observed / ΔḊ forecast, weight)
         self.last_plan: Plan | None = None  # the last solved plan and its problem
         self.last_problem: ControlProblem | None = None
-        self._solved: tuple[float, float, float] | None = None  # (t, gain, last burn) of the last solve
+        self._solved: tuple[float, float, float, float] | None = None  # (t, gain, last burn, ratio) of the last solve
         self._options = options or PlanOptions(n_starts=settings.n_starts, time_limit_s=5.0,
                                                min_spacing_s=settings.min_spacing_s, first_burn_late_weight=1.0,
                                                terminal="drift_rate", max_iter=300)
@@ -309,12 +359,13 @@ class NlpMpcController:
                 t0 = max(t0, self._burns[-1].t_last_s)
             elif len(self._burns) > 1:  # gain learning: both sides of the last burn, back to the one before
                 t0 = max(t0, self._burns[-2].t_last_s)
-        quiet = [(b.t_first_s - 300.0, b.t_last_s + 300.0) for b in self._burns]
-        obs = [o for o in self._obs if o.t_s >= t0 and not any(lo <= o.t_s <= hi for lo, hi in quiet)]
-        t = np.array([o.t_s for o in obs])
-        d = np.array([o.drift_m for o in obs])
-        u = np.array([o.u_rad for o in obs])
-        sig = np.array([max(o.drift_sigma_m, 1e-3) for o in obs])
+        buf = self._ob[self._n0:self._n1]
+        sel = buf[:, 0] >= t0
+        for b in self._burns:  # observations inside a burn's execution are left out
+            sel &= ~((buf[:, 0] >= b.t_first_s - 300.0) & (buf[:, 0] <= b.t_last_s + 300.0))
+        obs = buf[sel]
+        t, d, u = obs[:, 0], obs[:, 1], obs[:, 5]
+        sig = np.maximum(obs[:, 2], 1e-3)
         fit_prof = self._profile(min(t0, float(t[0])), t_now, prune=False)
         e_curv = np.asarray(excess(NumpyOps(fit_prof), t_now, t))
         x = (t - t_now) / DAY
@@ -341,7 +392,10 @@ class NlpMpcController:
                 rows.append(np.eye(1, n_col, j_col + k) / sj)
                 ys.append(np.array([j0 / sj]))
         aw, y = np.vstack(rows), np.concatenate(ys)
-        coef, *_ = np.linalg.lstsq(aw, y, rcond=None)
+        # a second right-hand side: minus the forecast's excess (the coefficients' change per unit forecast scale)
+        y_e = np.concatenate([-e_curv * w, np.zeros(y.size - e_curv.size)])
+        both, *_ = np.linalg.lstsq(aw, np.column_stack((y, y_e)), rcond=None)
+        coef, sens = both[:, 0], both[:, 1]
         resid = y - aw @ coef
         chi2 = float(resid @ resid) / max(1, len(y) - n_col)
         cov = np.linalg.pinv(aw.T @ aw) * max(chi2, 1.0)
@@ -350,14 +404,16 @@ class NlpMpcController:
         if np.count_nonzero(post) < 10:
             post = np.ones_like(t, dtype=bool)
         ae = a[post][:, [0, 1, *range(2 + n_c, 6 + n_c)]]
-        ex_c, *_ = np.linalg.lstsq(ae, np.array([o.ex for o in obs])[post], rcond=None)
-        ey_c, *_ = np.linalg.lstsq(ae, np.array([o.ey for o in obs])[post], rcond=None)
+        exy, *_ = np.linalg.lstsq(ae, obs[post][:, 3:5], rcond=None)
+        ex_c, ey_c = exy[:, 0], exy[:, 1]
         last_in_fit = bool(burns) and burns[-1] is self._burns[-1]  # ``burns`` is a suffix of ``_burns``
         # e rotates slowly (period ~ 120 d): the intercept of a linear fit is the mean e at t_now
+        j_last = j_col + len(burns) - 1
         return _Fit(float(coef[0]), float(coef[1]) / DAY, math.sqrt(max(cov[0, 0], 0.0)),
                     math.sqrt(max(cov[1, 1], 0.0)) / DAY, float(ex_c[0]), float(ey_c[0]),
                     float(coef[2]) / DAY**2 if n_c else 0.0,
-                    float(coef[j_col + len(burns) - 1]) / DAY if last_in_fit else math.nan)
+                    float(coef[j_last]) / DAY if last_in_fit else math.nan,
+                    float(sens[0]), float(sens[1]) / DAY, float(sens[j_last]) / DAY if last_in_fit else 0.0)
 
     def _corrected(self, profile: DdotProfile, t_now: float, offset: float) -> DdotProfile:
         """The forecast plus the fitted offset, decaying with ``ddot_offset_tau_s`` after t_now."""
@@ -368,6 +424,16 @@ class NlpMpcController:
         return DdotProfile(t, profile.ddot_mps2 + offset * decay, source=profile.source + " + fitted offset")
 
     # ---- Controller protocol ---------------------------------------------------------------------
+    @property
+    def ddot_ratio(self) -> float:
+        """Current estimate of the ratio of the observed to the forecast D̈ (1 without learning)."""
+        st = self.settings
+        if not st.learn_ddot_ratio:
+            return 1.0
+        w0 = 1.0 / st.ratio_prior_sigma ** 2
+        r = (self._ratio_num + w0) / (self._ratio_den + w0)
+        return min(max(r, st.ratio_bounds[0]), st.ratio_bounds[1])
+
     @property
     def gain_per_s(self) -> float:
         """Current estimate of dḊ/dΔa (1/s)."""
@@ -388,19 +454,27 @@ class NlpMpcController:
         t = obs.t_s
         if not (math.isfinite(t) and math.isfinite(obs.drift_m)):
             raise InputError(f"observation: t_s = {t!r}, drift_m = {obs.drift_m!r} must be finite")
-        self._obs.append(obs)
+        if self._n1 == self._ob.shape[0]:  # full: move the window's rows to the front, grow if still full
+            n = self._n1 - self._n0
+            if n > self._ob.shape[0] // 2:
+                grown = np.empty((2 * self._ob.shape[0], 6))
+                grown[:n] = self._ob[self._n0:self._n1]
+                self._ob = grown
+            else:
+                self._ob[:n] = self._ob[self._n0:self._n1]
+            self._n0, self._n1 = 0, n
+        self._ob[self._n1] = (t, obs.drift_m, obs.drift_sigma_m, obs.ex, obs.ey, obs.u_rad)
+        self._n1 += 1
         keep = t - self.settings.fit_window_s
-        if self._obs and self._obs[0].t_s < keep - 3600.0:
-            i = 0  # observations come in increasing time: drop the leading ones older than the window
-            while i < len(self._obs) and self._obs[i].t_s < keep:
-                i += 1
-            del self._obs[:i]
+        if self._ob[self._n0, 0] < keep - 3600.0:
+            # observations come in increasing time: drop the leading ones older than the window
+            self._n0 += int(np.searchsorted(self._ob[self._n0:self._n1, 0], keep, side="left"))
             self._burns = [b for b in self._burns if b.t_last_s >= keep]
         if self._pending is not None and t >= self._pending.t_s:
             p = self._pending
             self._pending = None
             return ManeuverCommand(t, p.delta_a_m, p.delta_ex, p.delta_ey, p.reason)
-        span = t - max(self._obs[0].t_s, self._last_burn_t)
+        span = t - max(self._ob[self._n0, 0], self._last_burn_t)
         if t < self._next_decision_t or span < self.settings.min_fit_s:
             return None
         if t < self._last_burn_t + self.settings.lockout_s:
@@ -418,12 +492,17 @@ class NlpMpcController:
     def _decide(self, t_now: float) -> None:
         st = self.settings
         wall = time.perf_counter()
-        span = t_now - max(self._obs[0].t_s, self._last_burn_t)  # post-burn data
+        span = t_now - max(self._ob[self._n0, 0], self._last_burn_t)  # post-burn data
         self._learn_gain(t_now, span)
-        fit = self._fit(t_now)
+        fit_raw = self._fit(t_now)
+        self._learn_ratio(t_now, span, fit_raw)
+        ratio = self.ddot_ratio
+        fit = fit_raw.scaled(ratio)  # the fit against the learnt forecast (its D̈ times the ratio)
         d_hat, v_hat, s_d, s_v, ex, ey, c_hat = (fit.d_m, fit.d_dot_mps, fit.sigma_d_m, fit.sigma_d_dot_mps, fit.ex,
                                                  fit.ey, fit.ddot_offset_mps2)
         profile = self._profile(t_now)
+        if ratio != 1.0:
+            profile = DdotProfile(profile.t_s, profile.ddot_mps2 * ratio, source=profile.source + " x learnt ratio")
         if st.plan_with_ddot_offset:
             profile = self._corrected(profile, t_now, c_hat)
         model = replace(PredictionModel.from_reference(self.ref, profile), gain_per_s=self.gain_per_s)
@@ -492,7 +571,7 @@ class NlpMpcController:
                 plan = solve_problem(problem, options, self._cache, strategy_label="nlp-mpc")
             self.last_problem = problem
             self.last_plan = plan
-            self._solved = (t_now, self.gain_per_s, self._last_burn_t)
+            self._solved = (t_now, self.gain_per_s, self._last_burn_t, ratio)
         first = plan.maneuvers[0] if plan.maneuvers else None
         usable = plan.status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) or (
             plan.status == PlanStatus.INFEASIBLE and first is not None)
@@ -527,11 +606,12 @@ class NlpMpcController:
                                           str(plan.status), plan.maneuver_count,
                                           plan.count_lower_bound, None if first is None else first.epoch_s,
                                           None if first is None else first.delta_a_m,
-                                          time.perf_counter() - wall, self.gain_per_s, c_hat, arc_min))
+                                          time.perf_counter() - wall, self.gain_per_s, c_hat, arc_min, ratio))
 
     def _kept_plan(self, t_now: float, problem: ControlProblem) -> Plan | None:
         """The last solved plan, if a re-plan now could not change what the controller does
-        (``keep_coasting_plans``): it was solved with the same gain and no burn since, its first burn is at
+        (``keep_coasting_plans``): it was solved with the same gain, no burn since and the D̈ ratio within
+        ``keep_tolerance_fraction`` of today's, its first burn is at
         least ``keep_min_lead_s`` away (so the next decision comes ``coast_replan_s`` later either way, and no
         command is due), it is at most ``keep_max_age_s`` old, the band's top is the same within the tolerance,
         and the estimate agrees with its prediction for now: |ΔD| and |ΔḊ| × (time to its first burn) within
@@ -542,10 +622,11 @@ class NlpMpcController:
             return None
         if plan.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) or not plan.maneuvers:
             return None
-        t_solved, gain, last_burn = solved
+        t_solved, gain, last_burn, ratio = solved
         lead = plan.maneuvers[0].epoch_s - t_now
         min_lead = max(st.keep_min_lead_s, st.coast_replan_s + 2 * DAY)  # a fresh plan would coast a full interval
         if gain != self.gain_per_s or last_burn != self._last_burn_t or lead < min_lead \
+                or abs(ratio - self.ddot_ratio) > st.keep_tolerance_fraction \
                 or t_now - t_solved > st.keep_max_age_s:
             return None
         tol = st.keep_tolerance_fraction * (st.d_max_m - st.d_min_m)
@@ -555,6 +636,47 @@ class NlpMpcController:
         dd = abs(problem.x0.d_m - float(pred.d_m[0]))
         dv = abs(problem.x0.d_dot_mps - float(pred.d_dot_mps[0]))
         return plan if dd <= tol and dv * lead <= tol else None
+
+    def _learn_ratio(self, t_now: float, span: float, fit: _Fit) -> None:
+        """The ratio ρ of the observed to the forecast D̈, learnt from the controller's own navigation: between two
+        decisions of one arc (no burn between, each fit spanning a full lock-out of post-burn data, at least
+        ``ratio_min_interval_s`` apart) the fitted Ḋ̂ changed by ΔḊ̂ where the forecast says ΔI1 = ∫D̈ dt. Both
+        Ḋ̂ are taken from fits against the forecast times the current ρ (``_Fit.scaled``: a fit against the wrong
+        curvature biases Ḋ̂ by a share of the D̈ error that grows with its window, 1-2 days after a burn), so the
+        increment measures the truth's. ρ is the weighted least squares of ΔḊ̂ = ρ ΔI1 (weights 1/(σ_Ḋ1² + σ_Ḋ2²
+        + (``ratio_model_sigma`` ΔI1)²)) with exponential forgetting (``ratio_tau_s``) and the prior ρ = 1 of 1-σ
+        ``ratio_prior_sigma`` (not forgotten), samples more than ``ratio_huber`` σ off the estimate down-weighted
+        (Huber); clipped to ``ratio_bounds``. A forecast of the wrong level (an F10.7
+        scale error) gives a constant ρ; a phase error of the 27-day oscillation a ρ that the forgetting follows."""
+        st = self.settings
+        if not st.learn_ddot_ratio or span < 0.99 * max(st.lockout_s, st.min_fit_s):
+            return
+        anchor = self._ratio_anchor
+        here = (t_now, fit.d_dot_mps, fit.d_dot_per_ratio_mps, fit.sigma_d_dot_mps, self._last_burn_t)
+        if anchor is None or anchor[4] != self._last_burn_t:
+            self._ratio_anchor = here  # the first full fit of this arc
+            return
+        t_a, v_a, sv_a, sig_a, _ = anchor
+        if t_now - t_a < st.ratio_min_interval_s:
+            return
+        self._ratio_anchor = here
+        k = self.ddot_ratio - 1.0
+        y = (fit.d_dot_mps + k * fit.d_dot_per_ratio_mps) - (v_a + k * sv_a)
+        ops = NumpyOps(self._profile(t_a, t_now, prune=False))
+        x = float(ops.i1(t_now)) - float(ops.i1(t_a))
+        var = fit.sigma_d_dot_mps ** 2 + sig_a ** 2 + (st.ratio_model_sigma * x) ** 2
+        if not (math.isfinite(x) and math.isfinite(y) and var > 0.0) or x == 0.0:
+            return
+        decay = math.exp(-(t_now - self._ratio_t) / st.ratio_tau_s) if math.isfinite(self._ratio_t) else 0.0
+        # Huber weight: a sample more than ratio_huber σ off the current estimate (e.g. a fit window straddling a
+        # step of D̈ the forecast grid smooths) counts as one exactly that far off
+        resid = abs(y / x - self.ddot_ratio) * abs(x) / math.sqrt(var)
+        if resid > st.ratio_huber:
+            var *= resid / st.ratio_huber
+        self._ratio_num = self._ratio_num * decay + x * y / var
+        self._ratio_den = self._ratio_den * decay + x * x / var
+        self._ratio_t = t_now
+        self.ratio_samples.append((t_now, y / x, x * x / var))
 
     def _learn_gain(self, t_now: float, span: float) -> None:
         """Once a full lock-out of post-burn data exists, the last burn's Ḋ jump fitted without its prior
@@ -566,9 +688,9 @@ class NlpMpcController:
             return
         b = self._burns[-1]
         b.learnt = True
-        if b.delta_a_m == 0.0 or self._obs[0].t_s > b.t_first_s - st.min_fit_s:
+        if b.delta_a_m == 0.0 or self._ob[self._n0, 0] > b.t_first_s - st.min_fit_s:
             return  # no pre-burn data to compare with
-        jump = self._fit(t_now, jump_prior=False).last_jump_mps
+        jump = self._fit(t_now, jump_prior=False).scaled(self.ddot_ratio).last_jump_mps
         g = jump / b.delta_a_m
         if not math.isfinite(g):
             return

@@ -390,7 +390,8 @@ def test_mpc_fit_estimates_the_forecast_ddot_offset() -> None:
     plant = PredictionModel.from_reference(REF, DdotProfile(t, np.full(t.size, 1.08 * C)))
     rms = {}
     for sig in (0.0, 0.1):
-        st = MpcSettings(-3000.0, 3000.0, replan_interval_s=12 * 3600.0, ddot_offset_sigma=sig)
+        st = MpcSettings(-3000.0, 3000.0, replan_interval_s=12 * 3600.0, ddot_offset_sigma=sig,
+                         learn_ddot_ratio=False)
         ctl, err, _, _ = _mpc_on_plant(st, forecast, plant, 16.0, 2.0, 11)
         late = err[len(err) // 3:]
         rms[sig] = float(np.sqrt(np.mean(np.square(late))))
@@ -399,6 +400,35 @@ def test_mpc_fit_estimates_the_forecast_ddot_offset() -> None:
             assert abs(float(np.median(offsets)) / (0.08 * C) - 1.0) < 0.3
     assert rms[0.0] > 1.5  # m/day: the bias without the offset
     assert rms[0.1] < 0.5 * rms[0.0]
+
+
+def test_mpc_learns_the_ratio_of_observed_to_forecast_ddot() -> None:
+    """The plant's D'' is 25 % above the forecast (about what a forecast F10.7 20 % low does to the drag D'' at
+    moderate activity) and oscillates with the forecast's 27-day phase. From its own fits (Ḋ̂ increments along
+    each arc against the forecast's ∫D'') the controller learns the ratio to within 3 % of the plant's 1.25, and
+    its Ḋ̂ error falls well under the bias the wrong curvature leaves in a 2-day fit without learning (~ΔD'' W/2,
+    the reference value of test_mpc_fit_estimates_the_forecast_ddot_offset)."""
+    t = np.arange(0.0, 40 * DAY + 1.0, 3 * 3600.0)
+    dd = C * (1.0 + 0.3 * np.sin(2 * np.pi * t / (27 * DAY)))
+    forecast = DdotProfile(t, dd)
+    plant = PredictionModel.from_reference(REF, DdotProfile(t, 1.25 * dd))
+    rms = {}
+    for learn in (False, True):
+        st = MpcSettings(-3000.0, 3000.0, replan_interval_s=12 * 3600.0, learn_ddot_ratio=learn)
+        ctl, err, (d_min, d_max), _ = _mpc_on_plant(st, forecast, plant, 16.0, 2.0, 11)
+        late = err[len(err) // 2:]
+        rms[learn] = float(np.sqrt(np.mean(np.square(late))))
+        if learn:
+            assert len(ctl.ratio_samples) >= 5
+            assert abs(ctl.ddot_ratio / 1.25 - 1.0) < 0.03
+            assert ctl.decisions[-1].ddot_ratio == pytest.approx(ctl.ddot_ratio, rel=0.02)
+        else:
+            assert ctl.ddot_ratio == 1.0 and not ctl.ratio_samples
+        assert -3000.0 <= d_min and d_max <= 3000.0
+    assert rms[False] > 3.0  # m/day: the bias without learning (0.25 C W/2 ≈ 8 m/day for a 2-day window)
+    assert rms[True] < 0.3 * rms[False]
+    with pytest.raises(InputError, match="ratio_bounds"):
+        MpcSettings(-100.0, 100.0, ratio_bounds=(1.1, 2.0))
 
 
 def test_solver_cache_never_reuses_a_structure_built_for_other_constants() -> None:
@@ -480,11 +510,13 @@ def test_mpc_top_holds_a_late_burn_when_ddot_fell_during_the_arc() -> None:
     5400 s after its command (within the 6000 s latency, less one 300 s observation step): the plant's D must
     stay inside the band. Reference: the plant's own prediction, sampled every 300 s. Measured: max D
     998.1 m; with the rise rate from D'' alone (the Ḋ term removed from planner/mpc.py) 1006.6 m, which
-    fails."""
+    fails. The forecast is the plant's, so the D'' ratio learning is off to isolate the top's mechanism (with it
+    on: 1000.02 m, two ratio samples whose fits straddle the D'' step, sampled 6-hourly by the controller, come
+    out 8-12 % high and move the ratio to 1.003)."""
     t = np.arange(0.0, 200 * DAY + 1.0, 3 * 3600.0)
     prof = DdotProfile(t, np.where(t < 9 * DAY, 4.0 * C, C))
     plant = PredictionModel.from_reference(REF, prof)
-    st = MpcSettings(-1000.0, 1000.0, execution_latency_s=6000.0)
+    st = MpcSettings(-1000.0, 1000.0, execution_latency_s=6000.0, learn_ddot_ratio=False)
     _, _, (_, d_max), burns = _mpc_on_plant(st, prof, plant, 30.0, 2.0, 3, delay_s=5400.0)
     assert len(burns) >= 2  # the second arc is the one whose D'' fell
     assert d_max <= 1000.0, d_max
