@@ -145,7 +145,9 @@ class MpcSettings:
     keep_max_age_s: float = 7 * DAY  # ... and the plan at most this old
     keep_tolerance_fraction: float = 0.01  # ... and the estimate within this fraction of the band of its prediction
     learn_ddot_ratio: bool = True  # learn the ratio of the observed to the forecast D̈ (NlpMpcController._learn_ratio)
-    ratio_tau_s: float = 10 * DAY  # ... its memory (exponential forgetting of the samples)
+    ratio_tau_s: float = 20 * DAY  # ... its memory (exponential forgetting of the samples)
+    bias_period_s: float | None = 27 * DAY  # ... and an error harmonic of this period (solar rotation); None: none
+    harmonic_prior_sigma: float = 0.15  # ... prior 1-σ of its cos/sin amplitudes, fraction of the first forecast's mean
     ratio_prior_sigma: float = 0.3  # ... prior 1-σ of the ratio about 1
     ratio_min_interval_s: float = 0.5 * DAY  # ... a sample spans at least this long of one arc
     ratio_model_sigma: float = 0.02  # ... relative 1-σ of a sample beyond the fits' (in-arc model error)
@@ -177,11 +179,13 @@ class MpcSettings:
                   ("ratio_prior_sigma", self.ratio_prior_sigma, 1e-3, 10.0),
                   ("ratio_min_interval_s", self.ratio_min_interval_s, 600.0, 30 * DAY),
                   ("ratio_model_sigma", self.ratio_model_sigma, 0.0, 1.0),
-                  ("ratio_huber", self.ratio_huber, 0.5, 100.0))
+                  ("ratio_huber", self.ratio_huber, 0.5, 100.0),
+                  ("harmonic_prior_sigma", self.harmonic_prior_sigma, 1e-3, 10.0))
         for name, value, lo, hi in checks:
             if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
                 raise InputError(f"settings.{name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
         for name, lo, hi in (("command_lead_s", 0.0, DAY), ("mission_end_slack_s", 0.0, 30 * DAY),
+                             ("bias_period_s", 2 * DAY, 3660 * DAY),
                              ("mission_end_s", 1.0, 3660 * DAY)):
             v = getattr(self, name)
             if v is not None and (isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
@@ -242,18 +246,29 @@ class _Fit:
     last_jump_mps: float  # fitted Ḋ jump of the last executed burn (nan when it is not in the fit)
     # the change of (D̂, Ḋ̂, last jump) per unit of the forecast's scale in the fit (the data minus ρ E: the fit is
     # linear, so the fit with the forecast times ρ is this one plus (ρ − 1) times these)
-    d_per_ratio_m: float = 0.0
-    d_dot_per_ratio_mps: float = 0.0
-    jump_per_ratio_mps: float = 0.0
+    # per component θ of the forecast's bias model (NlpMpcController._bias_ddot: the forecast times θ0, the cos and
+    # sin of the error harmonic times θ1, θ2)
+    d_per_bias_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    d_dot_per_bias_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    jump_per_bias_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
-    def scaled(self, ratio: float) -> _Fit:
-        """The fit with the forecast's D̈ times ``ratio`` (its double integral removed from the data)."""
-        if ratio == 1.0:
+    def corrected(self, theta: FloatArray) -> _Fit:
+        """The fit against the forecast plus its learnt bias θ (its double integral removed from the data too)."""
+        if not np.any(theta):
             return self
-        k = ratio - 1.0
-        return replace(self, d_m=self.d_m + k * self.d_per_ratio_m,
-                       d_dot_mps=self.d_dot_mps + k * self.d_dot_per_ratio_mps,
-                       last_jump_mps=self.last_jump_mps + k * self.jump_per_ratio_mps)
+        th = [float(v) for v in theta]
+
+        def dot(sens: tuple[float, float, float]) -> float:
+            return sum(a * b for a, b in zip(th, sens, strict=True))
+
+        return replace(self, d_m=self.d_m + dot(self.d_per_bias_m),
+                       d_dot_mps=self.d_dot_mps + dot(self.d_dot_per_bias_mps),
+                       last_jump_mps=self.last_jump_mps + dot(self.jump_per_bias_mps))
+
+
+def _three(v: Any) -> tuple[float, float, float]:
+    a = np.broadcast_to(np.asarray(v, dtype=float), (3,))
+    return (float(a[0]), float(a[1]), float(a[2]))
 
 
 @dataclass
@@ -297,15 +312,16 @@ class NlpMpcController:
         self._gain_den = settings.gain_prior_weight_m ** 2
         self.gain_samples: list[tuple[float, float, float]] = []  # (t_burn, Δa, measured jump / Δa)
         self._burns: list[_Burn] = []  # executed burns still inside the fit window
-        # the ratio of the observed to the forecast D̈ (_learn_ratio): forgetting sums, the prior kept apart
-        self._ratio_num = 0.0
-        self._ratio_den = 0.0
+        # the bias of the D̈ forecast (_learn_ratio): normal equations with forgetting, the prior kept apart
+        self._bias_m = np.zeros((3, 3))
+        self._bias_v = np.zeros(3)
         self._ratio_t = -math.inf
-        self._ratio_anchor: tuple[float, float, float, float, float] | None = None  # t, Ḋ̂, dḊ̂/dρ, σ_Ḋ, last burn
+        self._c_ref = 0.0  # m/s², the D̈ scale of the harmonic (the first forecast's mean |D̈|)
+        self._ratio_anchor: tuple[float, float, FloatArray, float, float] | None = None  # t, Ḋ̂, dḊ̂/dθ, σ_Ḋ, burn
         self.ratio_samples: list[tuple[float, float, float]] = []  # (t, ΔḊ observed / ΔḊ forecast, weight)
         self.last_plan: Plan | None = None  # the last solved plan and its problem
         self.last_problem: ControlProblem | None = None
-        self._solved: tuple[float, float, float, float] | None = None  # (t, gain, last burn, ratio) of the last solve
+        self._solved: tuple[float, float, float, FloatArray] | None = None  # (t, gain, last burn, bias θ), last solve
         self._options = options or PlanOptions(n_starts=settings.n_starts, time_limit_s=5.0,
                                                min_spacing_s=settings.min_spacing_s, first_burn_late_weight=1.0,
                                                terminal="drift_rate", max_iter=300)
@@ -392,10 +408,12 @@ class NlpMpcController:
                 rows.append(np.eye(1, n_col, j_col + k) / sj)
                 ys.append(np.array([j0 / sj]))
         aw, y = np.vstack(rows), np.concatenate(ys)
-        # a second right-hand side: minus the forecast's excess (the coefficients' change per unit forecast scale)
-        y_e = np.concatenate([-e_curv * w, np.zeros(y.size - e_curv.size)])
-        both, *_ = np.linalg.lstsq(aw, np.column_stack((y, y_e)), rcond=None)
-        coef, sens = both[:, 0], both[:, 1]
+        # more right-hand sides: minus the double integrals of the bias model's components (the forecast, the cos and
+        # sin of the error harmonic): the coefficients' change per unit of each (the fit is linear in them)
+        pad = np.zeros(y.size - e_curv.size)
+        rhs = [y] + [np.concatenate([-e_k * w, pad]) for e_k in (e_curv, *self._harmonic_excess(t_now, t))]
+        sol_all, *_ = np.linalg.lstsq(aw, np.column_stack(rhs), rcond=None)
+        coef, sens = sol_all[:, 0], sol_all[:, 1:]
         resid = y - aw @ coef
         chi2 = float(resid @ resid) / max(1, len(y) - n_col)
         cov = np.linalg.pinv(aw.T @ aw) * max(chi2, 1.0)
@@ -413,7 +431,22 @@ class NlpMpcController:
                     math.sqrt(max(cov[1, 1], 0.0)) / DAY, float(ex_c[0]), float(ey_c[0]),
                     float(coef[2]) / DAY**2 if n_c else 0.0,
                     float(coef[j_last]) / DAY if last_in_fit else math.nan,
-                    float(sens[0]), float(sens[1]) / DAY, float(sens[j_last]) / DAY if last_in_fit else 0.0)
+                    _three(sens[0]), _three(sens[1] / DAY), _three(sens[j_last] / DAY if last_in_fit else 0.0))
+
+    def _harmonic_excess(self, t_now: float, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Double integrals from t_now of c_ref cos(ω t) and c_ref sin(ω t) (m; ω = 2π/``bias_period_s``, c_ref the
+        bias model's D̈ scale); zeros without the harmonic."""
+        per = self.settings.bias_period_s
+        if per is None or not self.settings.learn_ddot_ratio:
+            z = np.zeros_like(t)
+            return z, z
+        om = 2.0 * math.pi / per
+        c0, s0 = math.cos(om * t_now), math.sin(om * t_now)
+        dt = t - t_now
+        k = self._c_ref / om
+        e_cos = k * ((c0 - np.cos(om * t)) / om - s0 * dt)
+        e_sin = k * ((s0 - np.sin(om * t)) / om + c0 * dt)
+        return e_cos, e_sin
 
     def _corrected(self, profile: DdotProfile, t_now: float, offset: float) -> DdotProfile:
         """The forecast plus the fitted offset, decaying with ``ddot_offset_tau_s`` after t_now."""
@@ -425,14 +458,34 @@ class NlpMpcController:
 
     # ---- Controller protocol ---------------------------------------------------------------------
     @property
-    def ddot_ratio(self) -> float:
-        """Current estimate of the ratio of the observed to the forecast D̈ (1 without learning)."""
+    def bias_theta(self) -> FloatArray:
+        """The learnt bias of the forecast: θ0 = ratio − 1 and the harmonic's cos/sin amplitudes θ1, θ2 (fractions
+        of the first forecast's mean |D̈|); zeros without learning."""
         st = self.settings
         if not st.learn_ddot_ratio:
-            return 1.0
-        w0 = 1.0 / st.ratio_prior_sigma ** 2
-        r = (self._ratio_num + w0) / (self._ratio_den + w0)
-        return min(max(r, st.ratio_bounds[0]), st.ratio_bounds[1])
+            return np.zeros(3)
+        big = 1e12  # no harmonic: its amplitudes pinned at 0
+        h = 1.0 / st.harmonic_prior_sigma ** 2 if st.bias_period_s is not None else big
+        th = np.linalg.solve(self._bias_m + np.diag([1.0 / st.ratio_prior_sigma ** 2, h, h]), self._bias_v)
+        th[0] = min(max(1.0 + th[0], st.ratio_bounds[0]), st.ratio_bounds[1]) - 1.0
+        return np.clip(th, [-math.inf, -2.0, -2.0], [math.inf, 2.0, 2.0])
+
+    @property
+    def ddot_ratio(self) -> float:
+        """Current estimate of the ratio of the observed to the forecast D̈ (1 without learning)."""
+        return 1.0 + float(self.bias_theta[0])
+
+    def _bias_ddot(self, t_s: FloatArray, ddot_mps2: FloatArray, theta: FloatArray) -> FloatArray:
+        """The forecast corrected by the bias θ: D̈ (1 + θ0) + c_ref (θ1 cos ω t + θ2 sin ω t), kept above a fifth
+        of the scaled forecast where that is positive (the harmonic never turns a drag D̈ negative)."""
+        scaled = ddot_mps2 * (1.0 + theta[0])
+        out = scaled
+        per = self.settings.bias_period_s
+        if per is not None and (theta[1] or theta[2]):
+            om = 2.0 * math.pi / per
+            out = scaled + self._c_ref * (theta[1] * np.cos(om * t_s) + theta[2] * np.sin(om * t_s))
+            out = np.maximum(out, np.minimum(scaled, 0.2 * scaled))
+        return np.asarray(out, dtype=float)
 
     @property
     def gain_per_s(self) -> float:
@@ -493,16 +546,20 @@ class NlpMpcController:
         st = self.settings
         wall = time.perf_counter()
         span = t_now - max(self._ob[self._n0, 0], self._last_burn_t)  # post-burn data
+        if self._c_ref == 0.0:
+            self._c_ref = float(np.mean(np.abs(self._profile(t_now).ddot_mps2))) or 1e-9
         self._learn_gain(t_now, span)
         fit_raw = self._fit(t_now)
         self._learn_ratio(t_now, span, fit_raw)
-        ratio = self.ddot_ratio
-        fit = fit_raw.scaled(ratio)  # the fit against the learnt forecast (its D̈ times the ratio)
+        theta = self.bias_theta
+        ratio = 1.0 + float(theta[0])
+        fit = fit_raw.corrected(theta)  # the fit against the learnt forecast
         d_hat, v_hat, s_d, s_v, ex, ey, c_hat = (fit.d_m, fit.d_dot_mps, fit.sigma_d_m, fit.sigma_d_dot_mps, fit.ex,
                                                  fit.ey, fit.ddot_offset_mps2)
         profile = self._profile(t_now)
-        if ratio != 1.0:
-            profile = DdotProfile(profile.t_s, profile.ddot_mps2 * ratio, source=profile.source + " x learnt ratio")
+        if np.any(theta):
+            profile = DdotProfile(profile.t_s, self._bias_ddot(profile.t_s, profile.ddot_mps2, theta),
+                                  source=profile.source + " + learnt bias")
         if st.plan_with_ddot_offset:
             profile = self._corrected(profile, t_now, c_hat)
         model = replace(PredictionModel.from_reference(self.ref, profile), gain_per_s=self.gain_per_s)
@@ -571,7 +628,7 @@ class NlpMpcController:
                 plan = solve_problem(problem, options, self._cache, strategy_label="nlp-mpc")
             self.last_problem = problem
             self.last_plan = plan
-            self._solved = (t_now, self.gain_per_s, self._last_burn_t, ratio)
+            self._solved = (t_now, self.gain_per_s, self._last_burn_t, theta)
         first = plan.maneuvers[0] if plan.maneuvers else None
         usable = plan.status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) or (
             plan.status == PlanStatus.INFEASIBLE and first is not None)
@@ -622,11 +679,11 @@ class NlpMpcController:
             return None
         if plan.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) or not plan.maneuvers:
             return None
-        t_solved, gain, last_burn, ratio = solved
+        t_solved, gain, last_burn, theta = solved
         lead = plan.maneuvers[0].epoch_s - t_now
         min_lead = max(st.keep_min_lead_s, st.coast_replan_s + 2 * DAY)  # a fresh plan would coast a full interval
         if gain != self.gain_per_s or last_burn != self._last_burn_t or lead < min_lead \
-                or abs(ratio - self.ddot_ratio) > st.keep_tolerance_fraction \
+                or float(np.max(np.abs(theta - self.bias_theta))) > st.keep_tolerance_fraction \
                 or t_now - t_solved > st.keep_max_age_s:
             return None
         tol = st.keep_tolerance_fraction * (st.d_max_m - st.d_min_m)
@@ -652,7 +709,8 @@ class NlpMpcController:
         if not st.learn_ddot_ratio or span < 0.99 * max(st.lockout_s, st.min_fit_s):
             return
         anchor = self._ratio_anchor
-        here = (t_now, fit.d_dot_mps, fit.d_dot_per_ratio_mps, fit.sigma_d_dot_mps, self._last_burn_t)
+        sens_v = np.array(fit.d_dot_per_bias_mps)
+        here = (t_now, fit.d_dot_mps, sens_v, fit.sigma_d_dot_mps, self._last_burn_t)
         if anchor is None or anchor[4] != self._last_burn_t:
             self._ratio_anchor = here  # the first full fit of this arc
             return
@@ -660,21 +718,27 @@ class NlpMpcController:
         if t_now - t_a < st.ratio_min_interval_s:
             return
         self._ratio_anchor = here
-        k = self.ddot_ratio - 1.0
-        y = (fit.d_dot_mps + k * fit.d_dot_per_ratio_mps) - (v_a + k * sv_a)
+        theta = self.bias_theta
+        y = (fit.d_dot_mps + float(theta @ sens_v)) - (v_a + float(theta @ sv_a))  # both against the same bias
         ops = NumpyOps(self._profile(t_a, t_now, prune=False))
         x = float(ops.i1(t_now)) - float(ops.i1(t_a))
+        h = np.array([x, 0.0, 0.0])
+        if st.bias_period_s is not None:
+            om = 2.0 * math.pi / st.bias_period_s
+            h[1] = self._c_ref * (math.sin(om * t_now) - math.sin(om * t_a)) / om
+            h[2] = self._c_ref * (math.cos(om * t_a) - math.cos(om * t_now)) / om
         var = fit.sigma_d_dot_mps ** 2 + sig_a ** 2 + (st.ratio_model_sigma * x) ** 2
         if not (math.isfinite(x) and math.isfinite(y) and var > 0.0) or x == 0.0:
             return
         decay = math.exp(-(t_now - self._ratio_t) / st.ratio_tau_s) if math.isfinite(self._ratio_t) else 0.0
-        # Huber weight: a sample more than ratio_huber σ off the current estimate (e.g. a fit window straddling a
-        # step of D̈ the forecast grid smooths) counts as one exactly that far off
-        resid = abs(y / x - self.ddot_ratio) * abs(x) / math.sqrt(var)
+        r = y - x  # the increment's part the forecast does not explain, model θ · h
+        # Huber weight: a sample more than ratio_huber σ off the current model (e.g. a fit window straddling a step
+        # of D̈ the forecast grid smooths) counts as one exactly that far off
+        resid = abs(r - float(theta @ h)) / math.sqrt(var)
         if resid > st.ratio_huber:
             var *= resid / st.ratio_huber
-        self._ratio_num = self._ratio_num * decay + x * y / var
-        self._ratio_den = self._ratio_den * decay + x * x / var
+        self._bias_m = self._bias_m * decay + np.outer(h, h) / var
+        self._bias_v = self._bias_v * decay + h * r / var
         self._ratio_t = t_now
         self.ratio_samples.append((t_now, y / x, x * x / var))
 
@@ -690,7 +754,7 @@ class NlpMpcController:
         b.learnt = True
         if b.delta_a_m == 0.0 or self._ob[self._n0, 0] > b.t_first_s - st.min_fit_s:
             return  # no pre-burn data to compare with
-        jump = self._fit(t_now, jump_prior=False).scaled(self.ddot_ratio).last_jump_mps
+        jump = self._fit(t_now, jump_prior=False).corrected(self.bias_theta).last_jump_mps
         g = jump / b.delta_a_m
         if not math.isfinite(g):
             return

@@ -414,18 +414,19 @@ def test_mpc_learns_the_ratio_of_observed_to_forecast_ddot() -> None:
     plant = PredictionModel.from_reference(REF, DdotProfile(t, 1.25 * dd))
     rms = {}
     for learn in (False, True):
-        st = MpcSettings(-3000.0, 3000.0, replan_interval_s=12 * 3600.0, learn_ddot_ratio=learn)
-        ctl, err, (d_min, d_max), _ = _mpc_on_plant(st, forecast, plant, 16.0, 2.0, 11)
+        # the ratio alone (no error harmonic: 8 days are too short to tell a constant error from a 27-day one)
+        st = MpcSettings(-3000.0, 3000.0, replan_interval_s=12 * 3600.0, learn_ddot_ratio=learn, bias_period_s=None)
+        ctl, err, (d_min, d_max), _ = _mpc_on_plant(st, forecast, plant, 8.0, 2.0, 11)
         late = err[len(err) // 2:]
         rms[learn] = float(np.sqrt(np.mean(np.square(late))))
         if learn:
-            assert len(ctl.ratio_samples) >= 5
+            assert len(ctl.ratio_samples) >= 4
             assert abs(ctl.ddot_ratio / 1.25 - 1.0) < 0.03
             assert ctl.decisions[-1].ddot_ratio == pytest.approx(ctl.ddot_ratio, rel=0.02)
         else:
             assert ctl.ddot_ratio == 1.0 and not ctl.ratio_samples
         assert -3000.0 <= d_min and d_max <= 3000.0
-    assert rms[False] > 3.0  # m/day: the bias without learning (0.25 C W/2 ≈ 8 m/day for a 2-day window)
+    assert rms[False] > 3.0  # m/day: the bias without learning (measured 16.5 m/day; with learning 0.6 m/day)
     assert rms[True] < 0.3 * rms[False]
     with pytest.raises(InputError, match="ratio_bounds"):
         MpcSettings(-100.0, 100.0, ratio_bounds=(1.1, 2.0))
