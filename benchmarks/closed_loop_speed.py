@@ -205,7 +205,7 @@ def main(argv: list[str] | None = None) -> None:
     for k in keys:
         if k not in CASES:
             ap.error(f"--cases: '{k}' is not one of {', '.join(CASES)}")
-    base = baseline_tree(args.baseline)
+    base = baseline_tree(args.baseline) if keys else ROOT  # the forecast-error runs alone need no baseline
     load0 = os.getloadavg()
     t_start = datetime.now(UTC)
     results: dict[str, dict[str, list[dict[str, Any]]]] = {k: {"baseline": [], "today": []} for k in keys}
