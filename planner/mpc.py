@@ -59,6 +59,15 @@ dḊ/dΔa is learnt from the controller's own burns: once a full lock-out of pos
 burn's Ḋ jump is fitted without its prior from the data before and after it (``_fit(jump_prior=False)``);
 the gain is the least squares through the origin of the jumps against Δa, with the prior (``gain_per_s``,
 default Galski Eq 13) as one pseudo-burn of ``gain_prior_weight_m``.
+
+The bias of the D̈ forecast is learnt the same way (``learn_ddot_ratio``, :meth:`NlpMpcController._learn_ratio`):
+along an arc, the change of the fitted Ḋ̂ between decisions at least ``ratio_min_interval_s`` apart against the
+forecast's ∫D̈ over the same time gives a sample of the ratio ρ of the observed to the forecast D̈; ρ is their
+weighted least squares with exponential forgetting (``ratio_tau_s``, 10 days) and a prior ρ = 1 (1-σ
+``ratio_prior_sigma``). The planning forecast is the forecast times ρ, and the fit removes ρ times the forecast's
+double integral (computed from the one least-squares solve: the fit is linear in it, ``_Fit.scaled``). A forecast
+F10.7 20 % low or high (a scale error) is a constant ρ (≈ 1.25 or 0.8 on the drag D̈ at moderate activity); a
+9-day phase error of the 27-day oscillation a ρ the forgetting follows with a lag of days.
 """
 
 from __future__ import annotations
@@ -135,6 +144,15 @@ class MpcSettings:
     keep_min_lead_s: float = 5 * DAY  # ... only while the plan's first burn is at least this far
     keep_max_age_s: float = 7 * DAY  # ... and the plan at most this old
     keep_tolerance_fraction: float = 0.01  # ... and the estimate within this fraction of the band of its prediction
+    learn_ddot_ratio: bool = True  # learn the ratio of the observed to the forecast D̈ (NlpMpcController._learn_ratio)
+    ratio_tau_s: float = 20 * DAY  # ... its memory (exponential forgetting of the samples)
+    bias_period_s: float | None = 27 * DAY  # ... and an error harmonic of this period (solar rotation); None: none
+    harmonic_prior_sigma: float = 0.15  # ... prior 1-σ of its cos/sin amplitudes, fraction of the first forecast's mean
+    ratio_prior_sigma: float = 0.3  # ... prior 1-σ of the ratio about 1
+    ratio_min_interval_s: float = 0.5 * DAY  # ... a sample spans at least this long of one arc
+    ratio_model_sigma: float = 0.02  # ... relative 1-σ of a sample beyond the fits' (in-arc model error)
+    ratio_bounds: tuple[float, float] = (0.33, 3.0)  # ... clipped to this range
+    ratio_huber: float = 3.0  # ... samples further off than this many σ are down-weighted (Huber)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.d_min_m) and math.isfinite(self.d_max_m) and self.d_min_m < self.d_max_m):
@@ -156,18 +174,30 @@ class MpcSettings:
                   ("top_ddot_window_s", self.top_ddot_window_s, 0.0, 3660 * DAY),
                   ("keep_min_lead_s", self.keep_min_lead_s, 3 * DAY, 3660 * DAY),
                   ("keep_max_age_s", self.keep_max_age_s, 0.0, 3660 * DAY),
-                  ("keep_tolerance_fraction", self.keep_tolerance_fraction, 0.0, 0.1))
+                  ("keep_tolerance_fraction", self.keep_tolerance_fraction, 0.0, 0.1),
+                  ("ratio_tau_s", self.ratio_tau_s, 3600.0, 3660 * DAY),
+                  ("ratio_prior_sigma", self.ratio_prior_sigma, 1e-3, 10.0),
+                  ("ratio_min_interval_s", self.ratio_min_interval_s, 600.0, 30 * DAY),
+                  ("ratio_model_sigma", self.ratio_model_sigma, 0.0, 1.0),
+                  ("ratio_huber", self.ratio_huber, 0.5, 100.0),
+                  ("harmonic_prior_sigma", self.harmonic_prior_sigma, 1e-3, 10.0))
         for name, value, lo, hi in checks:
             if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
                 raise InputError(f"settings.{name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
         for name, lo, hi in (("command_lead_s", 0.0, DAY), ("mission_end_slack_s", 0.0, 30 * DAY),
+                             ("bias_period_s", 2 * DAY, 3660 * DAY),
                              ("mission_end_s", 1.0, 3660 * DAY)):
             v = getattr(self, name)
             if v is not None and (isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
                                                               and lo <= v <= hi)):
                 raise InputError(f"settings.{name} = {v!r} s is outside the allowed range [{lo:g}, {hi:g}] s (or None)")
         g = self.gain_per_s
-        for name in ("robust", "learn_gain", "fit_across_burns", "plan_with_ddot_offset", "keep_coasting_plans"):
+        lo_r, hi_r = self.ratio_bounds
+        if not (math.isfinite(lo_r) and math.isfinite(hi_r) and 0.0 < lo_r <= 1.0 <= hi_r <= 100.0):
+            raise InputError(f"settings.ratio_bounds = {self.ratio_bounds!r} is outside the allowed range: "
+                             "0 < low <= 1 <= high <= 100")
+        for name in ("robust", "learn_gain", "fit_across_burns", "plan_with_ddot_offset", "keep_coasting_plans",
+                     "learn_ddot_ratio"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"settings.{name} = {getattr(self, name)!r} is not a bool")
         if g is not None and not (isinstance(g, int | float) and math.isfinite(g) and -1e-3 <= g < 0.0):
@@ -192,6 +222,7 @@ class MpcDecision:
     gain_per_s: float = math.nan
     ddot_offset_mps2: float = 0.0
     first_arc_min_m: float = math.nan  # the plan's lowest D on the arc after its first burn (model)
+    ddot_ratio: float = 1.0  # the learnt ratio of the observed to the forecast D̈ the plan used
 
 
 @dataclass
@@ -213,6 +244,31 @@ class _Fit:
     ey: float
     ddot_offset_mps2: float
     last_jump_mps: float  # fitted Ḋ jump of the last executed burn (nan when it is not in the fit)
+    # the change of (D̂, Ḋ̂, last jump) per unit of the forecast's scale in the fit (the data minus ρ E: the fit is
+    # linear, so the fit with the forecast times ρ is this one plus (ρ − 1) times these)
+    # per component θ of the forecast's bias model (NlpMpcController._bias_ddot: the forecast times θ0, the cos and
+    # sin of the error harmonic times θ1, θ2)
+    d_per_bias_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    d_dot_per_bias_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    jump_per_bias_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def corrected(self, theta: FloatArray) -> _Fit:
+        """The fit against the forecast plus its learnt bias θ (its double integral removed from the data too)."""
+        if not np.any(theta):
+            return self
+        th = [float(v) for v in theta]
+
+        def dot(sens: tuple[float, float, float]) -> float:
+            return sum(a * b for a, b in zip(th, sens, strict=True))
+
+        return replace(self, d_m=self.d_m + dot(self.d_per_bias_m),
+                       d_dot_mps=self.d_dot_mps + dot(self.d_dot_per_bias_mps),
+                       last_jump_mps=self.last_jump_mps + dot(self.jump_per_bias_mps))
+
+
+def _three(v: Any) -> tuple[float, float, float]:
+    a = np.broadcast_to(np.asarray(v, dtype=float), (3,))
+    return (float(a[0]), float(a[1]), float(a[2]))
 
 
 @dataclass
@@ -238,7 +294,10 @@ class NlpMpcController:
         self.ref = ref
         self._ddot_src = ddot
         self._samples: dict[int, float] = {}
-        self._obs: list[Observation] = []
+        # the observations of the fit window as rows (t, D, σ_D, e_x, e_y, u) of a growing array, rows [_n0, _n1)
+        self._ob = np.empty((4096, 6))
+        self._n0 = 0
+        self._n1 = 0
         self._last_burn_t = -math.inf
         self._next_decision_t = -math.inf
         self._pending: _Pending | None = None
@@ -253,9 +312,16 @@ class NlpMpcController:
         self._gain_den = settings.gain_prior_weight_m ** 2
         self.gain_samples: list[tuple[float, float, float]] = []  # (t_burn, Δa, measured jump / Δa)
         self._burns: list[_Burn] = []  # executed burns still inside the fit window
+        # the bias of the D̈ forecast (_learn_ratio): normal equations with forgetting, the prior kept apart
+        self._bias_m = np.zeros((3, 3))
+        self._bias_v = np.zeros(3)
+        self._ratio_t = -math.inf
+        self._c_ref = 0.0  # m/s², the D̈ scale of the harmonic (the first forecast's mean |D̈|)
+        self._ratio_anchor: tuple[float, float, FloatArray, float, float] | None = None  # t, Ḋ̂, dḊ̂/dθ, σ_Ḋ, burn
+        self.ratio_samples: list[tuple[float, float, float]] = []  # (t, ΔḊ observed / ΔḊ forecast, weight)
         self.last_plan: Plan | None = None  # the last solved plan and its problem
         self.last_problem: ControlProblem | None = None
-        self._solved: tuple[float, float, float] | None = None  # (t, gain, last burn) of the last solve
+        self._solved: tuple[float, float, float, FloatArray] | None = None  # (t, gain, last burn, bias θ), last solve
         self._options = options or PlanOptions(n_starts=settings.n_starts, time_limit_s=5.0,
                                                min_spacing_s=settings.min_spacing_s, first_burn_late_weight=1.0,
                                                terminal="drift_rate", max_iter=300)
@@ -309,12 +375,13 @@ class NlpMpcController:
                 t0 = max(t0, self._burns[-1].t_last_s)
             elif len(self._burns) > 1:  # gain learning: both sides of the last burn, back to the one before
                 t0 = max(t0, self._burns[-2].t_last_s)
-        quiet = [(b.t_first_s - 300.0, b.t_last_s + 300.0) for b in self._burns]
-        obs = [o for o in self._obs if o.t_s >= t0 and not any(lo <= o.t_s <= hi for lo, hi in quiet)]
-        t = np.array([o.t_s for o in obs])
-        d = np.array([o.drift_m for o in obs])
-        u = np.array([o.u_rad for o in obs])
-        sig = np.array([max(o.drift_sigma_m, 1e-3) for o in obs])
+        buf = self._ob[self._n0:self._n1]
+        sel = buf[:, 0] >= t0
+        for b in self._burns:  # observations inside a burn's execution are left out
+            sel &= ~((buf[:, 0] >= b.t_first_s - 300.0) & (buf[:, 0] <= b.t_last_s + 300.0))
+        obs = buf[sel]
+        t, d, u = obs[:, 0], obs[:, 1], obs[:, 5]
+        sig = np.maximum(obs[:, 2], 1e-3)
         fit_prof = self._profile(min(t0, float(t[0])), t_now, prune=False)
         e_curv = np.asarray(excess(NumpyOps(fit_prof), t_now, t))
         x = (t - t_now) / DAY
@@ -341,7 +408,12 @@ class NlpMpcController:
                 rows.append(np.eye(1, n_col, j_col + k) / sj)
                 ys.append(np.array([j0 / sj]))
         aw, y = np.vstack(rows), np.concatenate(ys)
-        coef, *_ = np.linalg.lstsq(aw, y, rcond=None)
+        # more right-hand sides: minus the double integrals of the bias model's components (the forecast, the cos and
+        # sin of the error harmonic): the coefficients' change per unit of each (the fit is linear in them)
+        pad = np.zeros(y.size - e_curv.size)
+        rhs = [y] + [np.concatenate([-e_k * w, pad]) for e_k in (e_curv, *self._harmonic_excess(t_now, t))]
+        sol_all, *_ = np.linalg.lstsq(aw, np.column_stack(rhs), rcond=None)
+        coef, sens = sol_all[:, 0], sol_all[:, 1:]
         resid = y - aw @ coef
         chi2 = float(resid @ resid) / max(1, len(y) - n_col)
         cov = np.linalg.pinv(aw.T @ aw) * max(chi2, 1.0)
@@ -350,14 +422,31 @@ class NlpMpcController:
         if np.count_nonzero(post) < 10:
             post = np.ones_like(t, dtype=bool)
         ae = a[post][:, [0, 1, *range(2 + n_c, 6 + n_c)]]
-        ex_c, *_ = np.linalg.lstsq(ae, np.array([o.ex for o in obs])[post], rcond=None)
-        ey_c, *_ = np.linalg.lstsq(ae, np.array([o.ey for o in obs])[post], rcond=None)
+        exy, *_ = np.linalg.lstsq(ae, obs[post][:, 3:5], rcond=None)
+        ex_c, ey_c = exy[:, 0], exy[:, 1]
         last_in_fit = bool(burns) and burns[-1] is self._burns[-1]  # ``burns`` is a suffix of ``_burns``
         # e rotates slowly (period ~ 120 d): the intercept of a linear fit is the mean e at t_now
+        j_last = j_col + len(burns) - 1
         return _Fit(float(coef[0]), float(coef[1]) / DAY, math.sqrt(max(cov[0, 0], 0.0)),
                     math.sqrt(max(cov[1, 1], 0.0)) / DAY, float(ex_c[0]), float(ey_c[0]),
                     float(coef[2]) / DAY**2 if n_c else 0.0,
-                    float(coef[j_col + len(burns) - 1]) / DAY if last_in_fit else math.nan)
+                    float(coef[j_last]) / DAY if last_in_fit else math.nan,
+                    _three(sens[0]), _three(sens[1] / DAY), _three(sens[j_last] / DAY if last_in_fit else 0.0))
+
+    def _harmonic_excess(self, t_now: float, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Double integrals from t_now of c_ref cos(ω t) and c_ref sin(ω t) (m; ω = 2π/``bias_period_s``, c_ref the
+        bias model's D̈ scale); zeros without the harmonic."""
+        per = self.settings.bias_period_s
+        if per is None or not self.settings.learn_ddot_ratio:
+            z = np.zeros_like(t)
+            return z, z
+        om = 2.0 * math.pi / per
+        c0, s0 = math.cos(om * t_now), math.sin(om * t_now)
+        dt = t - t_now
+        k = self._c_ref / om
+        e_cos = k * ((c0 - np.cos(om * t)) / om - s0 * dt)
+        e_sin = k * ((s0 - np.sin(om * t)) / om + c0 * dt)
+        return e_cos, e_sin
 
     def _corrected(self, profile: DdotProfile, t_now: float, offset: float) -> DdotProfile:
         """The forecast plus the fitted offset, decaying with ``ddot_offset_tau_s`` after t_now."""
@@ -368,6 +457,36 @@ class NlpMpcController:
         return DdotProfile(t, profile.ddot_mps2 + offset * decay, source=profile.source + " + fitted offset")
 
     # ---- Controller protocol ---------------------------------------------------------------------
+    @property
+    def bias_theta(self) -> FloatArray:
+        """The learnt bias of the forecast: θ0 = ratio − 1 and the harmonic's cos/sin amplitudes θ1, θ2 (fractions
+        of the first forecast's mean |D̈|); zeros without learning."""
+        st = self.settings
+        if not st.learn_ddot_ratio:
+            return np.zeros(3)
+        big = 1e12  # no harmonic: its amplitudes pinned at 0
+        h = 1.0 / st.harmonic_prior_sigma ** 2 if st.bias_period_s is not None else big
+        th = np.linalg.solve(self._bias_m + np.diag([1.0 / st.ratio_prior_sigma ** 2, h, h]), self._bias_v)
+        th[0] = min(max(1.0 + th[0], st.ratio_bounds[0]), st.ratio_bounds[1]) - 1.0
+        return np.clip(th, [-math.inf, -2.0, -2.0], [math.inf, 2.0, 2.0])
+
+    @property
+    def ddot_ratio(self) -> float:
+        """Current estimate of the ratio of the observed to the forecast D̈ (1 without learning)."""
+        return 1.0 + float(self.bias_theta[0])
+
+    def _bias_ddot(self, t_s: FloatArray, ddot_mps2: FloatArray, theta: FloatArray) -> FloatArray:
+        """The forecast corrected by the bias θ: D̈ (1 + θ0) + c_ref (θ1 cos ω t + θ2 sin ω t), kept above a fifth
+        of the scaled forecast where that is positive (the harmonic never turns a drag D̈ negative)."""
+        scaled = ddot_mps2 * (1.0 + theta[0])
+        out = scaled
+        per = self.settings.bias_period_s
+        if per is not None and (theta[1] or theta[2]):
+            om = 2.0 * math.pi / per
+            out = scaled + self._c_ref * (theta[1] * np.cos(om * t_s) + theta[2] * np.sin(om * t_s))
+            out = np.maximum(out, np.minimum(scaled, 0.2 * scaled))
+        return np.asarray(out, dtype=float)
+
     @property
     def gain_per_s(self) -> float:
         """Current estimate of dḊ/dΔa (1/s)."""
@@ -388,19 +507,27 @@ class NlpMpcController:
         t = obs.t_s
         if not (math.isfinite(t) and math.isfinite(obs.drift_m)):
             raise InputError(f"observation: t_s = {t!r}, drift_m = {obs.drift_m!r} must be finite")
-        self._obs.append(obs)
+        if self._n1 == self._ob.shape[0]:  # full: move the window's rows to the front, grow if still full
+            n = self._n1 - self._n0
+            if n > self._ob.shape[0] // 2:
+                grown = np.empty((2 * self._ob.shape[0], 6))
+                grown[:n] = self._ob[self._n0:self._n1]
+                self._ob = grown
+            else:
+                self._ob[:n] = self._ob[self._n0:self._n1]
+            self._n0, self._n1 = 0, n
+        self._ob[self._n1] = (t, obs.drift_m, obs.drift_sigma_m, obs.ex, obs.ey, obs.u_rad)
+        self._n1 += 1
         keep = t - self.settings.fit_window_s
-        if self._obs and self._obs[0].t_s < keep - 3600.0:
-            i = 0  # observations come in increasing time: drop the leading ones older than the window
-            while i < len(self._obs) and self._obs[i].t_s < keep:
-                i += 1
-            del self._obs[:i]
+        if self._ob[self._n0, 0] < keep - 3600.0:
+            # observations come in increasing time: drop the leading ones older than the window
+            self._n0 += int(np.searchsorted(self._ob[self._n0:self._n1, 0], keep, side="left"))
             self._burns = [b for b in self._burns if b.t_last_s >= keep]
         if self._pending is not None and t >= self._pending.t_s:
             p = self._pending
             self._pending = None
             return ManeuverCommand(t, p.delta_a_m, p.delta_ex, p.delta_ey, p.reason)
-        span = t - max(self._obs[0].t_s, self._last_burn_t)
+        span = t - max(self._ob[self._n0, 0], self._last_burn_t)
         if t < self._next_decision_t or span < self.settings.min_fit_s:
             return None
         if t < self._last_burn_t + self.settings.lockout_s:
@@ -418,12 +545,21 @@ class NlpMpcController:
     def _decide(self, t_now: float) -> None:
         st = self.settings
         wall = time.perf_counter()
-        span = t_now - max(self._obs[0].t_s, self._last_burn_t)  # post-burn data
+        span = t_now - max(self._ob[self._n0, 0], self._last_burn_t)  # post-burn data
+        if self._c_ref == 0.0:
+            self._c_ref = float(np.mean(np.abs(self._profile(t_now).ddot_mps2))) or 1e-9
         self._learn_gain(t_now, span)
-        fit = self._fit(t_now)
+        fit_raw = self._fit(t_now)
+        self._learn_ratio(t_now, span, fit_raw)
+        theta = self.bias_theta
+        ratio = 1.0 + float(theta[0])
+        fit = fit_raw.corrected(theta)  # the fit against the learnt forecast
         d_hat, v_hat, s_d, s_v, ex, ey, c_hat = (fit.d_m, fit.d_dot_mps, fit.sigma_d_m, fit.sigma_d_dot_mps, fit.ex,
                                                  fit.ey, fit.ddot_offset_mps2)
         profile = self._profile(t_now)
+        if np.any(theta):
+            profile = DdotProfile(profile.t_s, self._bias_ddot(profile.t_s, profile.ddot_mps2, theta),
+                                  source=profile.source + " + learnt bias")
         if st.plan_with_ddot_offset:
             profile = self._corrected(profile, t_now, c_hat)
         model = replace(PredictionModel.from_reference(self.ref, profile), gain_per_s=self.gain_per_s)
@@ -492,7 +628,7 @@ class NlpMpcController:
                 plan = solve_problem(problem, options, self._cache, strategy_label="nlp-mpc")
             self.last_problem = problem
             self.last_plan = plan
-            self._solved = (t_now, self.gain_per_s, self._last_burn_t)
+            self._solved = (t_now, self.gain_per_s, self._last_burn_t, theta)
         first = plan.maneuvers[0] if plan.maneuvers else None
         usable = plan.status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) or (
             plan.status == PlanStatus.INFEASIBLE and first is not None)
@@ -527,11 +663,12 @@ class NlpMpcController:
                                           str(plan.status), plan.maneuver_count,
                                           plan.count_lower_bound, None if first is None else first.epoch_s,
                                           None if first is None else first.delta_a_m,
-                                          time.perf_counter() - wall, self.gain_per_s, c_hat, arc_min))
+                                          time.perf_counter() - wall, self.gain_per_s, c_hat, arc_min, ratio))
 
     def _kept_plan(self, t_now: float, problem: ControlProblem) -> Plan | None:
         """The last solved plan, if a re-plan now could not change what the controller does
-        (``keep_coasting_plans``): it was solved with the same gain and no burn since, its first burn is at
+        (``keep_coasting_plans``): it was solved with the same gain, no burn since and the D̈ ratio within
+        ``keep_tolerance_fraction`` of today's, its first burn is at
         least ``keep_min_lead_s`` away (so the next decision comes ``coast_replan_s`` later either way, and no
         command is due), it is at most ``keep_max_age_s`` old, the band's top is the same within the tolerance,
         and the estimate agrees with its prediction for now: |ΔD| and |ΔḊ| × (time to its first burn) within
@@ -542,10 +679,11 @@ class NlpMpcController:
             return None
         if plan.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) or not plan.maneuvers:
             return None
-        t_solved, gain, last_burn = solved
+        t_solved, gain, last_burn, theta = solved
         lead = plan.maneuvers[0].epoch_s - t_now
         min_lead = max(st.keep_min_lead_s, st.coast_replan_s + 2 * DAY)  # a fresh plan would coast a full interval
         if gain != self.gain_per_s or last_burn != self._last_burn_t or lead < min_lead \
+                or float(np.max(np.abs(theta - self.bias_theta))) > st.keep_tolerance_fraction \
                 or t_now - t_solved > st.keep_max_age_s:
             return None
         tol = st.keep_tolerance_fraction * (st.d_max_m - st.d_min_m)
@@ -555,6 +693,54 @@ class NlpMpcController:
         dd = abs(problem.x0.d_m - float(pred.d_m[0]))
         dv = abs(problem.x0.d_dot_mps - float(pred.d_dot_mps[0]))
         return plan if dd <= tol and dv * lead <= tol else None
+
+    def _learn_ratio(self, t_now: float, span: float, fit: _Fit) -> None:
+        """The ratio ρ of the observed to the forecast D̈, learnt from the controller's own navigation: between two
+        decisions of one arc (no burn between, each fit spanning a full lock-out of post-burn data, at least
+        ``ratio_min_interval_s`` apart) the fitted Ḋ̂ changed by ΔḊ̂ where the forecast says ΔI1 = ∫D̈ dt. Both
+        Ḋ̂ are taken from fits against the forecast times the current ρ (``_Fit.scaled``: a fit against the wrong
+        curvature biases Ḋ̂ by a share of the D̈ error that grows with its window, 1-2 days after a burn), so the
+        increment measures the truth's. ρ is the weighted least squares of ΔḊ̂ = ρ ΔI1 (weights 1/(σ_Ḋ1² + σ_Ḋ2²
+        + (``ratio_model_sigma`` ΔI1)²)) with exponential forgetting (``ratio_tau_s``) and the prior ρ = 1 of 1-σ
+        ``ratio_prior_sigma`` (not forgotten), samples more than ``ratio_huber`` σ off the estimate down-weighted
+        (Huber); clipped to ``ratio_bounds``. A forecast of the wrong level (an F10.7
+        scale error) gives a constant ρ; a phase error of the 27-day oscillation a ρ that the forgetting follows."""
+        st = self.settings
+        if not st.learn_ddot_ratio or span < 0.99 * max(st.lockout_s, st.min_fit_s):
+            return
+        anchor = self._ratio_anchor
+        sens_v = np.array(fit.d_dot_per_bias_mps)
+        here = (t_now, fit.d_dot_mps, sens_v, fit.sigma_d_dot_mps, self._last_burn_t)
+        if anchor is None or anchor[4] != self._last_burn_t:
+            self._ratio_anchor = here  # the first full fit of this arc
+            return
+        t_a, v_a, sv_a, sig_a, _ = anchor
+        if t_now - t_a < st.ratio_min_interval_s:
+            return
+        self._ratio_anchor = here
+        theta = self.bias_theta
+        y = (fit.d_dot_mps + float(theta @ sens_v)) - (v_a + float(theta @ sv_a))  # both against the same bias
+        ops = NumpyOps(self._profile(t_a, t_now, prune=False))
+        x = float(ops.i1(t_now)) - float(ops.i1(t_a))
+        h = np.array([x, 0.0, 0.0])
+        if st.bias_period_s is not None:
+            om = 2.0 * math.pi / st.bias_period_s
+            h[1] = self._c_ref * (math.sin(om * t_now) - math.sin(om * t_a)) / om
+            h[2] = self._c_ref * (math.cos(om * t_a) - math.cos(om * t_now)) / om
+        var = fit.sigma_d_dot_mps ** 2 + sig_a ** 2 + (st.ratio_model_sigma * x) ** 2
+        if not (math.isfinite(x) and math.isfinite(y) and var > 0.0) or x == 0.0:
+            return
+        decay = math.exp(-(t_now - self._ratio_t) / st.ratio_tau_s) if math.isfinite(self._ratio_t) else 0.0
+        r = y - x  # the increment's part the forecast does not explain, model θ · h
+        # Huber weight: a sample more than ratio_huber σ off the current model (e.g. a fit window straddling a step
+        # of D̈ the forecast grid smooths) counts as one exactly that far off
+        resid = abs(r - float(theta @ h)) / math.sqrt(var)
+        if resid > st.ratio_huber:
+            var *= resid / st.ratio_huber
+        self._bias_m = self._bias_m * decay + np.outer(h, h) / var
+        self._bias_v = self._bias_v * decay + h * r / var
+        self._ratio_t = t_now
+        self.ratio_samples.append((t_now, y / x, x * x / var))
 
     def _learn_gain(self, t_now: float, span: float) -> None:
         """Once a full lock-out of post-burn data exists, the last burn's Ḋ jump fitted without its prior
@@ -566,9 +752,9 @@ class NlpMpcController:
             return
         b = self._burns[-1]
         b.learnt = True
-        if b.delta_a_m == 0.0 or self._obs[0].t_s > b.t_first_s - st.min_fit_s:
+        if b.delta_a_m == 0.0 or self._ob[self._n0, 0] > b.t_first_s - st.min_fit_s:
             return  # no pre-burn data to compare with
-        jump = self._fit(t_now, jump_prior=False).last_jump_mps
+        jump = self._fit(t_now, jump_prior=False).corrected(self.bias_theta).last_jump_mps
         g = jump / b.delta_a_m
         if not math.isfinite(g):
             return
