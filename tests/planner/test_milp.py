@@ -118,15 +118,14 @@ def test_milp_confirms_the_greedy_count(days: float, half: float, step_h: float)
     assert np.all(spacing >= p.min_spacing_s - 1e-6)
 
 
-def test_milp_with_window_cuts_is_fast_and_proven_for_a_year() -> None:
+def test_milp_with_window_cuts_is_proven_for_a_year() -> None:
     model = _varying(366.0)
     p = ControlProblem(model, DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey), -3900.0, 3900.0, 365 * DAY)
     lb = count_lower_bound(p)
     r = milp_plan(p, grid_step_s=12 * 3600.0, time_limit_s=20.0)
     assert r.status == PlanStatus.OPTIMAL
     assert r.count == lb.count
-    assert r.dual_bound is not None and r.dual_bound > lb.count - 0.5
-    assert r.wall_s < 10.0
+    assert r.dual_bound is not None and r.dual_bound > lb.count - 0.5  # its wall time: benchmarks/planner.py
 
 
 def test_windows_make_the_greedy_report_infeasibility() -> None:

@@ -296,8 +296,7 @@ def test_mpc_keeps_the_band_on_the_prediction_plant() -> None:
     assert -100.0 <= dmin and dmax <= 100.0
     assert 5 <= len(burns) <= 12  # optimum ≈ 40 d / 5.4 d ≈ 7
     assert np.all(np.diff([b[0] for b in burns]) >= DAY - 1.0)
-    solve = [d.solve_s for d in ctl.decisions]
-    assert float(np.median(solve)) < 1.0
+    # the re-plan's speed is measured in benchmarks/planner.py (planner_speed.md), not asserted here
 
 
 def test_negative_ddot_segments_are_handled_and_flagged() -> None:
