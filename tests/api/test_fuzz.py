@@ -75,6 +75,8 @@ EXAMPLES: dict[str, tuple[int, int, int]] = {
     "GET /v1/plans/{plan_id}/opm": (30, 0, 4),
     "GET /v1/jobs/{job_id}": (40, 0, 3),
     "DELETE /v1/jobs/{job_id}": (20, 0, 3),  # issue 19: cancel (404 unknown, 409 already finished)
+    "GET /v1/jobs/{job_id}/fan.png": (10, 0, 3),  # issue 20: a Monte Carlo budget's fan chart (404 otherwise)
+    "GET /v1/jobs/{job_id}/report": (10, 0, 3),
     "GET /healthz": (5, 0, 0),
 }
 

@@ -190,7 +190,7 @@ def test_simulate_report_writes_the_page_with_the_maneuver_table(tmp_path: Path)
     assert re.search(r'<img id="drift-plot"[^>]+src="data:image/png;base64,', page)
     assert _table_rows(page) == summary["maneuver_count"]
     caption = page.split('id="drift-caption"')[1].split("</p>")[0]
-    assert "truth D" in caption and "estimated D" in caption
+    assert "truth D" in caption and "smoothed D" in caption  # noise-free: the controller sees the truth, no estimate
     assert f"{summary['propellant_kg']:.4f} kg" in page  # the fuel figures
 
 
