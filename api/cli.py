@@ -475,7 +475,7 @@ def budget(
     seed: int = typer.Option(1, help="random seed (same seed, same budget)"),
     deadband_m: float = typer.Option(DEFAULT_HALF_BAND_M, help=BAND_HELP),
     strategy: str = typer.Option("galski", help="galski | constant | kuga | nlp | milp | nlp-mpc (the fast model's "
-                                 "stand-in laws; see analytics/budget.py)"),
+                                 "stand-in laws; see analytics/fast_model.py)"),
     start: str | None = typer.Option(None, help="first day YYYY-MM-DD (default: CelesTrak's first forecast day)"),
     profile: str = typer.Option("celestrak", help="celestrak (with the forecast error by lead time) | " + PROFILE_HELP),
     scheduler: str | None = typer.Option(None, help="Dask scheduler tcp://HOST:8786 (default: local cluster)"),

@@ -1,5 +1,5 @@
 """Fuel-budget benchmark (issue 7): Monte Carlo speed on Dask with 1 and 2 worker processes, and the
-accuracy of the fast model (analytics/budget.py) against the closed-loop truth simulator.
+accuracy of the fast model (analytics/fast_model.py) against the closed-loop truth simulator.
 
     PYTHONPATH=. python -m benchmarks.budget [--quick] [--fan out/budget_fan.png] > benchmarks/results/budget.md
 
@@ -20,6 +20,7 @@ import numpy as np
 
 from analytics import budget as B
 from analytics import compare as C
+from analytics import fast_model as F
 from analytics.cli_support import dask_client
 from analytics.scenario import load_profile
 
@@ -146,7 +147,7 @@ def accuracy(quick: bool) -> tuple[list[dict[str, Any]], dict[str, Any]]:
             prof = B.load_budget_profile(spec)
             basis = B.build_basis(spec, prof, np.array([0.0]))
             t1 = time.perf_counter()
-            run = B.simulate_fast(basis, B.control_for(spec, noise=False), spec.horizon_s)
+            run = F.simulate_fast(basis, B.control_for(spec, noise=False), spec.horizon_s)
             fast_ms = 1e3 * (time.perf_counter() - t1)
             out.append({"case": f"{p} ±{b:g} m, {law}", "cl": cl, "fast": run, "fast_ms": fast_ms})
         noise: dict[str, Any] = {}
@@ -193,7 +194,7 @@ def accuracy_all(cache: str | None) -> list[dict[str, Any]]:
             with open(cache, "a") as fh:
                 for r in new:
                     fh.write(json.dumps(r) + "\n")
-    bases: dict[str, B.DriftBasis] = {}
+    bases: dict[str, F.DriftBasis] = {}
     out = []
     for r in sorted(rows, key=lambda x: ACCURACY_CELLS.index((x["profile"], x["deadband_m"], x["law"]))
                     if (x["profile"], x["deadband_m"], x["law"]) in ACCURACY_CELLS else 99):
@@ -202,7 +203,7 @@ def accuracy_all(cache: str | None) -> list[dict[str, Any]]:
         if r["profile"] not in bases:
             bases[r["profile"]] = B.build_basis(spec, B.load_budget_profile(spec), np.array([0.0]))
         t1 = time.perf_counter()
-        run = B.simulate_fast(bases[r["profile"]], B.control_for(spec, noise=False), spec.horizon_s)
+        run = F.simulate_fast(bases[r["profile"]], B.control_for(spec, noise=False), spec.horizon_s)
         out.append({"cl": r, "fast": run, "fast_ms": 1e3 * (time.perf_counter() - t1),
                     "steady_cl": steady_rate_kg_per_year(np.array(r["t_s"]), np.array(r["propellant_per_burn_kg"])),
                     "steady_fast": steady_rate_kg_per_year(run.t_s, run.propellant_kg)})
@@ -214,7 +215,7 @@ def print_accuracy_all(rows: list[dict[str, Any]]) -> None:
     print("Closed loop: `analytics.scenario.run_scenario` (Cowell truth J2..J6 + NRLMSIS 2.1 + Sun/Moon, GPS + Kalman "
           "navigator, seed 1, 365 days from 2001-01-01; `2014`/`2019`: CelesTrak observed years from 1 January), "
           "the law's own closed-loop controller (nlp-mpc: the receding-horizon NLP, planner/mpc.py). Fast model: the "
-          "nominal run (no Monte Carlo draws) of the same law (analytics/budget.py; nlp-mpc: its stand-in, the "
+          "nominal run (no Monte Carlo draws) of the same law (analytics/fast_model.py; nlp-mpc: its stand-in, the "
           "minimum-fuel arc with nlp-mpc's reserves); forecast = truth profile in both. Differences: fast - closed "
           "loop. Steady rate = propellant of burns 2..N over t_N - t_1 (free of where the cycle stands on day "
           "365).\n")
@@ -320,8 +321,8 @@ def interpolation() -> list[tuple[str, float, float, float]]:
         ls = B._scale_grid(B.forecast_error_model(), lead)
         basis = B.build_basis(spec, prof, ls)
         for x in (0.5 * (ls[3] + ls[4]), 0.5 * (ls[2] + ls[3]), 0.5 * (ls[0] + ls[1])):
-            direct = B.drag_task(prof, spec.epoch.isoformat(), spec.horizon_s, spec.sat, spec.ref, float(x))
-            rel = B.sample_adot(basis, np.full(basis.n, x)) / direct - 1.0
+            direct = F.drag_task(prof, spec.epoch.isoformat(), spec.horizon_s, spec.sat, spec.ref, float(x))
+            rel = F.sample_adot(basis, np.full(basis.n, x)) / direct - 1.0
             rows.append((start, float(x), float(np.max(np.abs(rel))), float(np.mean(rel))))
     return rows
 

@@ -1,6 +1,6 @@
-"""Fuel budgets (analytics/budget.py): the fast controlled-drift model against independent closed forms
-(Kuga, Lopes & Rao 1996, Eqs 11-12; Tsiolkovsky's rocket equation), Monte Carlo determinism on a
-two-worker Dask LocalCluster, percentiles, and input validation before any work.
+"""Fuel budgets (analytics/budget.py) and the fast controlled-drift model (analytics/fast_model.py) against
+independent closed forms (Kuga, Lopes & Rao 1996, Eqs 11-12; Tsiolkovsky's rocket equation), Monte Carlo determinism
+on a two-worker Dask LocalCluster, percentiles, and input validation before any work.
 
 The fast model against the closed-loop truth simulator is a benchmark (benchmarks/budget.py), not a
 test: one simulated year takes ~45 s.
@@ -18,6 +18,7 @@ import pytest
 
 from analytics import budget as B
 from analytics import cli_support
+from analytics import fast_model as F
 from models.constants import G0, SECONDS_PER_DAY
 from models.errors import InputError
 from models.reference import design_reference
@@ -38,14 +39,14 @@ SMALL = {"years": 0.25, "samples": 24, "seed": 7, "start": "2001-01-01", "profil
          "deadband_m": 500.0}
 
 
-def constant_basis(decay_mps: float = DECAY_MPS, days: float = 366.0) -> B.DriftBasis:
+def constant_basis(decay_mps: float = DECAY_MPS, days: float = 366.0) -> F.DriftBasis:
     """A basis with a constant decay rate and no drag-free D'': the setting of Kuga's analytic laws."""
-    n = int(math.ceil(days * SECONDS_PER_DAY / B.BASIS_STEP_S)) + 2
-    return B.DriftBasis(step_s=B.BASIS_STEP_S, ddot_g_mps2=np.zeros(n), gain_per_s=-K, ln_scales=np.array([0.0]),
+    n = int(math.ceil(days * SECONDS_PER_DAY / F.BASIS_STEP_S)) + 2
+    return F.DriftBasis(step_s=F.BASIS_STEP_S, ddot_g_mps2=np.zeros(n), gain_per_s=-K, ln_scales=np.array([0.0]),
                         adot_mps=np.full((1, n), decay_mps), d0_m=0.0, ddot0_mps=0.0, mass0_kg=MASS0_KG)
 
 
-def ideal_control(deadband_m: float, strategy: str = "kuga") -> B.FastControl:
+def ideal_control(deadband_m: float, strategy: str = "kuga") -> F.FastControl:
     """No lags, no noise, no anticipation, no warm-up, the same gain as Kuga's K, drag not scaled by mass."""
     spec = B.BudgetSpec(years=1.0, samples=1, deadband_m=deadband_m, strategy=strategy, start="2001-01-01",
                         profile="moderate", smoothing_lag=False)
@@ -74,7 +75,7 @@ def kuga_brute_force(deadband_m: float, horizon_s: float) -> tuple[np.ndarray, n
 def test_fast_model_matches_kuga_closed_forms_for_constant_decay(deadband_m: float) -> None:
     """Kuga Eq 12 count x Eq 11 offsets (independent closed forms) vs the fast model's integration."""
     horizon = B.JULIAN_YEAR_S
-    run = B.simulate_fast(constant_basis(), ideal_control(deadband_m), horizon)
+    run = F.simulate_fast(constant_basis(), ideal_control(deadband_m), horizon)
     t_ref, da_ref = kuga_brute_force(deadband_m, horizon)
     assert run.maneuver_count == t_ref.size
     np.testing.assert_allclose(run.t_s, t_ref, rtol=0, atol=one_millisecond * 1e3)  # 1 s over a year
@@ -89,8 +90,8 @@ def test_galski_equals_kuga_on_the_boundary() -> None:
     """With the burn exactly at D_max, Galski Eq 12 (D-dot+ = -sqrt(2 D-ddot (D_max - D_min))) is
     Kuga's Eq 11 offset: same epochs and sizes."""
     horizon = B.JULIAN_YEAR_S
-    a = B.simulate_fast(constant_basis(), ideal_control(3900.0, "kuga"), horizon)
-    g = B.simulate_fast(constant_basis(), ideal_control(3900.0, "galski"), horizon)
+    a = F.simulate_fast(constant_basis(), ideal_control(3900.0, "kuga"), horizon)
+    g = F.simulate_fast(constant_basis(), ideal_control(3900.0, "galski"), horizon)
     np.testing.assert_allclose(g.t_s, a.t_s, atol=1.0)
     np.testing.assert_allclose(g.delta_a_m, a.delta_a_m, rtol=1e-6)
 
@@ -98,7 +99,7 @@ def test_galski_equals_kuga_on_the_boundary() -> None:
 def test_rocket_equation_with_decreasing_mass_matches_hand_computation() -> None:
     """Tsiolkovsky burn by burn: dm_k = m_k (1 - exp(-dV_k / (g0 Isp))), m_{k+1} = m_k - dm_k; the
     total equals m0 (1 - exp(-sum dV / (g0 Isp))) and is below the constant-mass sum."""
-    run = B.simulate_fast(constant_basis(), ideal_control(100.0), B.JULIAN_YEAR_S)
+    run = F.simulate_fast(constant_basis(), ideal_control(100.0), B.JULIAN_YEAR_S)
     assert run.maneuver_count > 50
     ve = G0 * ISP_S
     m = MASS0_KG
@@ -121,8 +122,8 @@ def test_rocket_equation_with_decreasing_mass_matches_hand_computation() -> None
 def test_drag_grows_as_mass_decreases() -> None:
     """B = C_D A / m: with the mass effect on, the same decay table gives slightly shorter cycles."""
     base = ideal_control(100.0)
-    off = B.simulate_fast(constant_basis(), base, B.JULIAN_YEAR_S)
-    on = B.simulate_fast(constant_basis(), replace(base, drag_scales_with_mass=True), B.JULIAN_YEAR_S)
+    off = F.simulate_fast(constant_basis(), base, B.JULIAN_YEAR_S)
+    on = F.simulate_fast(constant_basis(), replace(base, drag_scales_with_mass=True), B.JULIAN_YEAR_S)
     assert on.total_propellant_kg > off.total_propellant_kg
     assert on.total_propellant_kg / off.total_propellant_kg - 1.0 < 1e-3  # < 1 kg of 1450 kg: < 0.1 %
 
@@ -229,9 +230,9 @@ def test_reduced_density_table_reads_the_truth_table() -> None:
 
     epoch = datetime(2001, 1, 1, tzinfo=UTC)
     prof = spaceweather.preset("moderate", epoch, 25)
-    ref, ini, rp = B._reference_setup(epoch.isoformat(), REF)
+    ref, ini, rp = F._reference_setup(epoch.isoformat(), REF)
     full = MeanElementPropagator(default_truth(preset("cbers"), epoch, prof, ref), rp)
-    cut = MeanElementPropagator(B.reduced_truth(preset("cbers"), epoch, prof, ref), rp)
+    cut = MeanElementPropagator(F.reduced_truth(preset("cbers"), epoch, prof, ref), rp)
     x = np.array(ini.mean.as_array())
     for t in np.linspace(0.0, 20 * SECONDS_PER_DAY, 41):
         x[5] = ref.u_dot * t
@@ -245,7 +246,7 @@ def test_nlp_law_is_kugas_boundary_optimum_for_constant_decay() -> None:
     """With D'' constant the minimum-fuel arc runs from D_max to D_min: Kuga Eq 11 offsets and Eq 12 cycles
     (independent closed forms, ``kuga_brute_force``)."""
     horizon = B.JULIAN_YEAR_S
-    run = B.simulate_fast(constant_basis(), ideal_control(3900.0, "nlp"), horizon)
+    run = F.simulate_fast(constant_basis(), ideal_control(3900.0, "nlp"), horizon)
     t_ref, da_ref = kuga_brute_force(3900.0, horizon)
     assert run.maneuver_count == t_ref.size
     np.testing.assert_allclose(run.t_s, t_ref, atol=1.0)
@@ -258,7 +259,7 @@ def test_constant_decay_budget_is_the_rocket_equation_of_the_decay() -> None:
     the ends (one Kuga Eq 11 swing 2 da0); propellant = m0 (1 - exp(-V dA / (2 a g0 Isp))) (Galski Eq 14 +
     Tsiolkovsky)."""
     horizon = B.JULIAN_YEAR_S
-    run = B.simulate_fast(constant_basis(), ideal_control(100.0, "nlp"), horizon)
+    run = F.simulate_fast(constant_basis(), ideal_control(100.0, "nlp"), horizon)
     da0 = kuga.optimal(DECAY_MPS, 200.0, REF.a_m).offset_m
 
     def rocket(delta_a: float) -> float:
@@ -273,7 +274,7 @@ def test_nlp_mpc_keeps_its_reserves() -> None:
     """nlp-mpc (planner.mpc.MpcSettings): arcs after a burn bottom out 2.5 % of the band width above D_min,
     and the top is lowered by the rise during the 6000 s execution latency."""
     band = 3900.0
-    run = B.simulate_fast(constant_basis(), ideal_control(band, "nlp-mpc"), B.JULIAN_YEAR_S)
+    run = F.simulate_fast(constant_basis(), ideal_control(band, "nlp-mpc"), B.JULIAN_YEAR_S)
     assert run.min_drift_m == pytest.approx(-band + 0.025 * 2 * band, abs=1.0)
     ddot = K * abs(DECAY_MPS)
     v_top = math.sqrt(2.0 * ddot * (2.0 * band - 0.025 * 2 * band))  # rise rate at the top of a full arc
@@ -286,10 +287,10 @@ def test_nlp_mpc_corrects_execution_errors_that_galski_leaves_outside() -> None:
     Galski law (no correction) leaves it."""
     basis = constant_basis()
     ctl = replace(ideal_control(3900.0, "nlp-mpc"), magnitude_error_pct=5.0)
-    run = B.simulate_fast(basis, ctl, B.JULIAN_YEAR_S, rng=np.random.default_rng(3))
+    run = F.simulate_fast(basis, ctl, B.JULIAN_YEAR_S, rng=np.random.default_rng(3))
     assert np.any(run.delta_a_m < 0.0)
     assert run.time_outside_band_s == 0.0
-    gal = B.simulate_fast(basis, replace(ideal_control(3900.0, "galski"), magnitude_error_pct=5.0), B.JULIAN_YEAR_S,
+    gal = F.simulate_fast(basis, replace(ideal_control(3900.0, "galski"), magnitude_error_pct=5.0), B.JULIAN_YEAR_S,
                           rng=np.random.default_rng(3))
     assert gal.time_outside_band_s > 0.0
 
@@ -299,10 +300,10 @@ def test_drag_and_isp_factors_scale_as_physics_says() -> None:
     enters the rocket equation: the same burns, propellant by hand with 0.97 Isp."""
     basis = constant_basis()
     ctl = ideal_control(100.0, "nlp")
-    nom = B.simulate_fast(basis, ctl, B.JULIAN_YEAR_S)
-    more = B.simulate_fast(basis, ctl, B.JULIAN_YEAR_S, adot_ln_factor=np.full(basis.n, math.log(1.1)))
+    nom = F.simulate_fast(basis, ctl, B.JULIAN_YEAR_S)
+    more = F.simulate_fast(basis, ctl, B.JULIAN_YEAR_S, adot_ln_factor=np.full(basis.n, math.log(1.1)))
     assert more.total_delta_a_m / nom.total_delta_a_m == pytest.approx(1.1, rel=0.01)
-    low = B.simulate_fast(basis, ctl, B.JULIAN_YEAR_S, isp_factor=0.97)
+    low = F.simulate_fast(basis, ctl, B.JULIAN_YEAR_S, isp_factor=0.97)
     np.testing.assert_allclose(low.dv_mps, nom.dv_mps, rtol=relative_1e12)
     m, hand = MASS0_KG, 0.0
     for dv in nom.dv_mps:
@@ -315,8 +316,8 @@ def test_storm_factor_is_linear_in_ap_through_the_storm_table() -> None:
     n = 16
     basis = replace(constant_basis(days=1.0), storm_ln_ratio=np.full(n, math.log(2.0))[: constant_basis(days=1.0).n],
                     ap_daily=np.full(4, 15.0))
-    ap = np.array([B.STORM_TABLE_AP, np.nan, 57.5, 10.0])  # a table-level storm, quiet, half-way, below nominal
-    f = B.storm_ln_factor(basis, ap)
+    ap = np.array([F.STORM_TABLE_AP, np.nan, 57.5, 10.0])  # a table-level storm, quiet, half-way, below nominal
+    f = F.storm_ln_factor(basis, ap)
     day = (np.arange(basis.n) * basis.step_s // SECONDS_PER_DAY).astype(int)
     expect = np.array([math.log(2.0), 0.0, 0.5 * math.log(2.0), 0.0])[np.minimum(day, 3)]
     np.testing.assert_allclose(f, expect, atol=1e-15)
@@ -335,10 +336,10 @@ def test_any_satellite_decays_with_its_ballistic_coefficient() -> None:
     cbers = preset("cbers")
     big = replace(cbers, name="big", drag_area_m2=2.0 * cbers.drag_area_m2)
     span = 2 * SECONDS_PER_DAY
-    a1 = B.drag_task(prof, epoch.isoformat(), span, cbers, REF, 0.0)
-    a2 = B.drag_task(prof, epoch.isoformat(), span, big, REF, 0.0)
+    a1 = F.drag_task(prof, epoch.isoformat(), span, cbers, REF, 0.0)
+    a2 = F.drag_task(prof, epoch.isoformat(), span, big, REF, 0.0)
     np.testing.assert_allclose(a2 / a1, 2.0, rtol=1e-9)
-    storm = B.drag_task(prof, epoch.isoformat(), span, cbers, REF, 0.0, storm_ap=B.STORM_TABLE_AP)
+    storm = F.drag_task(prof, epoch.isoformat(), span, cbers, REF, 0.0, storm_ap=F.STORM_TABLE_AP)
     assert np.all(storm / a1 > 1.2)  # NRLMSIS: a storm heats the thermosphere, denser at 780 km
 
 
