@@ -40,6 +40,12 @@ Simplifications (see the module's tests and the report of benchmarks):
 * a command arriving while another one's impulses are pending is rejected (counted);
 * impulses still pending at the end of the run are not executed (counted);
 * a timing error can only delay a burn commanded for "now" (half-normal delay).
+
+Size (~800 lines, ~50 of them this docstring): Galski & Orlando's loop (``_Loop``), its configuration
+(``SimulationConfig``) and its results (``SimulationResult`` and the series) in one module: the result's series
+are the loop's records and the evaluation helpers (``_continuous_drift``, ``_segment_average``) read them; the
+blocked fast path and the step-by-step path (while impulses are pending) must stay bit-identical
+(tests/analytics/test_closed_loop.py), which is easier to keep with both in one place.
 """
 
 from __future__ import annotations

@@ -44,6 +44,14 @@ the binding constraint, its epoch and the shortfall in physical units.
 
 D̈ < 0 somewhere (luni-solar terms at low solar activity): arcs are no longer convex, so interior sample
 points bound D as well and the count lower bound is flagged unproven.
+
+Size (~1230 lines): one transcription, kept in one module on purpose. The NLP structure and its cache
+(``_Layout``, ``_build``, ``SolverCache``), the warm start and bounds (``_x0_vector``, ``_params``, ``_bounds``)
+and the solve with its retries, phase 1 and independent re-check (``solve_problem``) all index the same private
+decision-vector layout (``_Layout``); split apart, that layout and ``_Built`` would become a cross-module
+interface that only this planner uses. If it grows, the seam is the structure and cache (the "NLP structure"
+section) into a module of their own. Sections: scaling and options, the NLP structure, warm starts, solving,
+the top-level request.
 """
 
 from __future__ import annotations

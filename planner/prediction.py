@@ -31,6 +31,12 @@ time-varying D̈. ``τ`` after a burn the realised track lies within ``D_nom ± 
 ``m(τ) = n σ_D + (|γ| ε + n σ_Ḋ) τ + ξ E(t_k + τ, t_k)``: ε the execution error of Δa (m), ξ the
 relative error of the predicted D̈ and σ the navigation uncertainty of the state the burn was computed
 from. Both ``D_nom + m`` and ``D_nom − m`` (for ξ < 1) are convex when D̈ ≥ 0, which the planners use.
+
+Size (~900 lines): the prediction model every planner shares, kept together because its parts change
+together. The D'' node tables (``DdotProfile``), the numpy / CasADi ops that read them and the closed forms
+written once over those ops must stay consistent (tests/planner/test_prediction.py checks numpy and CasADi agree
+to 1e-9); ``Margins``, ``PredictionModel`` and ``ControlProblem`` are that model with its envelopes, band and
+windows. If it grows, the seams are "D'' from forecasts" (``ddot_profile_from_*``) and ``ControlProblem``.
 """
 
 from __future__ import annotations
