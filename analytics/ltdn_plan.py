@@ -3,30 +3,44 @@ planner's out-of-plane maneuvers (planner.ltdn_schedule), and the LTDN excursion
 
 Steps: (1) the local-time parabola of the case's mean state (models.ltdn: J2 rates, the truth's Sun and
 Moon), its luni-solar rates averaged over the law's own cycle (iterated; capped at 10 years) with the local
-time held at the cycle's mean (nominal + B/3 on the side the law spends it); (2) the schedule; (3) the
+time held at the cycle's mean (nominal + B/3 on the side the law spends it); (2) the schedule, planned inside
+``B − m``: the margin ``m`` is the largest departure of the long-period luni-solar terms the parabola averages
+out (``models.ltdn.periodic_ltdn_excursion_min``, ≈ 0.05-0.07 min for CBERS; at most B/2), which the truth's
+LTDN carries beyond the parabola's boundary otherwise; (3) the
 check: the piecewise parabola with the maneuvers plus the node-rate term of the in-plane plan's mean
-semi-major-axis offsets (``∂Ω̇/∂a δa(t)`` from the strategy's drift prediction, when there is one). This is
-the mean-element model, not the Cowell truth: the closed loop does not execute out-of-plane burns.
+semi-major-axis offsets (``∂Ω̇/∂a δa(t)`` from the strategy's drift prediction, when there is one): the
+mean-element model. (4) The truth check (``analytics.verify.open_loop_truth_verifier``): the node burns
+(:func:`out_of_plane_burns`) executed with the in-plane burns in one Cowell run, the truth's LTDN from its
+orbit-averaged node (:func:`truth_ltdn`) against the band; :func:`with_truth_check` puts its figures into the
+plan's LTDN block, whose ``check`` then says ``truth``.
+
+Truth execution of a node burn: the truth applies impulses; a finite burn of duration τ centred on the node
+delivers ``sinc(nτ/2)`` of its normal ΔV as Δi (planner.ltdn_law), so its impulse equivalent is the commanded
+normal component times ``sinc(nτ/2)`` (≥ 0.995 for the 20° arcs of ``split_plane_change``), the tangential
+component unchanged (a short tangential arc changes a by its full ΔV to first order).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
 from analytics.case import Case
 from analytics.outcome import LtdnPlan, PlanOutcome
-from analytics.schema import LtdnOut, PlanRequest
-from models.constants import SECONDS_PER_DAY
-from models.ltdn import MINUTES_PER_RAD, local_time_offset_min, ltdn_drift
-from models.propagator import ForceModel, TruthPropagator
+from analytics.schema import LtdnOut, PlanRequest, VerificationOut
+from models.constants import MU_EARTH, SECONDS_PER_DAY
+from models.ltdn import MINUTES_PER_RAD, jd_tt, local_time_offset_min, ltdn_drift, ltdn_h, periodic_ltdn_excursion_min
+from models.propagator import Burn, ForceModel, TruthPropagator
 from planner.ltdn_law import conservative_from_drift
 from planner.ltdn_schedule import plan_ltdn
 
 YEAR_S = 365.25 * SECONDS_PER_DAY
 MAX_SPAN_S = 10 * YEAR_S
 MAX_POINTS = 2000
+MAX_MARGIN_FRACTION = 0.5  # the periodic margin takes at most half the band
 
 
 def ltdn_part(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> LtdnPlan:
@@ -46,11 +60,16 @@ def ltdn_part(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> LtdnPlan:
     k = drift.sensitivity.d_raan_dot_d_i * MINUTES_PER_RAD
     offset0 = float(local_time_offset_min(drift.ltdn0_h, nominal))
     bias0 = drift.l1_h_per_s * 60.0 / k
+    lo_p, hi_p = periodic_ltdn_excursion_min(drift)
+    margin = min(max(-lo_p, hi_p), MAX_MARGIN_FRACTION * band)
     sched = plan_ltdn(offset0_min=offset0, bias0_rad=bias0, i_dot_rad_per_s=drift.i_dot_rad_per_s,
                       gain_min_per_s_per_rad=k, d_raan_dot_d_i=drift.sensitivity.d_raan_dot_d_i,
-                      half_band_min=band, horizon_s=sc.horizon_s, a_m=sc.ref.a_m, nodal_day_s=sc.ref.nodal_day_s,
+                      half_band_min=band - margin, horizon_s=sc.horizon_s, a_m=sc.ref.a_m,
+                      nodal_day_s=sc.ref.nodal_day_s,
                       u0_rad=float(sc.mean0.u_rad), u_dot_rad_s=float(sc.ref.u_dot),
-                      mass_kg=sc.satellite.mass_kg, satellite=sc.satellite, xi=xi)
+                      mass_kg=sc.satellite.mass_kg, satellite=sc.satellite, xi=xi,
+                      revs_per_day=float(sc.ref.revs_per_day), d_u_dot_d_i=drift.sensitivity.d_u_dot_d_i,
+                      d_raan_dot_d_a=drift.sensitivity.d_raan_dot_d_a, i_rad=float(sc.mean0.i_rad))
     t = sched.t_s
     offs = sched.offset_min.copy()
     method = ("mean-element model: the local-time parabola of models.ltdn (J2 secular rates; the truth's Sun and "
@@ -73,10 +92,107 @@ def ltdn_part(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> LtdnPlan:
         half_band_min=band, nominal_ltdn_h=nominal, initial_ltdn_h=drift.ltdn0_h, initial_offset_min=offset0,
         inclination_rate_deg_per_year=drift.i_dot_deg_per_year,
         ltdn_acceleration_min_per_day2=drift.l2_min_per_day2,
-        law={**conservative_from_drift(drift, band, xi).to_dict(), "drift": drift.to_dict(),
-             "averaged_over_days": span / SECONDS_PER_DAY},
+        law={**conservative_from_drift(drift, band - margin, xi).to_dict(), "drift": drift.to_dict(),
+             "averaged_over_days": span / SECONDS_PER_DAY, "periodic_margin_min": margin,
+             "periodic_excursion_min": [lo_p, hi_p], "planning_half_band_min": band - margin},
         method=method, t_days=(t[keep] / SECONDS_PER_DAY).tolist(), offset_min=offs[keep].tolist(),
         max_excursion_min=float(np.max(np.abs(offs))), days_outside_band=outside_days,
         inside_band=not bool(np.any(bad)), message=sched.message,
     )
     return LtdnPlan(schedule=sched, report=report)
+
+
+# --- the truth check ------------------------------------------------------------------------------------
+
+LTDN_SERIES_KEY = "ltdn_series"  # verification.summary[LTDN_SERIES_KEY] = {"t_days", "offset_min", "inclination_deg"}
+
+
+def out_of_plane_burns(part: LtdnPlan | None, a_m: float) -> list[Burn]:
+    """The node burns of the plan's out-of-plane maneuvers as the truth's impulses (the module: normal component
+    times sinc(nτ/2), τ the burn's duration at the reference's mean motion n)."""
+    if part is None:
+        return []
+    n = math.sqrt(MU_EARTH / a_m**3)
+    out = []
+    for m in part.schedule.maneuvers:
+        for b in m.burns:
+            half = 0.5 * n * b.duration_s
+            eff = math.sin(half) / half if half > 1e-12 else 1.0
+            r, t, nn = b.dv_rtn_mps
+            out.append(Burn(float(b.t_s), np.array([r, t, nn * eff])))
+    return out
+
+
+@dataclass(frozen=True)
+class TruthLtdn:
+    """The truth's mean LTDN offset from nominal (min) and inclination (deg) along a truth run."""
+
+    t_s: np.ndarray
+    offset_min: np.ndarray
+    inclination_deg: np.ndarray
+    half_band_min: float
+    initial_offset_min: float  # at t = 0 from the case's mean elements (the series' first sample is an average
+    initial_inclination_deg: float  # over the first orbit, which may hold a burn)
+
+    @property
+    def outside(self) -> np.ndarray:
+        return np.asarray(np.abs(self.offset_min) > self.half_band_min + 1e-9)
+
+    @property
+    def days_outside(self) -> float:
+        dt = float(self.t_s[1] - self.t_s[0]) if self.t_s.size > 1 else 0.0
+        return float(np.count_nonzero(self.outside)) * dt / SECONDS_PER_DAY
+
+    def summary(self, max_points: int = 1000) -> dict[str, Any]:
+        off, inc = self.offset_min, self.inclination_deg
+        keep = np.unique(np.round(np.linspace(0, off.size - 1, min(off.size, max_points))).astype(int))
+        out: dict[str, Any] = {
+            "ltdn_band_min": self.half_band_min, "ltdn_min_excursion_min": float(off.min()),
+            "ltdn_max_excursion_min": float(off.max()), "ltdn_max_abs_excursion_min": float(np.max(np.abs(off))),
+            "days_outside_ltdn_band": self.days_outside, "ltdn_within_band": not bool(self.outside.any()),
+            "ltdn_initial_offset_min": self.initial_offset_min, "ltdn_final_offset_min": float(off[-1]),
+            "inclination_initial_deg": self.initial_inclination_deg, "inclination_final_deg": float(inc[-1]),
+            "inclination_min_deg": float(inc.min()), "inclination_max_deg": float(inc.max()),
+            LTDN_SERIES_KEY: {"t_days": (self.t_s[keep] / SECONDS_PER_DAY).tolist(),
+                              "offset_min": off[keep].tolist(), "inclination_deg": inc[keep].tolist()},
+        }
+        if self.outside.any():
+            k = int(np.argmax(self.outside))
+            out["ltdn_first_exit_day"] = float(self.t_s[k]) / SECONDS_PER_DAY
+        return out
+
+
+def truth_ltdn(t_s: np.ndarray, raan_avg_rad: np.ndarray, i_avg_rad: np.ndarray, sc: Case,
+               half_band_min: float, raan0_avg_rad: float | None = None, i0_avg_rad: float | None = None) -> TruthLtdn:
+    """Mean LTDN and inclination of a truth run from its orbit-averaged node and inclination, started at the
+    case's mean elements (the averaged osculating Ω and i carry a constant bias against the Brouwer mean ones:
+    it is removed the way ``analytics.targeting`` removes e's, by following the averaged value from the mean one;
+    ``raan0_avg_rad``, ``i0_avg_rad``: the averages at t = 0 of the burn-free orbit, default the series' first),
+    the local time against the mean Sun (models.ltdn)."""
+    t = np.asarray(t_s, dtype=float)
+    r0 = float(raan_avg_rad[0]) if raan0_avg_rad is None else raan0_avg_rad
+    i0 = float(i_avg_rad[0]) if i0_avg_rad is None else i0_avg_rad
+    raan = np.asarray(raan_avg_rad, dtype=float) - r0 + float(sc.mean0.raan_rad)
+    inc = np.asarray(i_avg_rad, dtype=float) - i0 + float(sc.mean0.i_rad)
+    lt = np.asarray(ltdn_h(raan, jd_tt(sc.epoch) + t / SECONDS_PER_DAY))
+    off = np.asarray(local_time_offset_min(lt, sc.ref.ltdn_h), dtype=float)
+    off0 = float(local_time_offset_min(ltdn_h(float(sc.mean0.raan_rad), jd_tt(sc.epoch)), sc.ref.ltdn_h))
+    return TruthLtdn(t, off, np.degrees(inc), float(half_band_min), off0, math.degrees(float(sc.mean0.i_rad)))
+
+
+TRUTH_METHOD = ("truth: open-loop Cowell run (analytics.verify) of the in-plane and out-of-plane burns together, "
+                "the mean LTDN from the orbit-averaged node against the mean Sun (models.ltdn)")
+
+
+def with_truth_check(part: LtdnPlan, verification: VerificationOut) -> LtdnPlan:
+    """The plan's LTDN block with the truth check's figures (when the verification ran it): ``check`` says
+    ``truth``, the model's curve is kept and named as the model's."""
+    s = verification.summary
+    if "ltdn_within_band" not in s:
+        return part
+    r = part.report
+    report = r.model_copy(update={
+        "check": "truth", "method": f"{TRUTH_METHOD}; the curve t_days/offset_min is the model's ({r.method})",
+        "truth_min_excursion_min": s["ltdn_min_excursion_min"], "truth_max_excursion_min": s["ltdn_max_excursion_min"],
+        "truth_days_outside_band": s["days_outside_ltdn_band"], "truth_inside_band": s["ltdn_within_band"]})
+    return replace(part, report=report)

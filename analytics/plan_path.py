@@ -106,6 +106,10 @@ def run_strategy(strategy: StrategyFn, verifier: VerifierFn | None, req: PlanReq
         except (ArithmeticError, RuntimeError) as exc:
             verification = VerificationOut(status="error", method="closed-loop", message=f"{type(exc).__name__}: {exc}")
     timing["verification_s"] = time.perf_counter() - wall - timing["strategy_s"]
+    if outcome.ltdn is not None:  # the LTDN block names the truth check when the verification ran it
+        from analytics.ltdn_plan import with_truth_check
+
+        outcome = replace(outcome, ltdn=with_truth_check(outcome.ltdn, verification))
     outcome = honest_status(outcome, verification)
     rehearsal = rehearse_outcome(req, outcome, sc) if rehearse else None
     timing["rehearsal_s"] = time.perf_counter() - wall - timing["strategy_s"] - timing["verification_s"]

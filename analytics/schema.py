@@ -872,8 +872,9 @@ class PlanSummaryOut(_Response):
 
 class LtdnOut(_Response):
     """The local-time band of the plan (``ltdn_band_min``): the drift model, the law, and the LTDN excursion the
-    mean-element model gives with the planned maneuvers (not the Cowell truth: the closed loop does not execute
-    out-of-plane burns yet)."""
+    mean-element model gives with the planned maneuvers (``t_days``, ``offset_min``, ``max_excursion_min``,
+    ``days_outside_band``, ``inside_band``); when the open-loop truth verification executed the out-of-plane burns,
+    ``check`` is ``truth`` and the ``truth_*`` fields are its figures (analytics.ltdn_plan.with_truth_check)."""
 
     half_band_min: Finite
     nominal_ltdn_h: Finite
@@ -889,6 +890,11 @@ class LtdnOut(_Response):
     days_outside_band: Finite
     inside_band: bool
     message: str = ""
+    check: Literal["mean-element model", "truth"] = "mean-element model"
+    truth_min_excursion_min: Finite | None = None
+    truth_max_excursion_min: Finite | None = None
+    truth_days_outside_band: Finite | None = None
+    truth_inside_band: bool | None = None
 
 
 class SatelliteOut(_Response):

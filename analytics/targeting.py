@@ -43,6 +43,7 @@ SAMPLE_S = 120.0  # s, truth sampling of D (orbit-averaged)
 IDENTIFY_STEP_S = 7200.0  # s, the samples of D the identification fits (daily D'' nodes)
 TARGET_TOL_M = 1.0  # m: a size correction that moves D by less than this at the arc's end is not re-run
 TWO_PI = 2.0 * math.pi
+ANCHOR_S = 86400.0  # s: the burn-free run that gives the orbit-averaged Ω and i at t = 0 when a burn is that early
 
 
 def burn_times(m: Maneuver, u0_rad: float, u_rate: float) -> tuple[float, float]:
@@ -95,6 +96,14 @@ class TruthRun:
     burns: tuple[Burn, ...]
     ex: np.ndarray | None = None  # orbit-averaged e cos w, e sin w of the truth
     ey: np.ndarray | None = None
+    raan_rad: np.ndarray | None = None  # orbit-averaged right ascension of the node (unwrapped) and inclination
+    i_rad: np.ndarray | None = None
+    # the extra (out-of-plane) burns among ``burns``, and the truth's true argument of latitude at each (rad)
+    extra_burns: tuple[Burn, ...] = ()
+    extra_burn_u_rad: tuple[float, ...] = ()
+    # orbit-averaged Ω and i at t = 0 of the burn-free orbit (the first sample's average window may hold a burn)
+    raan0_avg_rad: float | None = None
+    i0_avg_rad: float | None = None
 
 
 def _averaged(track: ReferenceTrack, t: np.ndarray, states: np.ndarray, period: float,
@@ -111,20 +120,55 @@ def _averaged(track: ReferenceTrack, t: np.ndarray, states: np.ndarray, period: 
     return d, a, np.hypot(ex - ex[0] + e0_dev[0], ey - ey[0] + e0_dev[1]), ex, ey
 
 
+def true_argument_of_latitude_rad(y: np.ndarray) -> float:
+    """Angle (rad, 0..2π) of the position from the ascending node in the orbit plane of a Cartesian state."""
+    r, v = np.asarray(y[:3], dtype=float), np.asarray(y[3:6], dtype=float)
+    h = np.cross(r, v)
+    node = np.array([-h[1], h[0], 0.0])  # z × h
+    node /= np.linalg.norm(node)
+    q = np.cross(h / np.linalg.norm(h), node)
+    return float(math.atan2(float(r @ q), float(r @ node)) % TWO_PI)
+
+
 def execute(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack, u0_rad: float,
             maneuvers: Sequence[Maneuver], horizon_s: float, scales: Sequence[float] | None = None,
-            sample_s: float = SAMPLE_S, e0_dev: tuple[float, float] = (0.0, 0.0)) -> TruthRun:
-    """The maneuvers executed open loop in the truth (the one executor); orbit-averaged D, a and e."""
+            sample_s: float = SAMPLE_S, e0_dev: tuple[float, float] = (0.0, 0.0),
+            extra_burns: Sequence[Burn] = ()) -> TruthRun:
+    """The maneuvers executed open loop in the truth (the one executor); orbit-averaged D, a, e, Ω and i.
+
+    ``extra_burns``: impulses executed in the same run beside the maneuvers' (the out-of-plane node burns of
+    ``analytics.ltdn_plan.out_of_plane_burns``); the truth's true argument of latitude at each is recorded
+    (a node burn meant for u = 0 or π that lands elsewhere changes Ω instead of i)."""
     ref = track.ref
     period = TWO_PI / ref.u_dot
     sc = list(scales) if scales is not None else [1.0] * len(maneuvers)
-    burns = sorted((b for m, s in zip(maneuvers, sc, strict=True) for b in maneuver_burns(m, u0_rad, ref.u_dot, s)),
-                   key=lambda b: b.t_s)
+    extra = tuple(sorted(extra_burns, key=lambda b: b.t_s))
+    burns = sorted([*(b for m, s in zip(maneuvers, sc, strict=True) for b in maneuver_burns(m, u0_rad, ref.u_dot, s)),
+                    *extra], key=lambda b: b.t_s)
     t_all = np.arange(0.0, horizon_s + period + sample_s, sample_s)
-    states, _ = prop.propagate(y0, t_all, burns)
+    if extra:  # the states at the extra burns' times too (just after the impulse: the position is the burn's)
+        t_prop = np.union1d(t_all, [b.t_s for b in extra if 0.0 <= b.t_s <= t_all[-1]])
+        states_p, _ = prop.propagate(y0, t_prop, burns)
+        at = {float(t): k for k, t in enumerate(t_prop)}
+        u_at = tuple(true_argument_of_latitude_rad(states_p[at[float(b.t_s)]]) if float(b.t_s) in at else math.nan
+                     for b in extra)
+        states = states_p[np.searchsorted(t_prop, t_all)]
+    else:
+        states, _ = prop.propagate(y0, t_all, burns)
+        u_at = ()
     d, a, e, ex, ey = _averaged(track, t_all, states, period, e0_dev)
+    el = nonsingular_arrays(states)
+    raan = orbit_average(t_all, el["raan"], period)
+    inc = orbit_average(t_all, el["i"], period)
+    raan0, inc0 = float(raan[0]), float(inc[0])
+    if burns and burns[0].t_s < period + sample_s:  # the first average window holds a burn: a burn-free orbit
+        t0 = np.arange(0.0, max(ANCHOR_S, 2.0 * period), sample_s)  # long enough for the trend fit not to bias it
+        el0 = nonsingular_arrays(prop.propagate(y0, t0)[0])
+        raan0 = float(orbit_average(t0, el0["raan"], period)[0])
+        inc0 = float(orbit_average(t0, el0["i"], period)[0])
     keep = t_all <= horizon_s + 1e-6
-    return TruthRun(t_all[keep], d[keep], a[keep], e[keep], tuple(burns), ex[keep], ey[keep])
+    return TruthRun(t_all[keep], d[keep], a[keep], e[keep], tuple(burns), ex[keep], ey[keep], raan[keep], inc[keep],
+                    extra, u_at, raan0, inc0)
 
 
 @dataclass(frozen=True)

@@ -110,6 +110,7 @@ class NodeRateSensitivity:
     raan_dot: float  # rad/s
     d_raan_dot_d_i: float  # rad/s per rad
     d_raan_dot_d_a: float  # rad/s per m
+    d_u_dot_d_i: float = 0.0  # rad/s per rad: the mean argument of latitude's rate (J2 moves it with i too)
 
     def node_rate_error(self, delta_i_rad: float = 0.0, delta_a_m: float = 0.0) -> float:
         """Ω̇ change (rad/s) J2 makes of an inclination offset and a semi-major-axis offset (linear)."""
@@ -125,7 +126,8 @@ def node_rate_sensitivity(a_m: float, e: float, i_rad: float) -> NodeRateSensiti
     r0 = secular_rates(a_m, e, i_rad).raan_dot
     di = (secular_rates(a_m, e, i_rad + hi).raan_dot - secular_rates(a_m, e, i_rad - hi).raan_dot) / (2 * hi)
     da = (secular_rates(a_m + ha, e, i_rad).raan_dot - secular_rates(a_m - ha, e, i_rad).raan_dot) / (2 * ha)
-    return NodeRateSensitivity(r0, di, da)
+    du = (secular_rates(a_m, e, i_rad + hi).u_dot - secular_rates(a_m, e, i_rad - hi).u_dot) / (2 * hi)
+    return NodeRateSensitivity(r0, di, da, du)
 
 
 def _check_orbit(a_m: float, e: float, i_rad: float) -> None:
@@ -378,3 +380,20 @@ def integrated_ltdn_change_min(drift: LtdnDrift, t_s: float | FloatArray) -> Flo
         drift.a_dot_mps * ls.times_s)
     node = np.concatenate(([0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)))
     return np.asarray(np.interp(t, ls.times_s, node) * MINUTES_PER_RAD)
+
+
+def periodic_ltdn_excursion_min(drift: LtdnDrift) -> tuple[float, float]:
+    """Smallest and largest LTDN departure (min) from the parabola of the long-period terms it averages out
+    over its span: the node integrates the sampled luni-solar dΩ/dt less its mean and ∂Ω̇/∂i times the long-period
+    inclination less its mean offset c (both integrals vanish over the span by construction). A schedule that
+    burns at the parabola's boundary sees the truth's LTDN up to these amounts beyond it."""
+    ls = drift.luni_solar
+    dt = np.diff(ls.times_s)
+
+    def cum(x: FloatArray) -> FloatArray:
+        return np.concatenate(([0.0], np.cumsum(0.5 * (x[1:] + x[:-1]) * dt)))
+
+    i_per = cum(ls.i_dot_samples - ls.i_dot) - ls.i_offset_rad
+    node = cum(ls.raan_dot_samples - ls.raan_dot) + drift.sensitivity.d_raan_dot_d_i * cum(i_per)
+    m = node * MINUTES_PER_RAD
+    return float(m.min()), float(m.max())

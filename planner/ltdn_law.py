@@ -33,7 +33,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from models.constants import MU_EARTH
+from models.constants import J2, MU_EARTH, R_EARTH
 from models.errors import InputError
 from models.ltdn import MINUTES_PER_RAD, LtdnDrift
 from models.satellite import Satellite, burn_duration_s, propellant_for_dv
@@ -47,7 +47,9 @@ __all__ = [
     "conservative_from_drift",
     "optimal",
     "optimal_from_drift",
+    "node_burn_mean_a_change_per_rad",
     "out_of_plane_burn",
+    "rotation_tangential_mps",
 ]
 
 DAY = 86400.0
@@ -251,6 +253,25 @@ def out_of_plane_burn(delta_i_rad: float, a_m: float, mass_kg: float, satellite:
                           dv_impulsive_mps=dv_imp, dv_mps=dv, dv_normal_mps=math.copysign(dv, di) * sign,
                           duration_s=tau, arc_rad=n * tau, propellant_kg=propellant_for_dv(m, dv, satellite.isp_s)
                           if dv > 0 else 0.0)
+
+
+def node_burn_mean_a_change_per_rad(a_m: float, i_rad: float) -> float:
+    """Mean semi-major axis (m per rad of Δi) a plane change at a node adds with the osculating a unchanged: the
+    J2 short-period term of a near-circular orbit, ``a − ā = (3 J2 R²/(2ā)) sin²i cos 2u`` (Kozai 1959; Vallado
+    §9.6), is ``(3 J2 R²/(2ā)) sin²i`` at u = 0 or π, so ``Δā = −(3 J2 R²/ā) sin i cos i Δi`` (+2.7 km/rad for
+    CBERS: +4 m for 0.086°)."""
+    a = _real("a_m", a_m)
+    i = _real("i_rad", i_rad)
+    if not (6.4e6 < a < 1e8):
+        raise InputError(f"a_m = {a!r} m is outside (6.4e6, 1e8) m")
+    return -3.0 * J2 * R_EARTH**2 / a * math.sin(i) * math.cos(i)
+
+
+def rotation_tangential_mps(dv_impulsive_mps: float, delta_i_rad: float) -> float:
+    """Tangential component (m/s, RTN T) of the impulse that turns the velocity by |Δi| without changing its
+    size: ``ΔV = v' − v`` lies |Δi|/2 behind the normal, ``T = −ΔV sin(|Δi|/2) = −2V sin²(|Δi|/2)`` (a normal-only
+    impulse of the same size would raise a by ``a ΔV²/V²``, 1.8 m for 3.8 m/s on CBERS)."""
+    return -abs(dv_impulsive_mps) * math.sin(0.5 * abs(delta_i_rad))
 
 
 def split_plane_change(delta_i_rad: float, a_m: float, mass_kg: float, satellite: Satellite,

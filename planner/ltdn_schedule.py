@@ -13,11 +13,15 @@ Methods
   (below: the same formula; above: the bias that brings ℓ back to the far boundary in ``RECOVERY_S``).
   Successive maneuvers are therefore about one law interval apart (years for ±10 min): their own spacing.
 * **Burns.** Each Δi is split into equal burns at successive nodes (``planner.ltdn_law.split_plane_change``,
-  arc ≤ 20°) from the first node after the decision. A plane change moves the node rate by ``∂Ω̇/∂i Δi`` and
-  so the ground track's drift rate by ``R ∂Ω̇/∂i Δi`` (2.3 km/day for CBERS's 0.176°): each burn carries
-  the tangential component that cancels it (``Δa_c = ∂Ω̇/∂i Δi · T_te a/(3π)``, the inverse of Galski Eq
-  13) so the in-plane plan's drift prediction still holds; vector-added to the normal ΔV it costs almost
-  nothing (√(ΔV_N² + ΔV_T²)).
+  arc ≤ 20°) from the first node after the decision. The node times follow the mean argument of latitude
+  ``u0 + u̇ t`` less the phase the ground-track control gives the satellite as the node moves
+  (``ν (ℓ − ℓ0) π/720``, argument ``revs_per_day``). A plane change moves the node rate by ``∂Ω̇/∂i Δi``
+  and the argument of latitude's by ``∂u̇/∂i Δi``, so the ground track's drift rate by
+  ``R (∂Ω̇/∂i + ∂u̇/∂i/ν) Δi`` (2.3 km/day from the node for CBERS's 0.176°, +8 % from u̇): each burn carries
+  the tangential component that cancels it (``Δa_c = (∂Ω̇/∂i + ∂u̇/∂i/ν) Δi · T_te a/(3π)``, the inverse of
+  Galski Eq 13) so the in-plane plan's drift prediction still holds; vector-added to the normal ΔV it costs
+  almost nothing (√(ΔV_N² + ΔV_T²)). The Δa_c moves the node rate too (∂Ω̇/∂a, −0.7 % of the Δi's): the Δi
+  is sized so the two together make the law's bias.
 * **Cost.** Out-of-plane ΔV and propellant are booked per maneuver, apart from the in-plane ones.
 """
 
@@ -31,8 +35,16 @@ import numpy as np
 
 from models.constants import MU_EARTH, R_EARTH
 from models.errors import InputError
+from models.ltdn import MINUTES_PER_RAD
 from models.satellite import Satellite, propellant_for_dv
-from planner.ltdn_law import OutOfPlaneBurn, conservative, out_of_plane_burn, split_plane_change
+from planner.ltdn_law import (
+    OutOfPlaneBurn,
+    conservative,
+    node_burn_mean_a_change_per_rad,
+    out_of_plane_burn,
+    rotation_tangential_mps,
+    split_plane_change,
+)
 
 RECOVERY_S = 30 * 86400.0  # s: an LTDN above the far boundary is brought back to it within 30 days
 _MAX_MANEUVERS = 1000
@@ -109,9 +121,21 @@ def _with_compensation(b: OutOfPlaneBurn, dv_t: float, mass_kg: float, sat: Sate
 def plan_ltdn(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s: float, gain_min_per_s_per_rad: float,
               d_raan_dot_d_i: float, half_band_min: float, horizon_s: float, a_m: float, nodal_day_s: float,
               u0_rad: float, u_dot_rad_s: float, mass_kg: float, satellite: Satellite, xi: float = 0.05,
-              epsilon_rad: float = 0.0, sample_s: float = 86400.0) -> LtdnSchedule:
+              epsilon_rad: float = 0.0, sample_s: float = 86400.0, revs_per_day: float = 0.0,
+              d_u_dot_d_i: float = 0.0, d_raan_dot_d_a: float = 0.0, i_rad: float | None = None) -> LtdnSchedule:
     """Out-of-plane maneuvers over ``horizon_s`` (the module). ``offset0_min`` ℓ(0), ``bias0_rad`` δi(0),
-    ``gain_min_per_s_per_rad`` k, ``d_raan_dot_d_i`` ∂Ω̇/∂i (rad/s per rad) for the drift-rate compensation."""
+    ``gain_min_per_s_per_rad`` k, ``d_raan_dot_d_i`` ∂Ω̇/∂i (rad/s per rad) for the drift-rate compensation.
+
+    ``revs_per_day`` ν = N + P/Q of a ground-track-maintained orbit: its node times carry the along-track phase
+    the ground-track control makes of the node's own motion (D = R(δΩ + δu/ν) held, so u lags u0 + u̇ t by
+    ν (ℓ(t) − ℓ(0)) π/720 rad: 72° for 20 min of LTDN on CBERS); 0 leaves the phase at u0 + u̇ t.
+    ``d_u_dot_d_i`` ∂u̇/∂i (rad/s per rad: J2 moves the mean argument of latitude's rate with i, ≈ 8 % of the
+    node's share of Ḋ for CBERS) joins ∂Ω̇/∂i in the drift-rate compensation, ``Ḋ = R(δΩ̇ + δu̇/ν)``;
+    ``d_raan_dot_d_a`` ∂Ω̇/∂a (rad/s per m) counts the compensation's Δa in the node rate the maneuver leaves
+    (the Δi is sized so that Δi + (∂Ω̇/∂a/∂Ω̇/∂i) Δa_c makes the bias). ``i_rad`` (the mean inclination):
+    the tangential part leaves out the mean-a change the plane change makes itself at the node
+    (``planner.ltdn_law.node_burn_mean_a_change_per_rad``); each burn's ΔV turns the velocity without changing its
+    size (``rotation_tangential_mps``)."""
     if not (math.isfinite(horizon_s) and 0.0 < horizon_s <= 40 * 365.25 * 86400.0):
         raise InputError(f"horizon_s: {horizon_s} s is outside (0, 40 years]")
     if not math.isfinite(offset0_min) or abs(offset0_min) > 720.0:
@@ -130,7 +154,10 @@ def plan_ltdn(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s: float, g
         return -sgn * max(0.0, math.sqrt(1.0 - law.xi) * opt - law.epsilon_rad)
 
     v = math.sqrt(MU_EARTH / a_m)
-    dadi = d_raan_dot_d_i * nodal_day_s * a_m / (3.0 * math.pi)  # m of a per rad of i keeping the D rate
+    d_rate = d_raan_dot_d_i + (d_u_dot_d_i / revs_per_day if revs_per_day > 0 else 0.0)  # ∂(Ω̇ + u̇/ν)/∂i
+    dadi = d_rate * nodal_day_s * a_m / (3.0 * math.pi)  # m of a per rad of i keeping the D rate
+    da_node = node_burn_mean_a_change_per_rad(a_m, i_rad) if i_rad is not None else 0.0  # made by the Δi itself
+    rho = d_raan_dot_d_a * dadi / d_raan_dot_d_i if d_raan_dot_d_i else 0.0  # bias per Δi from the Δa_c
     mans: list[OutOfPlaneManeuver] = []
     t, ell, bias, mass = 0.0, offset0_min, bias0_rad, mass_kg
     pieces: list[tuple[float, float, float]] = []  # (t_start, ℓ_start, bias)
@@ -162,17 +189,20 @@ def plan_ltdn(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s: float, g
                 reason = f"bias {math.degrees(bias):+.4f}° takes the LTDN past {far:+g} min"
         first = at_boundary = False
         if new_bias is not None:
-            di = new_bias - bias
+            di = (new_bias - bias) / (1.0 + rho)
             burns = split_plane_change(di, a_m, mass, satellite)
-            times = _node_times(t, len(burns), u0_rad, u_dot_rad_s)
+            u_lag = revs_per_day * (ell - offset0_min) / MINUTES_PER_RAD  # rad
+            times = _node_times(t, len(burns), u0_rad - u_lag, u_dot_rad_s)
             da_c = dadi * di
-            dv_t = v * da_c / (2.0 * a_m) / len(burns)
+            dv_t = v * (da_c - da_node * di) / (2.0 * a_m) / len(burns)
             nb = []
             for (tb, node), burn in zip(times, burns, strict=True):
                 bb = out_of_plane_burn(burn.delta_i_rad, a_m, mass, satellite, node)  # type: ignore[arg-type]
-                dv, dur, dm = _with_compensation(bb, dv_t, mass, satellite)
+                dv_tb = dv_t + (rotation_tangential_mps(bb.dv_impulsive_mps, bb.delta_i_rad) if i_rad is not None
+                                else 0.0)
+                dv, dur, dm = _with_compensation(bb, dv_tb, mass, satellite)
                 nb.append(NodeBurn(t_s=tb, node=bb.node, u_rad=bb.u_rad, delta_i_rad=bb.delta_i_rad,
-                                   dv_rtn_mps=(0.0, dv_t, bb.dv_normal_mps), dv_mps=dv, duration_s=dur,
+                                   dv_rtn_mps=(0.0, dv_tb, bb.dv_normal_mps), dv_mps=dv, duration_s=dur,
                                    propellant_kg=dm))
                 mass -= dm
             mans.append(OutOfPlaneManeuver(epoch_s=t, delta_i_rad=di, coupled_delta_a_m=da_c, burns=tuple(nb),
@@ -181,13 +211,14 @@ def plan_ltdn(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s: float, g
             l1 = k * bias
         pieces.append((t, ell, bias))
         # next time ℓ reaches the near boundary (coming towards it)
-        # ℓ(τ) = ell + l1 τ + l2 τ²/2 = near  ->  l2/2 τ² + l1 τ + (ell - near) = 0, the positive root
+        # ℓ(τ) = ell + l1 τ + l2 τ²/2 = near  ->  l2/2 τ² + l1 τ + (ell - near) = 0, the positive root where ℓ
+        # moves outwards (from beyond the boundary it first comes back in: that crossing is not a decision)
         c0 = ell - near
         disc = l1 * l1 - 2.0 * l2 * c0
         tau = math.inf
         if disc >= 0:
             roots = [(-l1 + s * math.sqrt(disc)) / l2 for s in (1.0, -1.0)]
-            pos = [r for r in roots if r > 1e-6]
+            pos = [r for r in roots if r > 1e-6 and sgn * (l1 + l2 * r) >= 0.0]
             if pos:
                 tau = min(pos)
         if not math.isfinite(tau) or t + tau >= horizon_s:
