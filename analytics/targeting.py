@@ -107,12 +107,12 @@ class TruthRun:
 
 
 def _averaged(track: ReferenceTrack, t: np.ndarray, states: np.ndarray, period: float,
-              e0_dev: tuple[float, float] = (0.0, 0.0)
+              e0_dev: tuple[float, float] = (0.0, 0.0), el: dict[str, np.ndarray] | None = None
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Orbit-averaged D, a and |e − e_frozen|. The averaged e of the osculating truth carries a bias against the
     mean-element theory's (as a does: models.truth); it is removed by starting the deviation at the initial
     state's mean deviation ``e0_dev`` (from the case's mean elements) and following the averaged e from there."""
-    el = nonsingular_arrays(states)
+    el = nonsingular_arrays(states) if el is None else el
     d = track.drift_m(t, orbit_average(t, el["raan"], period), orbit_average(t, el["u"], period))
     a = orbit_average(t, el["a"], period)
     ex = orbit_average(t, el["ex"], period)
@@ -156,12 +156,12 @@ def execute(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack, u0_rad
     else:
         states, _ = prop.propagate(y0, t_all, burns)
         u_at = ()
-    d, a, e, ex, ey = _averaged(track, t_all, states, period, e0_dev)
     el = nonsingular_arrays(states)
+    d, a, e, ex, ey = _averaged(track, t_all, states, period, e0_dev, el)
     raan = orbit_average(t_all, el["raan"], period)
     inc = orbit_average(t_all, el["i"], period)
     raan0, inc0 = float(raan[0]), float(inc[0])
-    if burns and burns[0].t_s < period + sample_s:  # the first average window holds a burn: a burn-free orbit
+    if extra and extra[0].t_s < period + sample_s:  # the first average window holds a node burn: a burn-free orbit
         t0 = np.arange(0.0, max(ANCHOR_S, 2.0 * period), sample_s)  # long enough for the trend fit not to bias it
         el0 = nonsingular_arrays(prop.propagate(y0, t0)[0])
         raan0 = float(orbit_average(t0, el0["raan"], period)[0])

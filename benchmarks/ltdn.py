@@ -7,8 +7,9 @@
    law's interval: the largest |ℓ|, when ℓ first leaves the band, against the law's interval; for CBERS
    and a second phased SSO (Landsat-like 14 + 9/16 rev/day, 10:00).
 
-3. A 5-year CBERS plan (strategy kuga, ±3.9 km, moderate profile) with ``ltdn_band_min`` 10: in-plane and
-   out-of-plane counts, ΔV and propellant, and the LTDN excursion (mean-element model).
+3. A 5-year CBERS plan (strategy kuga or nlp, ±3.9 km, moderate profile) with ``ltdn_band_min`` 10: in-plane and
+   out-of-plane counts, ΔV and propellant, and the LTDN excursion in the open-loop truth (both kinds of burns in
+   one Cowell run) beside the mean-element model's.
 
     PYTHONPATH=. python -m benchmarks.ltdn [--sections year,cycles,plan] > benchmarks/results/ltdn.md
 """
@@ -140,24 +141,31 @@ def cycle_section(name: str, ref: ReferenceOrbit, band: float) -> None:
     print()
 
 
-def plan_section(years: float) -> None:
+def plan_section(years: float, strategy: str = "kuga", epoch: str | None = None) -> None:
     from analytics.plan_path import run_strategy
     from analytics.registry import default_registry
     from analytics.schema import PlanRequest
 
     reg = default_registry()
-    req = PlanRequest.model_validate({
-        "horizon_days": years * 365.25, "strategy": "kuga", "deadband": {"min_m": -3900.0, "max_m": 3900.0},
+    body: dict[str, object] = {
+        "horizon_days": years * 365.25, "strategy": strategy, "deadband": {"min_m": -3900.0, "max_m": 3900.0},
         "solar_profile": {"kind": "preset", "name": "moderate"}, "rehearsal": {"enabled": False},
-        "ltdn_band_min": 10.0})
+        "ltdn_band_min": 10.0}
+    if epoch is not None:
+        body["initial_state"] = {"kind": "on_reference", "epoch": epoch}
+    req = PlanRequest.model_validate(body)
     t0 = time.perf_counter()
     res = run_strategy(reg.strategies[req.strategy], reg.verifier, req)
     wall = time.perf_counter() - t0
     s = res.summary
     lt = res.ltdn
-    print(f"## 3. A {years:g}-year CBERS plan: strategy kuga, ±3.9 km, moderate profile, ltdn_band_min 10\n")
-    print(f"Wall {wall:.0f} s; plan status {res.status}; in-plane verification {res.verification.status} "
-          "(the truth check executes the in-plane maneuvers only).\n")
+    v = res.verification
+    vs = v.summary
+    print(f"## 3. A {years:g}-year CBERS plan: strategy {strategy}, ±3.9 km, moderate profile, ltdn_band_min 10, "
+          f"from {req.epoch:%Y-%m-%d}, truth-verified\n")
+    print(f"Wall {wall:.0f} s ({', '.join(f'{k} {x:.0f} s' for k, x in res.provenance.get('timing_s', {}).items())}); "
+          f"plan status {res.status}; truth verification {v.status} (in-plane and out-of-plane burns in one open-loop "
+          "Cowell run).\n")
     print("| | count | ΔV m/s | propellant kg |")
     print("|---|---|---|---|")
     print(f"| in-plane | {s.in_plane_count} | {s.in_plane_dv_mps:.3f} | {s.in_plane_propellant_kg:.3f} |")
@@ -168,27 +176,49 @@ def plan_section(years: float) -> None:
         if m.kind == "out-of-plane":
             print(f"* out-of-plane {m.reference_epoch:%Y-%m-%d}: Δi {m.delta_i_deg:+.4f}°, {len(m.burns)} node burns, "
                   f"{m.total_dv_mps:.2f} m/s, {m.propellant_kg:.2f} kg ({m.reason})")
+    print()
+    if "ltdn_within_band" in vs:
+        print("| truth (open loop) | value |")
+        print("|---|---|")
+        print(f"| LTDN offset min..max, min | {vs['ltdn_min_excursion_min']:+.3f} .. "
+              f"{vs['ltdn_max_excursion_min']:+.3f} |")
+        print(f"| days outside ±10 min | {vs['days_outside_ltdn_band']:.2f} |")
+        print(f"| out-of-plane node burns executed | {vs['out_of_plane_burns']} "
+              f"({vs['out_of_plane_dv_mps']:.3f} m/s) |")
+        print(f"| largest node-burn distance from its node, deg | {vs['node_burn_u_error_deg_max']:.2f} |")
+        print(f"| inclination start / min / max / end, deg | {vs['inclination_initial_deg']:.4f} / "
+              f"{vs['inclination_min_deg']:.4f} / {vs['inclination_max_deg']:.4f} / "
+              f"{vs['inclination_final_deg']:.4f} |")
+        print(f"| ground track D min..max, m (band ±3900) | {vs['min_drift_m']:.0f} .. {vs['max_drift_m']:.0f} "
+              f"({vs['days_outside_band']:.1f} days outside) |\n")
+        print(f"Verification message: {v.message}\n")
     if lt is not None:
-        print(f"\nLTDN: initial offset {lt.initial_offset_min:+.2f} min, i̇ {lt.inclination_rate_deg_per_year:.4f}°/yr, "
-              f"largest excursion {lt.max_excursion_min:.2f} min, {lt.days_outside_band:.1f} days outside "
-              f"(method: {lt.method}).\n")
+        print(f"LTDN block (check: {lt.check}): initial offset {lt.initial_offset_min:+.2f} min, i̇ "
+              f"{lt.inclination_rate_deg_per_year:.4f}°/yr; mean-element model: largest excursion "
+              f"{lt.max_excursion_min:.2f} min, {lt.days_outside_band:.1f} days outside; planning band "
+              f"±{lt.law.get('planning_half_band_min', float('nan')):.3f} min (periodic margin "
+              f"{lt.law.get('periodic_margin_min', float('nan')):.3f} min).\n")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sections", default="year,cycles,plan")
     ap.add_argument("--plan-years", type=float, default=5.0)
+    ap.add_argument("--plan-strategy", default="kuga", choices=["kuga", "nlp"])
+    ap.add_argument("--plan-epoch", default=None, help="ISO epoch of the on-reference initial state")
     args = ap.parse_args()
     sections = set(args.sections.split(","))
     t0 = time.perf_counter()
     print("# LTDN model and laws against the Cowell truth\n")
-    print(f"Command: `PYTHONPATH=. python -m benchmarks.ltdn --sections {args.sections}`\n")
+    extra = (f" --plan-years {args.plan_years:g} --plan-strategy {args.plan_strategy}"
+             + (f" --plan-epoch {args.plan_epoch}" if args.plan_epoch else "")) if "plan" in sections else ""
+    print(f"Command: `PYTHONPATH=. python -m benchmarks.ltdn --sections {args.sections}{extra}`\n")
     print(f"Machine: {platform.machine()}, Python {sys.version.split()[0]}; run "
           f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC.\n")
     if "year" in sections:
         year_section()
     if "plan" in sections:
-        plan_section(args.plan_years)
+        plan_section(args.plan_years, args.plan_strategy, args.plan_epoch)
     if "cycles" not in sections:
         print(f"Wall {time.perf_counter() - t0:.0f} s.")
         return
