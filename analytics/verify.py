@@ -29,6 +29,7 @@ from planner.plan import Maneuver
 
 SERIES_KEY = "drift_series"  # verification.summary[SERIES_KEY] = {"t_days": [...], "drift_m": [...]}
 MAX_CURVE_POINTS = 1000
+LTDN_CURVE_POINTS = 300  # the LTDN and inclination curves are smooth over the horizon
 
 
 def _curve(t_s: np.ndarray, d_m: np.ndarray) -> dict[str, list[float]]:
@@ -104,7 +105,7 @@ def open_loop_truth_verifier(req: PlanRequest, outcome: PlanOutcome) -> Verifica
               "D and e orbit-averaged; e against the truth's frozen point (models.truth.frozen_point_averaged)")
     if band_min is not None and run.raan_rad is not None and run.i_rad is not None:
         lt = truth_ltdn(t, run.raan_rad, run.i_rad, sc, band_min, run.raan0_avg_rad, run.i0_avg_rad)
-        summary.update(lt.summary(MAX_CURVE_POINTS))
+        summary.update(lt.summary(LTDN_CURVE_POINTS))
         node_err = [math.degrees(abs((u + 0.5 * math.pi) % math.pi - 0.5 * math.pi)) for u in run.extra_burn_u_rad]
         summary.update({
             "out_of_plane_burns": len(run.extra_burns),
