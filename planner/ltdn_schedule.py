@@ -6,7 +6,9 @@ Methods
   nominal LTDN; δi the inclination above the one that holds the LTDN still) advanced burn to burn; each
   burn changes δi by its Δi and leaves ℓ continuous (a plane change at the node does not move the node).
 * **Decisions** (the conservative law of ``planner.ltdn_law``, Kuga Eqs 13-20 carried over, docs/ltdn.md):
-  a burn when the predicted ℓ reaches the boundary the drift drives towards (−B for i̇ < 0); it leaves the
+  a burn when the fast worst case of the prediction (drift ``(1 + ξ) i̇``) reaches the boundary the drift
+  drives towards (−B for i̇ < 0): an open-loop plan cannot wait for the LTDN to be seen there (the cycle is
+  then the law's shortest, Kuga's Δt_min); it leaves the
   bias ``sqrt(1−ξ)·δi_opt(ℓ) − ε`` whose apex touches the far boundary, ``δi_opt(ℓ) = sqrt(2(B − ℓ)|i̇|/k)``
   (from any ℓ in the band; ``2 sqrt(B|i̇|/k)`` from the boundary). At the plan epoch a burn is made at once
   when the current parabola would leave through the far boundary (too much bias) or ℓ is outside the band
@@ -171,7 +173,8 @@ def plan_ltdn(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s: float, g
         reason = ""
         new_bias = None
         if at_boundary:
-            new_bias, reason = bias_from(ell), f"LTDN at the {near:+g} min boundary"
+            new_bias, reason = bias_from(ell), (f"LTDN {ell:+.2f} min: a drift (1 + ξ) times faster would be at the "
+                                                f"{near:+g} min boundary")
         elif sgn * (ell - near) > 1e-9:  # beyond the near boundary
             new_bias, reason = bias_from(ell), f"LTDN {ell:+.2f} min beyond the {near:+g} min boundary"
         elif sgn * (ell - far) < -1e-9:  # beyond the far boundary
@@ -210,21 +213,23 @@ def plan_ltdn(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s: float, g
             bias = new_bias
             l1 = k * bias
         pieces.append((t, ell, bias))
-        # next time ℓ reaches the near boundary (coming towards it)
-        # ℓ(τ) = ell + l1 τ + l2 τ²/2 = near  ->  l2/2 τ² + l1 τ + (ell - near) = 0, the positive root where ℓ
-        # moves outwards (from beyond the boundary it first comes back in: that crossing is not a decision)
+        # next time the fast worst case (drift (1 + ξ) i̇, the law's own uncertainty) reaches the near boundary:
+        # an open-loop plan burns then, before a drift that fast would take the LTDN out (Kuga's Δt_min)
+        # ℓ_w(τ) = ell + l1 τ + l2w τ²/2 = near, the positive root where ℓ_w moves outwards (from beyond the
+        # boundary it first comes back in: that crossing is not a decision)
+        l2w = l2 * (1.0 + law.xi)
         c0 = ell - near
-        disc = l1 * l1 - 2.0 * l2 * c0
+        disc = l1 * l1 - 2.0 * l2w * c0
         tau = math.inf
         if disc >= 0:
-            roots = [(-l1 + s * math.sqrt(disc)) / l2 for s in (1.0, -1.0)]
-            pos = [r for r in roots if r > 1e-6 and sgn * (l1 + l2 * r) >= 0.0]
+            roots = [(-l1 + s * math.sqrt(disc)) / l2w for s in (1.0, -1.0)]
+            pos = [r for r in roots if r > 1e-6 and sgn * (l1 + l2w * r) >= 0.0]
             if pos:
                 tau = min(pos)
         if not math.isfinite(tau) or t + tau >= horizon_s:
             break
         t += tau
-        ell = near
+        ell = ell + l1 * tau + 0.5 * l2 * tau * tau  # the nominal ℓ there (inside the band by ξ of the curvature's)
         bias = bias + idot * tau
         at_boundary = True
     # prediction of the piecewise parabola

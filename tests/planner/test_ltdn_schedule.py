@@ -39,9 +39,16 @@ def test_schedule_keeps_the_band_with_maneuvers_a_law_interval_apart(offset0, bi
     assert s.max_excursion_min <= 10.0 + 1e-9
     assert len(s.maneuvers) >= 2
     gaps = [b.epoch_s - a.epoch_s for a, b in zip(s.maneuvers, s.maneuvers[1:], strict=False)]
-    # after the first (which may start from anywhere in the band) each cycle runs the law's nominal interval,
-    # inside its guaranteed bounds
-    assert all(s.law_min_interval_s <= g <= s.law_max_interval_s for g in gaps[1:])
+    # the conservative guarantee (Kuga Eqs 13-20 carried over): from each decision, a drift anywhere in
+    # [(1 − ξ) i̇, (1 + ξ) i̇] keeps the LTDN inside the band until the next one, and the fast case is at the near
+    # boundary then (the open-loop plan burns no later); no cycle outlasts the law's longest
+    for a, g in zip(s.maneuvers, gaps, strict=False):
+        tau = [g * j / 400 for j in range(401)]
+        for f in (1 - s.xi, 1.0, 1 + s.xi):
+            env = [a.offset_at_burn_min + K * a.bias_after_rad * x + 0.5 * f * K * I_DOT * x * x for x in tau]
+            assert max(abs(e) for e in env) <= 10.0 + 1e-6
+        assert env[-1] == pytest.approx(-10.0, abs=1e-6)
+    assert all(g <= s.law_max_interval_s for g in gaps)
     for m in s.maneuvers:
         assert sum(b.delta_i_rad for b in m.burns) == pytest.approx(m.delta_i_rad, rel=1e-12)
         for b in m.burns:  # every burn centred on a node of the mean argument of latitude
