@@ -31,7 +31,7 @@ import numpy as np
 from analytics.case import Case
 from analytics.outcome import LtdnPlan, PlanOutcome
 from analytics.schema import LtdnOut, PlanRequest, VerificationOut
-from models.constants import MU_EARTH, SECONDS_PER_DAY
+from models.constants import MU_EARTH, R_EARTH, SECONDS_PER_DAY
 from models.ltdn import MINUTES_PER_RAD, jd_tt, local_time_offset_min, ltdn_drift, ltdn_h, periodic_ltdn_excursion_min
 from models.propagator import Burn, ForceModel, TruthPropagator
 from planner.ltdn_law import conservative_from_drift
@@ -60,6 +60,7 @@ def ltdn_part(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> LtdnPlan:
     k = drift.sensitivity.d_raan_dot_d_i * MINUTES_PER_RAD
     offset0 = float(local_time_offset_min(drift.ltdn0_h, nominal))
     bias0 = drift.l1_h_per_s * 60.0 / k
+    phase_t, phase = _truth_phase(outcome, sc)
     lo_p, hi_p = periodic_ltdn_excursion_min(drift)
     margin = min(max(-lo_p, hi_p), MAX_MARGIN_FRACTION * band)
     sched = plan_ltdn(offset0_min=offset0, bias0_rad=bias0, i_dot_rad_per_s=drift.i_dot_rad_per_s,
@@ -69,7 +70,8 @@ def ltdn_part(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> LtdnPlan:
                       u0_rad=float(sc.mean0.u_rad), u_dot_rad_s=float(sc.ref.u_dot),
                       mass_kg=sc.satellite.mass_kg, satellite=sc.satellite, xi=xi,
                       revs_per_day=float(sc.ref.revs_per_day), d_u_dot_d_i=drift.sensitivity.d_u_dot_d_i,
-                      d_raan_dot_d_a=drift.sensitivity.d_raan_dot_d_a, i_rad=float(sc.mean0.i_rad))
+                      d_raan_dot_d_a=drift.sensitivity.d_raan_dot_d_a, i_rad=float(sc.mean0.i_rad),
+                      phase_t_s=phase_t, phase_rad=phase)
     t = sched.t_s
     offs = sched.offset_min.copy()
     method = ("mean-element model: the local-time parabola of models.ltdn (J2 secular rates; the truth's Sun and "
@@ -100,6 +102,24 @@ def ltdn_part(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> LtdnPlan:
         inside_band=not bool(np.any(bad)), message=sched.message,
     )
     return LtdnPlan(schedule=sched, report=report)
+
+
+def _truth_phase(outcome: PlanOutcome, sc: Case) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The satellite's phase (mean u less u0 + u̇ t, rad) in the strategy's truth run of its in-plane plan, when
+    there is one: from D = R(δΩ + δu/ν), δu − δu0 = ν[(D − D0)/R − (δΩ − δΩ0)], δΩ from the orbit-averaged node
+    against the reference's. The node burns are timed on it (a model LTDN 0.75 min off the truth's puts them
+    2.7° off the node, and each such burn moves the node: ≈ 900 m of D for a 0.16° change on CBERS)."""
+    run = outcome.truth_run
+    raan = getattr(run, "raan_rad", None)
+    if run is None or raan is None or np.asarray(run.t_s).size < 2:
+        return None, None
+    t = np.asarray(run.t_s, dtype=float)
+    d_raan = np.asarray(raan, dtype=float) - float(raan[0]) - (np.asarray(sc.track.raan_ref(t)) - float(
+        sc.track.raan_ref(0.0)))
+    d = np.asarray(run.drift_m, dtype=float)
+    if not (np.all(np.isfinite(d)) and np.all(np.isfinite(d_raan))):
+        return None, None
+    return t, sc.ref.revs_per_day * ((d - d[0]) / R_EARTH - d_raan)
 
 
 # --- the truth check ------------------------------------------------------------------------------------

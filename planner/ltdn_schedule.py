@@ -124,7 +124,8 @@ def plan_ltdn(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s: float, g
               d_raan_dot_d_i: float, half_band_min: float, horizon_s: float, a_m: float, nodal_day_s: float,
               u0_rad: float, u_dot_rad_s: float, mass_kg: float, satellite: Satellite, xi: float = 0.05,
               epsilon_rad: float = 0.0, sample_s: float = 86400.0, revs_per_day: float = 0.0,
-              d_u_dot_d_i: float = 0.0, d_raan_dot_d_a: float = 0.0, i_rad: float | None = None) -> LtdnSchedule:
+              d_u_dot_d_i: float = 0.0, d_raan_dot_d_a: float = 0.0, i_rad: float | None = None,
+              phase_t_s: np.ndarray | None = None, phase_rad: np.ndarray | None = None) -> LtdnSchedule:
     """Out-of-plane maneuvers over ``horizon_s`` (the module). ``offset0_min`` ℓ(0), ``bias0_rad`` δi(0),
     ``gain_min_per_s_per_rad`` k, ``d_raan_dot_d_i`` ∂Ω̇/∂i (rad/s per rad) for the drift-rate compensation.
 
@@ -137,7 +138,10 @@ def plan_ltdn(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s: float, g
     (the Δi is sized so that Δi + (∂Ω̇/∂a/∂Ω̇/∂i) Δa_c makes the bias). ``i_rad`` (the mean inclination):
     the tangential part leaves out the mean-a change the plane change makes itself at the node
     (``planner.ltdn_law.node_burn_mean_a_change_per_rad``); each burn's ΔV turns the velocity without changing its
-    size (``rotation_tangential_mps``)."""
+    size (``rotation_tangential_mps``). ``phase_t_s``, ``phase_rad``: a measured phase of the satellite without
+    out-of-plane maneuvers (its mean argument of latitude less u0 + u̇ t, e.g. from a truth run of the in-plane
+    plan); the node times then take it, plus the lag of the maneuvers' own change of ℓ, instead of the lag of
+    the model's ℓ."""
     if not (math.isfinite(horizon_s) and 0.0 < horizon_s <= 40 * 365.25 * 86400.0):
         raise InputError(f"horizon_s: {horizon_s} s is outside (0, 40 years]")
     if not math.isfinite(offset0_min) or abs(offset0_min) > 720.0:
@@ -194,7 +198,12 @@ def plan_ltdn(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s: float, g
         if new_bias is not None:
             di = (new_bias - bias) / (1.0 + rho)
             burns = split_plane_change(di, a_m, mass, satellite)
-            u_lag = revs_per_day * (ell - offset0_min) / MINUTES_PER_RAD  # rad
+            if phase_t_s is not None and phase_rad is not None:
+                ell_free = offset0_min + k * bias0_rad * t + 0.5 * l2 * t * t  # ℓ had no maneuver been made
+                u_lag = (revs_per_day * (ell - ell_free) / MINUTES_PER_RAD
+                         - float(np.interp(t, phase_t_s, phase_rad)))
+            else:
+                u_lag = revs_per_day * (ell - offset0_min) / MINUTES_PER_RAD  # rad
             times = _node_times(t, len(burns), u0_rad - u_lag, u_dot_rad_s)
             da_c = dadi * di
             dv_t = v * (da_c - da_node * di) / (2.0 * a_m) / len(burns)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from models import ltdn as L
@@ -78,3 +79,26 @@ def test_bad_inputs_are_named():
                   d_raan_dot_d_i=D_RAAN_D_I, half_band_min=10.0, horizon_s=-1.0, a_m=REF.a_m,
                   nodal_day_s=REF.nodal_day_s, u0_rad=0.0, u_dot_rad_s=REF.u_dot, mass_kg=1450.0,
                   satellite=preset("cbers"))
+
+
+def test_node_times_follow_the_phase_of_a_ground_track_held_orbit():
+    """Holding D = R(δΩ + δu/ν) (Galski Eq 1) while the node drifts δΩ needs δu = −ν δΩ: the node burns sit on the
+    nodes of u0 + u̇ t − ν (ℓ − ℓ0) π/720 (ℓ in minutes of local time, 4 min per degree of Ω); with a measured phase
+    table (the in-plane plan's truth) on u0 + u̇ t + phase."""
+    nu = REF.revs_per_day
+    base = dict(offset0_min=3.4, bias0_rad=0.0, i_dot_rad_per_s=I_DOT, gain_min_per_s_per_rad=K,
+                d_raan_dot_d_i=D_RAAN_D_I, half_band_min=10.0, horizon_s=5 * YEAR, a_m=REF.a_m,
+                nodal_day_s=REF.nodal_day_s, u0_rad=0.3, u_dot_rad_s=REF.u_dot, mass_kg=1450.0,
+                satellite=preset("cbers"), xi=0.05)
+    lagged = plan_ltdn(**base, revs_per_day=nu)
+    m = lagged.maneuvers[0]
+    lag = nu * (m.offset_at_burn_min - 3.4) * math.pi / 720.0
+    assert abs(lag) > 0.5  # ≈ 48° for the first cycle's 13 min
+    for b in m.burns:
+        u = (0.3 + REF.u_dot * b.t_s - lag) % (2 * math.pi)
+        assert min(abs(u - b.u_rad), 2 * math.pi - abs(u - b.u_rad)) < 1e-6
+    t = np.linspace(0.0, 5 * YEAR, 50)
+    table = plan_ltdn(**base, revs_per_day=nu, phase_t_s=t, phase_rad=np.full(t.size, 0.7))
+    for b in table.maneuvers[0].burns:
+        u = (0.3 + REF.u_dot * b.t_s + 0.7) % (2 * math.pi)
+        assert min(abs(u - b.u_rad), 2 * math.pi - abs(u - b.u_rad)) < 1e-6
