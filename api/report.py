@@ -328,7 +328,7 @@ def render_report(plan: PlanResponse) -> str:
         inf = (f"<h2>Infeasibility</h2><p><b>{_e(i.constraint)}</b> at {_e(_fmt(i.epoch_s / 86400.0, '.2f'))} days: "
                f"short by {_e(f'{i.shortfall:.4g}')} {_e(i.unit)}. {_e(i.message)}</p>")
     v = plan.verification
-    shown = {k: val for k, val in v.summary.items() if k not in (SERIES_KEY, "ltdn_series")}  # curves are drawn, not listed
+    shown = {k: val for k, val in v.summary.items() if k not in (SERIES_KEY, "ltdn_series")}
     ver = (f"<p><b>{_e(v.status)}</b> ({_e(v.method)}). {_e(v.message)}</p>"
            + (f"<pre>{_e(json.dumps(shown, indent=2))}</pre>" if shown else ""))
     r = plan.rehearsal
