@@ -213,3 +213,11 @@ def test_readme_key_figures_are_in_the_committed_results() -> None:
         if missing:
             problems.append(f"{bullet[:60]!r} ({', '.join(f.name for f in files)}): {missing}")
     assert problems == [], "README figures not in the results they cite:\n" + "\n".join(problems)
+
+
+def test_readme_make_run_block_is_the_committed_run() -> None:
+    """`make run`'s lines in the README are those of benchmarks/results/make_run.md (the run that printed them),
+    so the README cannot drift from a run nobody made."""
+    shown = [ln for ln in _fences(_section("What `make run` produces"))[0].splitlines() if ln.strip()]
+    committed = (ROOT / "benchmarks/results/make_run.md").read_text(encoding="utf-8")
+    assert shown and all(ln in committed for ln in shown), [ln for ln in shown if ln not in committed]
