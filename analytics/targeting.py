@@ -40,7 +40,7 @@ from planner.prediction import DdotProfile
 
 DAY = 86400.0
 SAMPLE_S = 120.0  # s, truth sampling of D (orbit-averaged)
-IDENTIFY_STEP_S = 7200.0  # s, the samples of D the identification fits (daily D'' nodes)
+IDENTIFY_STEP_S = 1800.0  # s, the samples of D the identification fits (daily D'' nodes)
 TARGET_TOL_M = 1.0  # m: a size correction that moves D by less than this at the arc's end is not re-run
 TWO_PI = 2.0 * math.pi
 ANCHOR_S = 86400.0  # s: the burn-free run that gives the orbit-averaged Ω and i at t = 0 when a burn is that early
