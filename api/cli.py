@@ -122,9 +122,15 @@ def _errors(exc: Exception) -> None:
     raise typer.Exit(code=2)
 
 
+REQUEST_FLAGS = ("--profile", "--epoch", "--days", "--deadband-m", "--state", "--strategy", "--fuel-budget-kg",
+                 "--ltdn-band-min", "--ltdn-drift-uncertainty")  # what a request file holds besides the case flags
+
+
 def case_request(case: CaseFlags, *, profile: str, epoch: str | None, days: float, deadband_m: float,
-                 state: str | None = None, **extra: Any) -> Any:
-    """The validated PlanRequest of a command: the ``--request`` file (no other case flag allowed), or the flags."""
+                 state: str | None = None, from_file: tuple[str, ...] = REQUEST_FLAGS, **extra: Any) -> Any:
+    """The validated PlanRequest of a command: the ``--request`` file, or the flags. With a file, the case flags
+    and ``from_file`` (the command's flags the file replaces) are refused by name; the command's own other flags
+    (e.g. compare's --profiles) stay."""
     from pydantic import ValidationError
 
     from analytics.commands import request_body
@@ -132,7 +138,8 @@ def case_request(case: CaseFlags, *, profile: str, epoch: str | None, days: floa
 
     try:
         if case.request:
-            clash = [f for f in case.given if f not in ("--request", "--json", "--report", "--plot", "--out-dir")]
+            replaced = {opt.param_decls[0] for _, _, opt in _CASE_OPTIONS if opt.param_decls} | set(from_file)
+            clash = [f for f in case.given if f in replaced and f != "--request"]
             if clash:
                 raise InputError(f"{', '.join(clash)}: not allowed with --request (the request file is the whole "
                                  "case; edit it instead)")
@@ -451,7 +458,7 @@ def compare(
     from analytics.cli_support import run_compare
 
     req = case_request(case, profile=_csv(profiles, str)[0] if profiles else "moderate", epoch=None, days=days,
-                       deadband_m=DEFAULT_HALF_BAND_M)
+                       deadband_m=DEFAULT_HALF_BAND_M, from_file=())  # the file gives the satellite and orbit
     sat, ref = case_objects(req)
     try:
         rows = run_compare(_csv(profiles, str), _csv(deadbands_m, float),
@@ -488,8 +495,10 @@ def budget(
     from analytics.cli_support import run_budget
     from analytics.commands import budget_profile
 
-    req = case_request(case, profile="moderate", epoch=None, days=1.0, deadband_m=deadband_m)
+    req = case_request(case, profile="moderate", epoch=None, days=1.0, deadband_m=deadband_m,
+                       from_file=("--deadband-m",))  # a request file gives the satellite, orbit and band
     sat, ref = case_objects(req)
+    deadband_m = req.deadband.max_m if case.request else deadband_m
     try:
         try:
             first = date.fromisoformat(start) if start else None

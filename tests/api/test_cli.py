@@ -122,3 +122,26 @@ def test_plan_ltdn_band_flag_reaches_the_request() -> None:
     d = _json(["plan", "--strategy", "kuga", "--days", "30", "--ltdn-band-min", "5", "--json"])
     assert d["request"]["ltdn_band_min"] == 5.0  # type: ignore[index]
     assert d["ltdn"]["half_band_min"] == 5.0  # type: ignore[index]
+
+
+def test_compare_with_a_request_file_keeps_its_own_flags(tmp_path: object, monkeypatch: object) -> None:
+    """--request gives compare the satellite and orbit; compare's own --profiles/--days stay allowed, a case flag
+    beside the file is refused by name (issue 17: merge or refuse, never ignore)."""
+    from pathlib import Path
+
+    import analytics.cli_support as cs
+
+    seen: dict[str, object] = {}
+
+    def fake(profiles: object, bands: object, strategies: object, **kw: object) -> list[dict[str, object]]:
+        seen.update(kw, profiles=profiles)
+        return []
+
+    monkeypatch.setattr(cs, "run_compare", fake)  # type: ignore[attr-defined]
+    f = Path(str(tmp_path)) / "req.json"
+    f.write_text(json.dumps({"reference": {"kind": "repeat", "N": 15, "P": 1, "Q": 5}}))
+    res = runner.invoke(app, ["compare", "--request", str(f), "--profiles", "2016", "--days", "3"])
+    assert res.exit_code == 0, res.output
+    assert seen["profiles"] == ["2016"] and seen["reference"].revs_per_day == pytest.approx(15.2)  # type: ignore[attr-defined]
+    res = runner.invoke(app, ["compare", "--request", str(f), "--N", "14"])
+    assert res.exit_code == 2 and "--N" in res.output and "not allowed with --request" in res.output
