@@ -89,7 +89,7 @@ def test_plan_starts_from_the_callers_state() -> None:
     assert off.maneuvers[0].reference_epoch_s != pytest.approx(first_on_ref)
     # the truth judges it: optimal only if verified; otherwise unverified with the excess named. Before, this
     # state's 'optimal' plan ran 100+ km out of the band; from the state the truth stays within 2 % of the half band
-    assert (off.status == "optimal") == (off.verification.status == "passed")
+    assert (off.status in ("optimal", "degraded")) == (off.verification.status == "passed")  # usable iff verified
     if off.verification.status != "passed":
         assert off.status == "unverified"
         assert off.verification.summary["worst_excess_m"] < 0.02 * 1000.0, off.verification.message

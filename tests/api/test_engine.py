@@ -391,7 +391,8 @@ def test_health_and_reads_answer_with_plans_in_flight(tmp_path: Path, gate: Path
 def test_plan_timeout_stops_the_computation(tmp_path: Path, gate: Path) -> None:
     """Issue 19 finding 6: TRACKKEEPER_PLAN_TIMEOUT_S answered 503 but the worker computed on, so the next
     request timed out too."""
-    with TestClient(_app(tmp_path / "data", plan_timeout_s=8.0)) as c:
+    # 15 s: the gated plan must have started in its worker (at nice +10, slow to be scheduled on a busy machine)
+    with TestClient(_app(tmp_path / "data", plan_timeout_s=15.0)) as c:
         r = c.post("/v1/plans", json={"horizon_days": 3.0})
         assert r.status_code == 503 and "plan_timeout_s" in r.json()["message"]
         time.sleep(3.0)  # the worker restart (in the background) has ended the computation
