@@ -506,7 +506,7 @@ def _schemathesis_live(base: str, scale: float) -> tuple[dict[tuple[str, int], i
     ops = {f"{r.ok().method.upper()} {r.ok().path}": r.ok() for r in schema.get_all_operations() if isinstance(r, Ok)}
     seeds: dict[str, list[str]] = {"plan_id": ["pln_0000"], "job_id": ["job_0000"]}
     with httpx.Client(base_url=base, timeout=120.0) as c:
-        for body in ({"horizon_days": 20.0, "initial_state": {"kind": "on_reference", "drift_m": 4500.0}},
+        for body in ({"horizon_days": 20.0, "initial_state": {"kind": "on_reference", "drift_m": 3500.0}},
                      {"horizon_days": 5.0, "strategy": "nlp"}):
             seeds["plan_id"].append(c.post("/v1/plans", json=body).json()["id"])
         seeds["job_id"].append(c.post("/v1/budgets", json={"years": 0.5, "scenario": {"horizon_days": 20.0}}
