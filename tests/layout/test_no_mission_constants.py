@@ -22,7 +22,9 @@ NUMBERS = {"1450.0", "1450", "47.51", "7148865.0"}
 
 
 def _sources() -> list[Path]:
-    return sorted(p for pkg in ("models", "planner", "analytics") for p in (ROOT / pkg).rglob("*.py"))
+    """Every module below the presets (the preset holders themselves are not scanned)."""
+    return sorted(p for pkg in ("models", "planner", "analytics") for p in (ROOT / pkg).rglob("*.py")
+                  if str(p.relative_to(ROOT)) not in PRESET_HOLDERS)
 
 
 def _violations(path: Path) -> list[str]:
@@ -40,10 +42,7 @@ def _violations(path: Path) -> list[str]:
 
 @pytest.mark.parametrize("path", _sources(), ids=lambda p: str(p.relative_to(ROOT)))
 def test_no_cbers_constant_below_the_presets(path: Path) -> None:
-    rel = str(path.relative_to(ROOT))
-    if rel in PRESET_HOLDERS:
-        pytest.skip("a preset holder")
-    assert _violations(path) == [], f"{rel} hard-wires the CBERS case"
+    assert _violations(path) == [], f"{path.relative_to(ROOT)} hard-wires the CBERS case"
 
 
 def test_the_check_finds_a_planted_constant(tmp_path: Path) -> None:
