@@ -143,6 +143,12 @@ def _within_server_limits(raw: dict[str, Any]) -> dict[str, Any]:
         field["maximum"] = float(limit)
         field.pop("default", None)
         comps[model].setdefault("required", []).append(prop)
+    # a budget's omitted scenario is the default plan request, whose 365-day horizon is beyond the limit; its
+    # samples are bounded by this server's Monte Carlo limit (86 and 17 of 150 random budget bodies hit these)
+    comps["BudgetRequest"]["required"] = [*comps["BudgetRequest"].get("required", []), "scenario"]
+    samples = comps["BudgetRequest"]["properties"]["samples"]
+    assert samples["maximum"] > LIMITS["max_monte_carlo_samples"]
+    samples["maximum"] = LIMITS["max_monte_carlo_samples"]
     # a negative case one item past a list's bound must still fit the body limit, else it is answered 413
     # (too large), which schemathesis does not count as rejecting the data: bound the interval lists at 100
     for prop in ("windows", "blackouts"):
@@ -199,8 +205,7 @@ def test_fuzz_every_operation(fuzz_app: Any, record_property: Any) -> None:
     record_property("fuzz_statuses", json.dumps({k: v for k, v in by_op.items()}))
     assert not [k for k in counts if k[1] >= 500], by_op  # also checked per response by not_a_server_error
     assert counts[("POST /v1/plans", 201)] >= 20, by_op  # the fuzz reached the planner, not only validation
-    # the fuzz reached the budget and comparison machinery too (schema-valid budget bodies are mostly refused by the
-    # cross-field checks: 7 of 120 accepted in one random local run, which the former threshold of 10 failed)
+    # the fuzz reached the budget and comparison machinery too, not only their validation
     assert counts[("POST /v1/budgets", 202)] >= 3 and counts[("POST /v1/comparisons", 202)] >= 10, by_op
     assert total >= MIN_REQUESTS, by_op
 
