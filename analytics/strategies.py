@@ -12,9 +12,11 @@ dḊ/dΔa from the mean-element model at the state's mean elements (``planner.pr
 the state; the D-ddot forecast is the mean-element model's along that state on the request's solar profile
 (drag at the reference altitude plus the luni-solar terms), sampled every 6 h. The request's constraints
 become :class:`planner.nlp.PlanOptions` (:func:`plan_options`). After the solve, every burn is targeted in
-the truth (``analytics.targeting``): round 0 corrects the sizes arc by arc; if the truth still leaves the
-band, round 1 re-plans on the D'' and dḊ/dΔa identified from round 0's truth run, with a margin of 1 % of
-the half band (≥ 7 m), and targets again. Each round's corrections, clearances and identified bias are in
+the truth (``analytics.targeting``): the plan keeps a margin of 1 % of the half band (≥ 7 m) inside the band
+for the prediction model's in-arc error; round 0 corrects the sizes arc by arc (an arc ending within a quarter
+of the margin of its aim is not re-run); if the truth still leaves the band, round 1 re-plans on the D'' and
+dḊ/dΔa identified from round 0's truth run and targets again (before, round 0 had no margin, and every arc
+that touched an edge in the model ended a few metres outside it in the truth, so every plan took two rounds). Each round's corrections, clearances and identified bias are in
 ``provenance.truth_targeting``. The plan's drift prediction is the planner's own model on its own solution
 (:func:`optimal_prediction`); the verification draws the truth D(t) of the returned, targeted burns. The
 proven minimum-fuel bound of the same forecast is in ``provenance.fuel_bound`` (``planner.fuel_bound``).
@@ -100,8 +102,9 @@ PREDICTION_STEP_S = 3600.0  # s, finest grid of the optimal plans' drift predict
 PREDICTION_MAX_POINTS = 4000  # the grid is coarsened beyond this (the presentation keeps 2000)
 CLOSED_LOOP_LAWS = ("galski", "constant")
 GALSKI_DDOT_MODE = "arc"
-TARGET_MARGIN_FRACTION = 0.01  # second targeting round: margin 1 % of the half band ...
+TARGET_MARGIN_FRACTION = 0.01  # a targeted plan's margin inside the band: 1 % of the half band ...
 TARGET_MARGIN_MIN_M = 7.0  # ... and at least this (benchmarks/results/planner_truth.md)
+TARGET_TOL_FRACTION = 0.25  # an arc's truth end within this fraction of the margin of its aim is not re-run
 MAX_MANEUVERS = 5000  # a plan with more is cut ("limit" status)
 BURN_LEAD_S = 60.0  # s, a closed-loop burn's maneuver epoch precedes its execution by this much
 
@@ -168,7 +171,7 @@ def _fuel_bound(req: PlanRequest, sc: Case, prof: DdotProfile, gain: float, x0: 
 
 def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
     """nlp / milp from the caller's state, targeted in the truth (see the module docstring)."""
-    from analytics.targeting import centre_free_pairs, execute, identify, scaled, target_in_truth
+    from analytics.targeting import TARGET_TOL_M, centre_free_pairs, execute, identify, scaled, target_in_truth
     from models.truth import InitialState
 
     sc = build_case(req, with_profile=True)
@@ -190,8 +193,11 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
                          ey0=x.ey, gain_per_s=gain_per_s)
         return replace(p, maneuvers=centre_free_pairs(p.maneuvers, float(sc.mean0.u_rad), sc.ref.u_dot))
 
+    # a plan to be targeted in the truth keeps a margin inside the band from its first solve: the prediction
+    # model's in-arc error (a few 0.1 % of D'') would otherwise put every arc that touches the edge outside it
+    margin = max(TARGET_MARGIN_MIN_M, TARGET_MARGIN_FRACTION * 0.5 * (hi - lo)) if req.truth_targeting else 0.0
     t_solve = time.perf_counter()
-    plan = solve(prof, gain, x0, 0.0)
+    plan = solve(prof, gain, x0, margin)
     solve_s = time.perf_counter() - t_solve
     solved = plan
     model = replace(PredictionModel.from_reference(sc.ref, prof), gain_per_s=gain)
@@ -202,15 +208,15 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
     u0 = float(sc.mean0.u_rad)
     if targeting["enabled"] and finite and plan.status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED):
         rounds: list[dict[str, Any]] = []
-        margin = 0.0
         for rnd in range(2):
             ms = sorted(plan.maneuvers, key=lambda m: m.epoch_s)
             ends = np.array([*(m.epoch_s for m in ms[1:]), sc.horizon_s])
             d_next = model.predict(x_plan, ms, ends).d_m
             tg = target_in_truth(prop, sc.y0, sc.track, u0, ms, d_next, sc.horizon_s, sc.band_m, model.gain_per_s,
-                                 0.5 * margin)
+                                 0.5 * margin, tol_m=max(TARGET_TOL_M, TARGET_TOL_FRACTION * margin),
+                                 e0_dev=sc.e0_dev)
             scales = list(tg.scales) + [1.0] * (len(ms) - len(tg.scales))
-            run = execute(prop, sc.y0, sc.track, u0, ms, sc.horizon_s, scales, e0_dev=sc.e0_dev)
+            run = tg.run or execute(prop, sc.y0, sc.track, u0, ms, sc.horizon_s, scales, e0_dev=sc.e0_dev)
             out = float(np.sum((run.drift_m < lo) | (run.drift_m > hi))) * float(run.t_s[1] - run.t_s[0])
             ep = np.array([m.epoch_s for m in ms])
             da = np.array([m.delta_a_m * s for m, s in zip(ms, scales, strict=True)])
@@ -227,10 +233,9 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
             final_run = run
             if out == 0.0 or rnd == 1:
                 break
-            # second round: the model identified from this truth run, a margin for the in-arc model error
+            # second round: the model identified from this truth run
             model = replace(model, ddot=prof_id, gain_per_s=gam_id)
             x_plan = DriftState(0.0, x0.d_m, v0_id, x0.ex, x0.ey)  # D0 is known; the fit's intercept is noise
-            margin = max(TARGET_MARGIN_MIN_M, TARGET_MARGIN_FRACTION * 0.5 * (hi - lo))
             grid_id = np.asarray(prof_id.t_s, dtype=float)
             replanned = solve(DdotProfile(grid_id, prof_id.ddot_mps2, source=prof_id.source), gam_id, x_plan, margin)
             if not replanned.maneuvers or replanned.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED):

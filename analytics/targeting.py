@@ -156,18 +156,30 @@ def execute(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack, u0_rad
     else:
         states, _ = prop.propagate(y0, t_all, burns)
         u_at = ()
+    anchor = None
+    if extra and extra[0].t_s < period + sample_s:  # the first average window holds a node burn: a burn-free orbit
+        t0 = np.arange(0.0, max(ANCHOR_S, 2.0 * period), sample_s)  # long enough for the trend fit not to bias it
+        anchor = t0, prop.propagate(y0, t0)[0]
+    return truth_run(track, t_all, states, horizon_s, tuple(burns), e0_dev, extra, u_at, anchor)
+
+
+def truth_run(track: ReferenceTrack, t_all: np.ndarray, states: np.ndarray, horizon_s: float,
+              burns: tuple[Burn, ...], e0_dev: tuple[float, float] = (0.0, 0.0), extra: tuple[Burn, ...] = (),
+              u_at: tuple[float, ...] = (), anchor: tuple[np.ndarray, np.ndarray] | None = None) -> TruthRun:
+    """Orbit-averaged elements of truth states sampled at ``t_all`` (to a period past the horizon), kept to the
+    horizon. ``anchor``: times and states of a burn-free run whose averages give Ω and i at t = 0."""
+    period = TWO_PI / track.ref.u_dot
     el = nonsingular_arrays(states)
     d, a, e, ex, ey = _averaged(track, t_all, states, period, e0_dev, el)
     raan = orbit_average(t_all, el["raan"], period)
     inc = orbit_average(t_all, el["i"], period)
     raan0, inc0 = float(raan[0]), float(inc[0])
-    if extra and extra[0].t_s < period + sample_s:  # the first average window holds a node burn: a burn-free orbit
-        t0 = np.arange(0.0, max(ANCHOR_S, 2.0 * period), sample_s)  # long enough for the trend fit not to bias it
-        el0 = nonsingular_arrays(prop.propagate(y0, t0)[0])
-        raan0 = float(orbit_average(t0, el0["raan"], period)[0])
-        inc0 = float(orbit_average(t0, el0["i"], period)[0])
+    if anchor is not None:
+        el0 = nonsingular_arrays(anchor[1])
+        raan0 = float(orbit_average(anchor[0], el0["raan"], period)[0])
+        inc0 = float(orbit_average(anchor[0], el0["i"], period)[0])
     keep = t_all <= horizon_s + 1e-6
-    return TruthRun(t_all[keep], d[keep], a[keep], e[keep], tuple(burns), ex[keep], ey[keep], raan[keep], inc[keep],
+    return TruthRun(t_all[keep], d[keep], a[keep], e[keep], burns, ex[keep], ey[keep], raan[keep], inc[keep],
                     extra, u_at, raan0, inc0)
 
 
@@ -176,6 +188,7 @@ class Targeting:
     scales: tuple[float, ...]  # executed / planned size of each maneuver
     clearance_m: tuple[float, ...]  # each arc's smallest distance to the band in the truth (m; < 0: outside)
     truth_runs: int
+    run: TruthRun | None = None  # the kept arcs joined: the truth run of the targeted maneuvers (see target_in_truth)
 
     def to_dict(self) -> dict[str, object]:
         return {"size_corrections": [s - 1.0 for s in self.scales], "arc_clearance_m": list(self.clearance_m),
@@ -184,50 +197,68 @@ class Targeting:
 
 def target_in_truth(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack, u0_rad: float,
                     maneuvers: Sequence[Maneuver], d_next_m: Sequence[float] | np.ndarray, horizon_s: float,
-                    band_m: tuple[float, float], gain_per_s: float, min_clear_m: float) -> Targeting:
+                    band_m: tuple[float, float], gain_per_s: float, min_clear_m: float,
+                    tol_m: float = TARGET_TOL_M, e0_dev: tuple[float, float] = (0.0, 0.0)) -> Targeting:
     """Each maneuver's size re-aimed, in order, in the truth (see the module docstring).
 
-    ``d_next_m[k]``: the plan's D just before maneuver k+1 (D(T) for the last one)."""
+    ``d_next_m[k]``: the plan's D just before maneuver k+1 (D(T) for the last one). A run whose D at the arc's end
+    is within ``tol_m`` of the aim is kept (the next arc starts from the state it left, so the miss is taken up
+    there). Every run samples the states on :func:`execute`'s grid; the kept runs, each from the state the
+    previous one left at its next burn, join into the truth run of the targeted maneuvers (``Targeting.run``:
+    the same integration as :func:`execute`'s, restarted at each maneuver's first burn)."""
     ref = track.ref
     period = TWO_PI / ref.u_dot
     lo_b, hi_b = band_m
     ms = sorted(maneuvers, key=lambda m: m.epoch_s)
     starts = [maneuver_burns(m, u0_rad, ref.u_dot)[0].t_s if (m.dv1_mps or m.dv2_mps) else m.epoch_s for m in ms]
+    grid = np.arange(0.0, horizon_s + period + SAMPLE_S, SAMPLE_S)  # execute's samples
     st = prop.stepper(y0, 0.0)
     y, mass = None, prop.satellite.mass_kg
     scales: list[float] = []
     clear: list[float] = []
+    pieces: list[np.ndarray] = []  # the kept runs' states on the grid, in order
+    burns: list[Burn] = []
     runs = 0
     half_w, mid = 0.5 * (hi_b - lo_b), 0.5 * (hi_b + lo_b)
 
+    def on_grid(t_a: float, t_b: float) -> np.ndarray:
+        return grid[(grid >= t_a) & (grid < t_b)]
+
     def run(y: np.ndarray, mass: float, t1: float, m: Maneuver, scale: float, t_stop: float,
-            t_next: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, float]:
+            t_next: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, float, np.ndarray, list[Burn]]:
         s = prop.stepper(y, t1, mass)
-        for b in maneuver_burns(m, u0_rad, ref.u_dot, scale):
+        bs = maneuver_burns(m, u0_rad, ref.u_dot, scale)
+        between = []  # grid states between the maneuver's burns
+        for b in bs:
+            between.append(s.states_at(on_grid(s.t, b.t_s)))
             s.advance_to(b.t_s)
             s.apply_impulse(b.dv_rtn_mps)
-        t_from = s.t
-        ts = np.arange(t_from, t_stop, SAMPLE_S)
+        ts = grid[(grid >= s.t) & (grid < t_stop)]
         if t_next is not None:
             ts = np.union1d(ts, [t_next])
         x = s.states_at(ts)
         d = _averaged(track, ts, x, period)[0]
         y_next = x[int(np.searchsorted(ts, t_next))] if t_next is not None else None
-        return ts, d, y_next, s.mass_kg
+        keep_to = t_next if t_next is not None else grid[-1] + 1.0
+        on = np.isin(ts, grid) & (ts < keep_to)
+        return ts, d, y_next, s.mass_kg, np.concatenate([*between, x[on]]), bs
 
     for k, m in enumerate(ms):
         t1 = float(starts[k])
         if y is None:
+            pieces.append(st.states_at(on_grid(0.0, t1)))
             y = st.advance_to(t1)
         last = k == len(ms) - 1
         t_e = horizon_s if last else float(ms[k + 1].epoch_s)
         t_next = None if last else float(starts[k + 1])
         t_stop = max(min(horizon_s, t_e + (period / 2 if not last else 0.0)), t1 + 2.5 * period)
+        if last:  # the joined run goes a period past the horizon (execute's averaging windows)
+            t_stop = max(t_stop, float(grid[-1]) + 1.0)
         scale, sens = 1.0, None
         trials: list[tuple[float, np.ndarray]] = []
         da = float(m.delta_a_m)
         for it in range(3):
-            ts, d, y_n, m_n = run(y, mass, t1, m, scale, t_stop, t_next)
+            ts, d, y_n, m_n, kept, bs = run(y, mass, t1, m, scale, t_stop, t_next)
             runs += 1
             w = (ts > m.epoch_s + period) & (ts <= t_e)
             trials.append((scale, d))
@@ -247,8 +278,8 @@ def target_in_truth(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack
             j_end = int(np.argmin(np.abs(ts - t_e)))
             x_end = scale + (float(d_next_m[k]) - float(d[j_end])) / float(sens[j_end]) if sens[j_end] else scale
             if clearance(x_end) >= min_clear_m:
-                if abs((x_end - scale) * float(sens[j_end])) < TARGET_TOL_M and clearance(scale) >= min_clear_m:
-                    break  # the run just made is within a metre of the aim: keep it, no further truth run
+                if abs((x_end - scale) * float(sens[j_end])) < tol_m and clearance(scale) >= min_clear_m:
+                    break  # the run just made is within tol_m of the aim: keep it, no further truth run
                 scale = x_end
                 continue
             a, b = scale - 0.3 * abs(scale) - 0.05, scale + 0.3 * abs(scale) + 0.05
@@ -262,10 +293,16 @@ def target_in_truth(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack
         w = (ts > m.epoch_s + period) & (ts <= t_e)
         clear.append(float(min(hi_b - np.max(d[w]), np.min(d[w]) - lo_b)) if np.any(w) else math.nan)
         scales.append(scale)
+        pieces.append(kept)
+        burns.extend(bs)
         if y_n is None:
             break
         y, mass = y_n, m_n
-    return Targeting(tuple(scales), tuple(clear), runs)
+    joined = None
+    states = np.concatenate(pieces) if pieces else np.empty((0, 6))
+    if len(scales) == len(ms) and states.shape[0] == grid.size:
+        joined = truth_run(track, grid, states, horizon_s, tuple(burns), e0_dev)
+    return Targeting(tuple(scales), tuple(clear), runs, joined)
 
 
 def scaled(maneuvers: Sequence[Maneuver], scales: Sequence[float], note: str = "") -> tuple[Maneuver, ...]:

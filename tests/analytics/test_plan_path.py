@@ -69,6 +69,34 @@ def test_nlp_plan_is_verified_in_the_truth() -> None:
     assert res.summary.propellant_kg >= 0.99 * lb
 
 
+def test_targeting_joined_run_is_the_continuous_truth_of_the_targeted_burns() -> None:
+    """The verification reads the targeting's kept arcs joined (each from the state the previous one left at its next
+    burn) instead of a fresh run: they must be the same truth as one continuous ``execute`` of the targeted burns
+    (an independent integration of the whole horizon, restarted only at the burns): D within 1 m, same burns."""
+    import numpy as np
+
+    from analytics.case import build_case
+    from analytics.strategies import default_truth
+    from analytics.targeting import execute, target_in_truth
+
+    req = _request()
+    outcome = default_registry().strategies["nlp"](req)
+    sc = build_case(req, with_profile=True)
+    prop = default_truth(sc.satellite, sc.epoch, sc.profile, sc.ref)
+    ms = sorted(outcome.plan.maneuvers, key=lambda m: m.epoch_s)
+    assert ms, "the 60-day plan has burns"
+    d_next = [0.0] * len(ms)  # any aim: the test compares two executions of what the targeting kept
+    tg = target_in_truth(prop, sc.y0, sc.track, float(sc.mean0.u_rad), ms, d_next, sc.horizon_s, sc.band_m,
+                         1e-5, 0.0, e0_dev=sc.e0_dev)
+    assert tg.run is not None
+    ref = execute(prop, sc.y0, sc.track, float(sc.mean0.u_rad), ms, sc.horizon_s, tg.scales, e0_dev=sc.e0_dev)
+    assert [b.t_s for b in tg.run.burns] == [b.t_s for b in ref.burns]
+    assert np.array_equal(tg.run.t_s, ref.t_s)
+    assert float(np.max(np.abs(tg.run.drift_m - ref.drift_m))) < 1.0
+    assert float(np.max(np.abs(tg.run.mean_a_m - ref.mean_a_m))) < 0.05
+    assert float(np.max(np.abs(tg.run.e_dev - ref.e_dev))) < 1e-7
+
+
 def test_plan_starts_from_the_callers_state() -> None:
     """A state whose mean a is 150 m above the reference drifts west ~1.3 km/day (K ≈ 8.45 m/day per m): the plan
     must differ from the on-reference one (a lowering burn first) and still hold the band in the truth. Before,
