@@ -16,7 +16,8 @@ the truth (``analytics.targeting``): the plan keeps a margin of 1 % of the half 
 for the prediction model's in-arc error; round 0 corrects the sizes arc by arc (an arc ending within a quarter
 of the margin of its aim is not re-run); if the truth still leaves the band, round 1 re-plans on the D'' and
 dḊ/dΔa identified from round 0's truth run and targets again (before, round 0 had no margin, and every arc
-that touched an edge in the model ended a few metres outside it in the truth, so every plan took two rounds). Each round's corrections, clearances and identified bias are in
+that touched an edge in the model ended a few metres outside it in the truth, so every plan took two
+rounds). Each round's corrections, clearances and identified bias are in
 ``provenance.truth_targeting``. The plan's drift prediction is the planner's own model on its own solution
 (:func:`optimal_prediction`); the verification draws the truth D(t) of the returned, targeted burns. The
 proven minimum-fuel bound of the same forecast is in ``provenance.fuel_bound`` (``planner.fuel_bound``).

@@ -198,14 +198,17 @@ class Targeting:
 def target_in_truth(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack, u0_rad: float,
                     maneuvers: Sequence[Maneuver], d_next_m: Sequence[float] | np.ndarray, horizon_s: float,
                     band_m: tuple[float, float], gain_per_s: float, min_clear_m: float,
-                    tol_m: float = TARGET_TOL_M, e0_dev: tuple[float, float] = (0.0, 0.0)) -> Targeting:
+                    tol_m: float = TARGET_TOL_M, e0_dev: tuple[float, float] = (0.0, 0.0),
+                    extra_burns: Sequence[Burn] = ()) -> Targeting:
     """Each maneuver's size re-aimed, in order, in the truth (see the module docstring).
 
     ``d_next_m[k]``: the plan's D just before maneuver k+1 (D(T) for the last one). A run whose D at the arc's end
     is within ``tol_m`` of the aim is kept (the next arc starts from the state it left, so the miss is taken up
     there). Every run samples the states on :func:`execute`'s grid; the kept runs, each from the state the
     previous one left at its next burn, join into the truth run of the targeted maneuvers (``Targeting.run``:
-    the same integration as :func:`execute`'s, restarted at each maneuver's first burn)."""
+    the same integration as :func:`execute`'s, restarted at each maneuver's first burn). ``extra_burns``:
+    impulses executed in the same truth beside the maneuvers' (the out-of-plane node burns of an LTDN band,
+    ``analytics.ltdn_plan``), at their times, not re-aimed: each arc's trials include the ones inside it."""
     ref = track.ref
     period = TWO_PI / ref.u_dot
     lo_b, hi_b = band_m
@@ -221,33 +224,50 @@ def target_in_truth(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack
     runs = 0
     half_w, mid = 0.5 * (hi_b - lo_b), 0.5 * (hi_b + lo_b)
 
+    extra = sorted(extra_burns, key=lambda b: b.t_s)
+
     def on_grid(t_a: float, t_b: float) -> np.ndarray:
         return grid[(grid >= t_a) & (grid < t_b)]
 
     def run(y: np.ndarray, mass: float, t1: float, m: Maneuver, scale: float, t_stop: float,
             t_next: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, float, np.ndarray, list[Burn]]:
+        """The arc from the maneuver's first burn: its D from its last burn to ``t_stop`` (what the targeting
+        reads), the state at the next maneuver's first burn, the mass, the grid states before that burn (the
+        joined run's) and the impulses executed."""
         s = prop.stepper(y, t1, mass)
-        bs = maneuver_burns(m, u0_rad, ref.u_dot, scale)
-        between = []  # grid states between the maneuver's burns
-        for b in bs:
-            between.append(s.states_at(on_grid(s.t, b.t_s)))
+        own = maneuver_burns(m, u0_rad, ref.u_dot, scale)
+        t_keep = t_next if t_next is not None else math.inf  # the next arc starts there
+        seq = sorted([*own, *(b for b in extra if t1 <= b.t_s < min(t_stop, t_keep))], key=lambda b: b.t_s)
+        ts_parts, x_parts = [], []  # grid samples between the impulses
+        for b in seq:
+            tg = on_grid(s.t, b.t_s)
+            ts_parts.append(tg)
+            x_parts.append(s.states_at(tg))
             s.advance_to(b.t_s)
             s.apply_impulse(b.dv_rtn_mps)
-        ts = grid[(grid >= s.t) & (grid < t_stop)]
+        tail = grid[(grid >= s.t) & (grid < t_stop)]
         if t_next is not None:
-            ts = np.union1d(ts, [t_next])
-        x = s.states_at(ts)
-        d = _averaged(track, ts, x, period)[0]
+            tail = np.union1d(tail, [t_next])
+        ts = np.concatenate([*ts_parts, tail])
+        x = np.concatenate([*x_parts, s.states_at(tail)])
+        t_from = own[-1].t_s if own else t1
+        w = ts >= t_from
+        d = _averaged(track, ts[w], x[w], period)[0]
         y_next = x[int(np.searchsorted(ts, t_next))] if t_next is not None else None
-        keep_to = t_next if t_next is not None else grid[-1] + 1.0
-        on = np.isin(ts, grid) & (ts < keep_to)
-        return ts, d, y_next, s.mass_kg, np.concatenate([*between, x[on]]), bs
+        kept = np.isin(ts, grid) & (ts < t_keep)
+        return ts[w], d, y_next, s.mass_kg, x[kept], seq
 
     for k, m in enumerate(ms):
         t1 = float(starts[k])
         if y is None:
-            pieces.append(st.states_at(on_grid(0.0, t1)))
+            for b in (b for b in extra if b.t_s < t1):  # node burns before the first maneuver
+                pieces.append(st.states_at(on_grid(st.t, b.t_s)))
+                st.advance_to(b.t_s)
+                st.apply_impulse(b.dv_rtn_mps)
+                burns.append(b)
+            pieces.append(st.states_at(on_grid(st.t, t1)))
             y = st.advance_to(t1)
+            mass = st.mass_kg
         last = k == len(ms) - 1
         t_e = horizon_s if last else float(ms[k + 1].epoch_s)
         t_next = None if last else float(starts[k + 1])
@@ -300,7 +320,7 @@ def target_in_truth(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack
         y, mass = y_n, m_n
     joined = None
     states = np.concatenate(pieces) if pieces else np.empty((0, 6))
-    if len(scales) == len(ms) and states.shape[0] == grid.size:
+    if len(scales) == len(ms) and states.shape[0] == grid.size and not extra:  # (extra: execute records their u)
         joined = truth_run(track, grid, states, horizon_s, tuple(burns), e0_dev)
     return Targeting(tuple(scales), tuple(clear), runs, joined)
 
