@@ -592,3 +592,32 @@ def test_steps_computed_ahead_equal_the_step_by_step_loop(monkeypatch: pytest.Mo
     for name in ("true_drift_m", "est_drift_m", "est_sigma_m"):
         assert np.array_equal(getattr(a.samples, name), getattr(b.samples, name))
     assert a.summary["gps_position_rms_m"] == pytest.approx(b.summary["gps_position_rms_m"], rel=1e-12)
+
+
+@pytest.mark.parametrize("kind, dex", [("tangential", 0.0), ("two-burn", 1.0e-5)])
+def test_drift_rate_jump_per_commanded_delta_a_is_the_mean_element_models(kind: str, dex: float) -> None:
+    """Issue 15: the closed-loop executor was said to give a Ḋ jump 2 % larger per commanded Δa than the
+    mean-element model. Measured here on the conservative J2..J6 truth (no drag, no third body: D is a straight line
+    between burns), by lines fitted to the orbit-averaged truth D from 2 orbits to 1 day on either side of the burn:
+    the jump per commanded Δa is the mean-element model's dḊ/dΔa (``planner.prediction.drift_gain_from_mean_model``,
+    J2 dependence of Ω̇ and u̇ on a) within 0.3 %, for a single tangential burn (which also moves e by ~Δa/a) and for
+    a Kuga pair; Galski's Eq 13 (``models.drift.drift_rate_change_per_delta_a``) is 0.48 % below it. The 2 % is not
+    in the executor: measured against the *realised* Δa of a run with drag, the orbit-averaged a across the burn is
+    biased low by the decay inside its averaging windows (0.6-1.1 % for 100-m burns at moderate activity)."""
+    from models.truth import mean_element_model
+    from planner.prediction import drift_gain_from_mean_model
+
+    da = 100.0
+    cfg = SimulationConfig(days=3.0, deadband_m=1e6, force_model=CONSERVATIVE, navigation=False)
+    res = run(cfg, ScheduledController([(1.5 * 86400.0, da, dex, 0.0)]))
+    m = res.maneuvers[0]
+    assert m.kind == kind
+    t, d = res.samples.t_s, res.samples.true_drift_m
+    before = (t > m.t_exec_s - 86400.0) & (t < m.t_exec_s - 2 * PERIOD_S)
+    after = (t > m.t_end_s + 2 * PERIOD_S) & (t < m.t_end_s + 86400.0)
+    jump = np.polyfit(t[after], d[after], 1)[0] - np.polyfit(t[before], d[before], 1)[0]
+    prop = TruthPropagator(CONSERVATIVE, SAT, EPOCH)
+    mp, ini = mean_element_model(prop, REF)
+    gain = drift_gain_from_mean_model(mp, REF, np.array(ini.mean.as_array()))
+    assert jump / da == pytest.approx(gain, rel=3e-3)
+    assert drift_rate_change_per_delta_a(REF) == pytest.approx(gain, rel=6e-3)
