@@ -100,6 +100,9 @@ def _averaged_perturbations(t: float, x: np.ndarray, p: np.ndarray, logrho: np.n
     return out
 
 
+MAX_STEP_S = 86400.0  # s, the mean-element integration's largest step
+
+
 class MeanElementPropagator:
     """Shares the truth propagator's configuration (force model switches, density table, satellite)."""
 
@@ -137,8 +140,10 @@ class MeanElementPropagator:
         """Mean states (len(t_eval), 6) at the requested times (>= t0_s)."""
         t_eval = np.asarray(t_eval_s, dtype=float)
         atol = np.array([1e-4, 1e-12, 1e-12, 1e-12, 1e-11, 1e-10])
+        # steps of up to a day: the averaged rates change on the scale of the daily solar inputs (a 6-h cap took 3x
+        # the time for D'' 3e-8 closer to it over a year: benchmarks/results/plan_path.md)
         sol = solve_ivp(self.rates, (t0_s, float(t_eval[-1])), np.asarray(x0, dtype=float), method="DOP853",
-                        t_eval=t_eval, rtol=self.rtol, atol=atol, max_step=86400.0 / 4)
+                        t_eval=t_eval, rtol=self.rtol, atol=atol, max_step=MAX_STEP_S)
         if not sol.success:
             raise RuntimeError(f"mean-element integration failed: {sol.message}")
         return np.asarray(sol.y.T)
