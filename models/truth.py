@@ -3,11 +3,12 @@ the osculating initial state that sits on the reference (numerical averaging).""
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass
 from datetime import datetime
 from functools import lru_cache
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -50,6 +51,19 @@ def alt_grid_m(ref: ReferenceOrbit) -> np.ndarray:
     return np.arange(lo, hi + 1.0, ALT_STEP_M)
 
 
+DENSITY_TABLE_CACHE = 8  # tables kept per process: a plan's strategy, verifier and rehearsal build the same one
+_DENSITY_TABLES: dict[tuple[object, ...], Any] = {}
+
+
+def _table_key(profile: SolarProfile, ref: ReferenceOrbit, alt: np.ndarray, version: float) -> tuple[object, ...]:
+    """Everything the NRLMSIS table depends on: the profile's days (values, not its name), the orbit's
+    inclination and local time, the grids and the model version."""
+    h = hashlib.blake2b(digest_size=16)
+    for arr in (profile.f107_sfu, profile.f107a_sfu, profile.ap, alt, U_GRID):
+        h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
+    return (profile.start.isoformat(), h.hexdigest(), float(ref.i_rad), float(ref.ltan_h), float(version))
+
+
 def build_density_source(profile: SolarProfile, ref: ReferenceOrbit, epoch: datetime,
                          drag: str = "msis") -> DensitySource:
     """Per-day NRLMSIS log-density on (u, altitude) along the sun-synchronous reference geometry."""
@@ -57,7 +71,14 @@ def build_density_source(profile: SolarProfile, ref: ReferenceOrbit, epoch: date
 
     version = 0 if drag == "msis00" else 2.1
     alt = alt_grid_m(ref)
-    table = build_density_table(profile, ref.i_rad, ref.ltan_h, U_GRID, alt, version=version)
+    key = _table_key(profile, ref, alt, version)
+    table = _DENSITY_TABLES.get(key)
+    if table is None:
+        table = build_density_table(profile, ref.i_rad, ref.ltan_h, U_GRID, alt, version=version)
+        table.log_rho.flags.writeable = False  # shared by every propagator built on it
+        if len(_DENSITY_TABLES) >= DENSITY_TABLE_CACHE:
+            _DENSITY_TABLES.pop(next(iter(_DENSITY_TABLES)))
+        _DENSITY_TABLES[key] = table
     return DensitySource(
         logrho=np.ascontiguousarray(table.log_rho, dtype=float),
         expo=vallado_exponential_table(),

@@ -303,3 +303,30 @@ def test_model_versions_differ():
     ratio = np.exp(t00.log_rho - t21.log_rho)
     assert np.all((ratio > 0.3) & (ratio < 3.0)) and not np.allclose(ratio, 1.0, rtol=0.01)
 
+
+
+def test_density_source_cache_follows_the_profile_values() -> None:
+    """models.truth keeps built NRLMSIS tables per process (a plan's strategy, verifier and rehearsal share one).
+    The same days give the same table without a new pymsis call; one day's F10.7 or ap changed, or another
+    orbit's local time, give a new table that differs from the cached one where NRLMSIS says it must."""
+    from models import truth
+    from models.reference import design_reference
+
+    ref = design_reference(14, 9, 26, 10.5)
+    epoch = datetime(2003, 3, 1, tzinfo=UTC)
+    prof = preset("moderate", epoch, 6)
+    a = truth.build_density_source(prof, ref, epoch)
+    b = truth.build_density_source(preset("moderate", epoch, 6), ref, epoch)  # equal values, another object
+    assert b.logrho is a.logrho
+    f107 = np.array(prof.f107_sfu)
+    f107[3] *= 1.5
+    ap = np.array(prof.ap)
+    ap[2] += 50.0
+    for other, day in ((prof.replace(f107_sfu=f107), 3), (prof.replace(ap=ap), 2)):
+        c = truth.build_density_source(other, ref, epoch)
+        assert c.logrho is not a.logrho
+        # more flux or storm: denser on that day or the next (NRLMSIS reads the previous day's F10.7, the ap history)
+        assert np.mean(c.logrho[day:day + 2]) > np.mean(a.logrho[day:day + 2]) + 1e-3
+        assert np.array_equal(c.logrho[0], a.logrho[0])  # the days before are the same
+    evening = truth.build_density_source(prof, design_reference(14, 9, 26, 22.5), epoch)
+    assert not np.array_equal(evening.logrho, a.logrho)
