@@ -51,7 +51,7 @@ def alt_grid_m(ref: ReferenceOrbit) -> np.ndarray:
     return np.arange(lo, hi + 1.0, ALT_STEP_M)
 
 
-DENSITY_TABLE_CACHE = 8  # tables kept per process: a plan's strategy, verifier and rehearsal build the same one
+DENSITY_TABLE_CACHE = 4  # tables kept per process: a plan's strategy, verifier and rehearsal build the same one
 _DENSITY_TABLES: dict[tuple[object, ...], Any] = {}
 
 
