@@ -2,7 +2,8 @@
 
 nlp-mpc (``planner.mpc``) with the plan's band re-plans from the on-board navigator's estimate
 (``analytics.navigator``, fed by noisy GPS fixes) on the Cowell truth with NRLMSIS drag on the request's
-profile, with 1-σ burn-magnitude execution errors (``rehearsal.magnitude_error_pct``, default 2 %), and
+profile, with 1-σ burn-magnitude execution errors (``rehearsal.magnitude_error_pct``, default 2 %; the controller knows
+the σ and keeps a reserve for it, ``analytics.scenario.RESERVE_PER_SIGMA``), and
 with a D'' forecast computed from a solar profile that differs from the truth by the request's stated
 error (F10.7 scale, phase shift). The seed is the request's: the rehearsal is deterministic. The figures
 are the process's, not the uploaded plan's: they say how the band is held when the forecast, the
@@ -32,8 +33,8 @@ def _not_run(message: str) -> RehearsalOut:
 def rehearse(req: PlanRequest, case: Case) -> RehearsalOut:
     """nlp-mpc in the closed loop over the plan's horizon (see the module docstring)."""
     from analytics.closed_loop import SimulationConfig, simulate
+    from analytics.scenario import RESERVE_PER_SIGMA, build_controller, ddot_model
     from analytics.scenario import Scenario as LoopScenario
-    from analytics.scenario import build_controller, ddot_model
 
     opts = req.rehearsal
     if req.horizon_days < MIN_DAYS or case.profile is None:
@@ -51,7 +52,7 @@ def rehearse(req: PlanRequest, case: Case) -> RehearsalOut:
                                    name=f"{forecast.name}@scale={opts.forecast_scale:g},shift={shift}d")
     lsc = LoopScenario(law="nlp-mpc", profile="request", deadband_m=0.5 * (hi - lo), days=req.horizon_days,
                        navigation=True, epoch=case.epoch, seed=opts.seed,
-                       magnitude_error_pct=opts.magnitude_error_pct)
+                       magnitude_error_pct=opts.magnitude_error_pct, execution_reserve=True)
     ddot = ddot_model(lsc.ddot, forecast, case.satellite, ref, case.epoch, lsc.days)
     controller = build_controller(lsc, ref, ddot, limits_m=(lo, hi))
     cfg = SimulationConfig(days=req.horizon_days, deadband_m=max(abs(lo), abs(hi)), navigation=True,
@@ -66,7 +67,8 @@ def rehearse(req: PlanRequest, case: Case) -> RehearsalOut:
         status="passed" if passed else "failed",
         method=("closed loop (analytics.closed_loop.simulate): nlp-mpc re-planning on the navigator's estimate; "
                 f"truth Cowell J2..J6 + NRLMSIS 2.1 + Sun/Moon; GPS noise; {opts.magnitude_error_pct:g} % burn "
-                f"magnitude error; controller forecast F10.7 x{opts.forecast_scale:g}, "
+                f"magnitude error (the controller keeps a reserve for it: {RESERVE_PER_SIGMA:g} σ of the band width on "
+                f"arcs after a burn); controller forecast F10.7 x{opts.forecast_scale:g}, "
                 f"shifted {opts.forecast_shift_days:g} days"),
         seed=opts.seed, maneuver_count=int(s["maneuver_count"]), time_outside_band_s=outside_s,
         propellant_kg=float(s["propellant_kg"]), total_dv_mps=float(s["total_dv_mps"]),

@@ -73,6 +73,9 @@ class Scenario:
     epoch: datetime | None = None  # None: the truth profile's first day (a CelesTrak year's 1 January)
     initial: tuple[np.ndarray, ReferenceTrack] | None = None  # (osculating state, track); None: on the reference
     magnitude_error_pct: float = 0.0
+    # nlp-mpc is told the 1-σ magnitude error: arcs after a burn keep a reserve above D_min of
+    # RESERVE_PER_SIGMA x σ of the band width (an overburn by a fraction s deepens the next minimum by ≈ 4 s W)
+    execution_reserve: bool = False
     xi: float = 0.0
     epsilon_m: float = 0.0
     extra: dict[str, float] = field(default_factory=dict)
@@ -150,6 +153,14 @@ def ddot_model(kind: str, forecast: SolarProfile, sat: satellite_mod.Satellite, 
     return TabulatedDdot(model, 0.0, days * 86400.0 + 86400.0)
 
 
+# the symmetric arc across the band W after a burn whose Ḋ jump is off by a fraction s reaches its minimum
+# ≈ 4 s W deeper (apex depth Ḋ+²/2D'' with Ḋ+ ≈ √(2 D'' W)); 6σ of W is 1.5σ of that (measured on the moderate
+# ±3900 m rehearsal with 2 % errors, seed 1: reserve 2.5/8/12/16 % of W -> 13/13/12/12 burns; ±100 m 82 -> 74 burns,
+# 1.2 -> 0.53 days outside at 12 %)
+RESERVE_PER_SIGMA = 6.0
+MAX_RESERVE_FRACTION = 0.2  # of the band width (MpcSettings.hysteresis_fraction's bound)
+
+
 def build_controller(sc: Scenario, ref: ReferenceOrbit, ddot: DdotModel,
                      limits_m: tuple[float, float] | None = None) -> Controller:
     """The controller of ``sc.law``. Its control limits are ``±(sc.deadband_m − sc.control_margin_m)`` unless
@@ -176,8 +187,12 @@ def build_controller(sc: Scenario, ref: ReferenceOrbit, ddot: DdotModel,
     src = getattr(ddot, "source", ddot)  # the physics D-ddot's mean-element model also gives the prior dDdot/da
     gain = (drift_gain_from_mean_model(src.mean_propagator, ref, src.x_ref) if isinstance(src, PhysicsDdot)
             else None)
+    reserve = MpcSettings.hysteresis_fraction
+    if sc.execution_reserve:
+        reserve = max(reserve, min(RESERVE_PER_SIGMA * sc.magnitude_error_pct / 100.0, MAX_RESERVE_FRACTION))
     settings = MpcSettings(d_min_m=d_min, d_max_m=d_max, horizon_s=horizon_s, gain_per_s=gain,
-                           mission_end_s=sc.days * 86400.0 if sc.mission_end_known else None)
+                           mission_end_s=sc.days * 86400.0 if sc.mission_end_known else None,
+                           hysteresis_fraction=reserve)
     return NlpMpcController(settings, ref, ddot)
 
 

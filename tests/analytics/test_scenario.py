@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
+from datetime import UTC, datetime
 
 import pytest
 
@@ -33,3 +35,28 @@ def test_mission_end_known_tells_nlp_mpc_the_end_of_the_run() -> None:
 def test_control_margin_outside_half_the_band_is_refused(margin: float) -> None:
     with pytest.raises(InputError, match=r"control_margin_m: .* is outside \[0, 50\) m"):
         Scenario(deadband_m=100.0, control_margin_m=margin)
+
+
+def test_nlp_mpc_told_the_execution_error_keeps_a_reserve_for_it() -> None:
+    """An overburn by a fraction s of the Ḋ jump deepens the next minimum of an arc across the band W by
+    W((1 + 2s)² − 1) ≈ 4 s W (the parabola's depth Ḋ+²/2D'' with Ḋ+ = √(2 D'' W)). The rehearsal tells nlp-mpc the
+    1-σ magnitude error, and arcs after a burn keep RESERVE_PER_SIGMA σ of W above D_min (1.5 σ of that depth); not
+    told, the reserve stays the controller's default hysteresis."""
+    from analytics.scenario import MAX_RESERVE_FRACTION, RESERVE_PER_SIGMA, ddot_model, load_profile
+    from planner.mpc import MpcSettings
+
+    w, c, s = 7800.0, 69.0 / 86400.0**2, 0.02
+    v_post = math.sqrt(2.0 * c * w)
+    deeper = ((1.0 + 2.0 * s) * v_post) ** 2 / (2.0 * c) - w
+    assert deeper == pytest.approx(4.0 * s * w, rel=0.05)
+    assert RESERVE_PER_SIGMA * s * w == pytest.approx(1.5 * 4.0 * s * w)
+    epoch = datetime(2001, 1, 1, tzinfo=UTC)
+    base = Scenario(law="nlp-mpc", days=5.0, magnitude_error_pct=2.0)
+    ref = base.ref
+    ddot = ddot_model(base.ddot, load_profile("moderate", epoch, 5.0), base.sat, ref, epoch, 5.0)
+    told = build_controller(replace(base, execution_reserve=True), ref, ddot)
+    untold = build_controller(base, ref, ddot)
+    assert told.settings.hysteresis_fraction == pytest.approx(RESERVE_PER_SIGMA * s)  # type: ignore[attr-defined]
+    assert untold.settings.hysteresis_fraction == MpcSettings.hysteresis_fraction  # type: ignore[attr-defined]
+    wild = build_controller(replace(base, execution_reserve=True, magnitude_error_pct=20.0), ref, ddot)
+    assert wild.settings.hysteresis_fraction == MAX_RESERVE_FRACTION  # type: ignore[attr-defined]
