@@ -23,6 +23,7 @@ component unchanged (a short tangential arc changes a by its full ΔV to first o
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -32,6 +33,7 @@ from analytics.case import Case
 from analytics.outcome import LtdnPlan, PlanOutcome
 from analytics.schema import LtdnOut, PlanRequest, VerificationOut
 from models.constants import MU_EARTH, R_EARTH, SECONDS_PER_DAY
+from models.drift import drift_rate_change_per_delta_a
 from models.ltdn import MINUTES_PER_RAD, jd_tt, local_time_offset_min, ltdn_drift, ltdn_h, periodic_ltdn_excursion_min
 from models.propagator import Burn, ForceModel, TruthPropagator
 from planner.ltdn_law import conservative_from_drift
@@ -120,6 +122,51 @@ def _truth_phase(outcome: PlanOutcome, sc: Case) -> tuple[np.ndarray | None, np.
     if not (np.all(np.isfinite(d)) and np.all(np.isfinite(d_raan))):
         return None, None
     return t, sc.ref.revs_per_day * ((d - d[0]) / R_EARTH - d_raan)
+
+
+# --- the in-plane plan re-targeted with the node burns -------------------------------------------------
+
+def target_with_node_burns(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> PlanOutcome:
+    """The strategy's truth-targeted in-plane burns re-aimed in a truth run that holds the node burns too.
+
+    A plane change moves the drift rate by ``∂Ḋ/∂i Δi`` (``models.ltdn.drift_rate_change_per_rad``, 2 km/day for
+    CBERS's 0.153°); each node burn's tangential part cancels it (planner.ltdn_schedule), which the truth confirms
+    to ≈ 0.5 % (≈ −10 m/day after the 0.153° change of the 3-year plan, ≈ 460 m of D): enough to take a plan that
+    runs within tens of metres of the band's edges out of it. So when the strategy targeted its burns in the truth
+    (nlp, milp: ``outcome.truth_run``), they are targeted again (``analytics.targeting.target_in_truth``, the
+    same aim, the plan model's D at each next burn, and the same margin) with the node burns executed at their
+    times; the combined truth run becomes the outcome's (the verifier reuses it). Other strategies are returned as
+    they are."""
+    from analytics.targeting import execute, scaled, target_in_truth
+    from models.truth import default_truth
+
+    part, pred, run = outcome.ltdn, outcome.prediction, outcome.truth_run
+    oop = out_of_plane_burns(part, sc.ref.a_m)
+    ms = sorted(outcome.plan.maneuvers, key=lambda m: m.epoch_s)
+    if (not oop or run is None or pred is None or not ms or sc.profile is None or not req.truth_targeting
+            or np.asarray(pred.t_s).size < 2):
+        return outcome
+    wall = time.perf_counter()
+    prop = default_truth(sc.satellite, sc.epoch, sc.profile, sc.ref)
+    u0 = float(sc.mean0.u_rad)
+    ends = np.array([*(m.epoch_s for m in ms[1:]), sc.horizon_s])
+    d_next = np.interp(ends, np.asarray(pred.t_s, dtype=float), np.asarray(pred.d_m, dtype=float))
+    prov = outcome.provenance
+    rounds = prov.get("truth_targeting", {}).get("rounds", [])
+    margin = float(rounds[-1].get("margin_m", 0.0)) if rounds else 0.0
+    gain = float(prov.get("initial_drift_state", {}).get("gain_per_s", drift_rate_change_per_delta_a(sc.ref)))
+    tg = target_in_truth(prop, sc.y0, sc.track, u0, ms, d_next, sc.horizon_s, sc.band_m, gain, 0.5 * margin,
+                         extra_burns=oop)
+    scales = list(tg.scales) + [1.0] * (len(ms) - len(tg.scales))
+    new_run = execute(prop, sc.y0, sc.track, u0, ms, sc.horizon_s, scales, e0_dev=sc.e0_dev, extra_burns=oop)
+    lo, hi = sc.band_m
+    dt = float(new_run.t_s[1] - new_run.t_s[0])
+    info = {**tg.to_dict(), "out_of_plane_burns": len(oop), "margin_m": margin,
+            "truth_min_drift_m": float(new_run.drift_m.min()), "truth_max_drift_m": float(new_run.drift_m.max()),
+            "truth_time_outside_band_s": float(np.sum((new_run.drift_m < lo) | (new_run.drift_m > hi))) * dt,
+            "wall_s": time.perf_counter() - wall}
+    plan = replace(outcome.plan, maneuvers=scaled(ms, scales, " (again, with the out-of-plane node burns)"))
+    return replace(outcome, plan=plan, truth_run=new_run, provenance={**prov, "node_burn_targeting": info})
 
 
 # --- the truth check ------------------------------------------------------------------------------------

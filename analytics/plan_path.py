@@ -96,6 +96,9 @@ def run_strategy(strategy: StrategyFn, verifier: VerifierFn | None, req: PlanReq
                 f"({part.report.days_outside_band:.1f} days outside, largest excursion "
                 f"{part.report.max_excursion_min:.2f} min); {plan.message}"))
         outcome = replace(outcome, plan=plan, ltdn=part)
+        from analytics.ltdn_plan import target_with_node_burns
+
+        outcome = target_with_node_burns(req, outcome, sc)  # the in-plane burns re-aimed with the node burns
     timing["strategy_s"] = time.perf_counter() - wall
     if verifier is None:
         verification = not_verified("no closed-loop verifier is registered in this build "

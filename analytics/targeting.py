@@ -184,10 +184,13 @@ class Targeting:
 
 def target_in_truth(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack, u0_rad: float,
                     maneuvers: Sequence[Maneuver], d_next_m: Sequence[float] | np.ndarray, horizon_s: float,
-                    band_m: tuple[float, float], gain_per_s: float, min_clear_m: float) -> Targeting:
+                    band_m: tuple[float, float], gain_per_s: float, min_clear_m: float,
+                    extra_burns: Sequence[Burn] = ()) -> Targeting:
     """Each maneuver's size re-aimed, in order, in the truth (see the module docstring).
 
-    ``d_next_m[k]``: the plan's D just before maneuver k+1 (D(T) for the last one)."""
+    ``d_next_m[k]``: the plan's D just before maneuver k+1 (D(T) for the last one). ``extra_burns``: impulses
+    executed in the same truth beside the maneuvers' (the out-of-plane node burns of an LTDN band,
+    ``analytics.ltdn_plan``), at their times, not re-aimed: each arc's trials include the ones inside it."""
     ref = track.ref
     period = TWO_PI / ref.u_dot
     lo_b, hi_b = band_m
@@ -199,18 +202,39 @@ def target_in_truth(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack
     clear: list[float] = []
     runs = 0
     half_w, mid = 0.5 * (hi_b - lo_b), 0.5 * (hi_b + lo_b)
+    extra = sorted(extra_burns, key=lambda b: b.t_s)
 
     def run(y: np.ndarray, mass: float, t1: float, m: Maneuver, scale: float, t_stop: float,
             t_next: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, float]:
         s = prop.stepper(y, t1, mass)
-        for b in maneuver_burns(m, u0_rad, ref.u_dot, scale):
-            s.advance_to(b.t_s)
-            s.apply_impulse(b.dv_rtn_mps)
-        t_from = s.t
-        ts = np.arange(t_from, t_stop, SAMPLE_S)
-        if t_next is not None:
-            ts = np.union1d(ts, [t_next])
-        x = s.states_at(ts)
+        own = maneuver_burns(m, u0_rad, ref.u_dot, scale)
+        inside = [b for b in extra if t1 <= b.t_s < t_stop]
+        if not inside:
+            for b in own:
+                s.advance_to(b.t_s)
+                s.apply_impulse(b.dv_rtn_mps)
+            t_from = s.t
+            ts = np.arange(t_from, t_stop, SAMPLE_S)
+            if t_next is not None:
+                ts = np.union1d(ts, [t_next])
+            x = s.states_at(ts)
+        else:  # sampled piecewise between the impulses, in time order
+            seq = sorted([*own, *inside], key=lambda b: b.t_s)
+            t_from = own[-1].t_s if own else t1
+            ts = np.arange(t_from, t_stop, SAMPLE_S)
+            if t_next is not None:
+                ts = np.union1d(ts, [t_next])
+            parts, j = [], 0
+            for b in seq:
+                k = int(np.searchsorted(ts, b.t_s, side="left"))  # the samples before the impulse
+                if k > j:
+                    parts.append(s.states_at(ts[j:k]))
+                    j = k
+                s.advance_to(b.t_s)
+                s.apply_impulse(b.dv_rtn_mps)
+            if j < ts.size:
+                parts.append(s.states_at(ts[j:]))
+            x = np.concatenate(parts)
         d = _averaged(track, ts, x, period)[0]
         y_next = x[int(np.searchsorted(ts, t_next))] if t_next is not None else None
         return ts, d, y_next, s.mass_kg
@@ -218,7 +242,11 @@ def target_in_truth(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack
     for k, m in enumerate(ms):
         t1 = float(starts[k])
         if y is None:
+            for b in (b for b in extra if b.t_s < t1):  # node burns before the first maneuver
+                st.advance_to(b.t_s)
+                st.apply_impulse(b.dv_rtn_mps)
             y = st.advance_to(t1)
+            mass = st.mass_kg
         last = k == len(ms) - 1
         t_e = horizon_s if last else float(ms[k + 1].epoch_s)
         t_next = None if last else float(starts[k + 1])

@@ -192,6 +192,13 @@ def plan_section(years: float, strategy: str = "kuga", epoch: str | None = None)
         print(f"| ground track D min..max, m (band ±3900) | {vs['min_drift_m']:.0f} .. {vs['max_drift_m']:.0f} "
               f"({vs['days_outside_band']:.1f} days outside) |\n")
         print(f"Verification message: {v.message}\n")
+    nbt = res.provenance.get("node_burn_targeting")
+    if nbt:
+        corr = nbt.get("size_corrections", [])
+        print(f"In-plane burns re-targeted in the truth with the {nbt['out_of_plane_burns']} node burns "
+              f"({nbt['truth_runs']} truth runs, {nbt['wall_s']:.0f} s): size corrections "
+              f"{min(corr, default=0):+.4f}..{max(corr, default=0):+.4f}, truth D {nbt['truth_min_drift_m']:.0f} .. "
+              f"{nbt['truth_max_drift_m']:.0f} m.\n")
     if lt is not None:
         print(f"LTDN block (check: {lt.check}): initial offset {lt.initial_offset_min:+.2f} min, i̇ "
               f"{lt.inclination_rate_deg_per_year:.4f}°/yr; mean-element model: largest excursion "

@@ -50,7 +50,8 @@ import numpy as np
 import numpy.typing as npt
 
 from models import forces as F
-from models.constants import MU_EARTH, R_EARTH
+from models.constants import J2, MU_EARTH, R_EARTH
+from models.drift import drift_rate_change_per_delta_a
 from models.elements import NonSingular
 from models.errors import InputError
 from models.mean_elements import N_AVG, _averaged_perturbations
@@ -128,6 +129,24 @@ def node_rate_sensitivity(a_m: float, e: float, i_rad: float) -> NodeRateSensiti
     da = (secular_rates(a_m + ha, e, i_rad).raan_dot - secular_rates(a_m - ha, e, i_rad).raan_dot) / (2 * ha)
     du = (secular_rates(a_m, e, i_rad + hi).u_dot - secular_rates(a_m, e, i_rad - hi).u_dot) / (2 * hi)
     return NodeRateSensitivity(r0, di, da, du)
+
+
+def drift_rate_change_per_rad(ref: ReferenceOrbit, e: float = 0.0, at_node: bool = True) -> float:
+    """∂Ḋ/∂i (m/s per rad): the change of Galski's equator drift rate a plane change makes (docs/ltdn.md §6).
+
+    D = R (δΩ + δu/ν) (Galski Eq 1) with δΩ̇ and δu̇ from the J2 (+J2², J4) secular rates of
+    ``models.reference.secular_rates`` (u̇ = ω̇ + Ṁ: ω̇ ∝ 4 − 5 sin²i, Ṁ − n ∝ 2 − 3 sin²i), so
+    ``∂Ḋ/∂i = R (∂Ω̇/∂i + ∂u̇/∂i / ν)``. With ``at_node`` the burn is a rotation of the velocity at a node (the
+    osculating a unchanged): the mean a then moves by the J2 short-period term, ``Δā = −(3 J2 R²/ā) sin i cos i Δi``
+    (a − ā = (3 J2 R²/(2ā)) sin²i cos 2u, Kozai 1959), which moves Ḋ by ``∂Ḋ/∂a Δā`` (inverse of Galski Eq 13).
+    CBERS: 9.20 (m/s)/rad from the rates (u̇'s share +8.3 %), 8.94 with the node's mean-a term (−2.9 %): 13.5 km/day
+    per degree. Checked against the Cowell truth to 0.2 % (tests/analytics/test_ltdn_coupling.py)."""
+    s = node_rate_sensitivity(ref.a_m, e, ref.i_rad)
+    out = R_EARTH * (s.d_raan_dot_d_i + s.d_u_dot_d_i / ref.revs_per_day)
+    if at_node:
+        da = -3.0 * J2 * R_EARTH**2 / ref.a_m * math.sin(ref.i_rad) * math.cos(ref.i_rad)
+        out += drift_rate_change_per_delta_a(ref) * da
+    return float(out)
 
 
 def _check_orbit(a_m: float, e: float, i_rad: float) -> None:
