@@ -67,7 +67,7 @@ from models.constants import MU_EARTH, R_EARTH
 from models.drift import ReferenceTrack
 from models.elements import nonsingular_arrays
 from models.errors import InputError
-from models.propagator import ForceModel, Stepper, TruthPropagator, rtn_basis
+from models.propagator import ForceModel, Stepper, TruthPropagator, orbit_average, rtn_basis
 from models.reference import ReferenceOrbit
 from models.satellite import Satellite, burn_duration_s
 from models.spaceweather import SolarProfile
@@ -76,8 +76,8 @@ from models.versions import package_versions
 from planner.controller import Controller, ManeuverCommand, Observation
 from planner.two_burn import single_tangential, two_burn
 
-__all__ = ["ExecutedManeuver", "RecordSeries", "SampleSeries", "SimulationConfig", "SimulationResult",
-           "simulate"]
+__all__ = ["ExecutedManeuver", "NodeBurnCommand", "RecordSeries", "SampleSeries", "SimulationConfig",
+           "SimulationResult", "simulate"]
 
 ProgressCallback = Callable[[float], None]
 TWO_PI = 2.0 * math.pi
@@ -234,6 +234,7 @@ class SimulationResult:
     maneuvers: tuple[ExecutedManeuver, ...]
     summary: dict[str, Any]  # includes "provenance"
     provenance: dict[str, Any]
+    out_of_plane: dict[str, Any] | None = None  # with ``node_burns``: the executed node burns, daily mean Ω and i
 
     def to_dict(self, include_samples: bool = False) -> dict[str, Any]:
         """JSON-ready: config, summary, maneuver log and the decimated series (NaN -> None)."""
@@ -260,6 +261,19 @@ class _Impulse:
     cmd_index: int
     last: bool  # the last impulse of its command
     sigma_rtn: np.ndarray | None = None  # navigator only: variances (R, T, N) of the impulse
+
+
+@dataclass(frozen=True)
+class NodeBurnCommand:
+    """An out-of-plane burn the loop executes at a node (an LTDN band, ``analytics.ltdn_plan``): at the first
+    pass of ``u_rad`` (0 ascending, π descending) of the *estimated* mean argument of latitude from
+    ``t_s − half an orbit``, the ``dv_rtn_mps`` impulse (its finite burn's impulse equivalent). Commands with the
+    same ``group`` go one after the other at successive passes (a plane change split over nodes)."""
+
+    t_s: float
+    u_rad: float
+    dv_rtn_mps: tuple[float, float, float]
+    group: int = 0
 
 
 @dataclass
@@ -422,6 +436,8 @@ class _Loop:
         self.logs: list[_CommandLog] = []
         self.rejected = 0
         self.ignored = 0
+        self.node_queue: list[NodeBurnCommand] = []  # out-of-plane node burns still to schedule, by time
+        self.node_done: list[tuple[float, float, float, float]] = []  # (t, |ΔV|, kg, truth u at the burn)
         self.consts = np.array([MU_EARTH, R_EARTH, track.raan0_rad, ref.raan_dot, track.u0_rad, ref.u_dot,
                                 ref.revs_per_day])
         self.zero6 = np.zeros((6, 6))
@@ -432,6 +448,13 @@ class _Loop:
         self.stepper.advance_to(tb)
         self.t_truth = tb
         dm = self.stepper.apply_impulse(imp.dv_rtn_mps)
+        if imp.cmd_index < 0:  # an out-of-plane node burn: not the controller's
+            y = self.stepper.y
+            h = np.cross(y[:3], y[3:6])
+            node = np.array([-h[1], h[0], 0.0]) / math.hypot(h[0], h[1])
+            u = math.atan2(float(y[:3] @ np.cross(h / np.linalg.norm(h), node)), float(y[:3] @ node))
+            self.node_done.append((tb, float(np.linalg.norm(imp.dv_rtn_mps)), dm, u % TWO_PI))
+            return
         log = self.logs[imp.cmd_index]
         if math.isnan(log.t_first):
             log.t_first = tb
@@ -538,6 +561,27 @@ class _Loop:
             t += TWO_PI / udot
         return t
 
+    def schedule_nodes(self, t: float, u_est: float) -> None:
+        """The next group of node burns, when due, at the estimated passes of their nodes (truth and navigator)."""
+        q = self.node_queue
+        half = 0.5 * TWO_PI / self.ref.u_dot
+        if not q or t < q[0].t_s - half or self.truth_pending or self.nav_pending:
+            return
+        grp = q[0].group
+        tr, nv = [], []
+        t_from = t
+        while q and q[0].group == grp:
+            c = q.pop(0)
+            tc = self._next_pass(t_from, u_est, t, c.u_rad, 4.0 * self.cfg.timing_error_s + 1.0)
+            dv = np.asarray(c.dv_rtn_mps, dtype=float)
+            tr.append(_Impulse(tc, dv, -1, False))
+            sig = (max(self.cfg.magnitude_error_pct, _MIN_EXEC_SIGMA_PCT) / 100.0 * float(np.linalg.norm(dv))) ** 2
+            nv.append(_Impulse(tc, dv.copy(), -1, False, np.full(3, sig)))
+            t_from = tc + 1.0
+        self.truth_pending = tr
+        if self.nav is not None:
+            self.nav_pending = nv
+
     def schedule(self, cmd: ManeuverCommand, t: float, est: np.ndarray, u_est: float) -> None:
         if self.truth_pending or self.nav_pending:
             self.rejected += 1
@@ -578,7 +622,8 @@ def simulate(config: SimulationConfig, controller: Controller, truth_profile: So
              satellite: Satellite, ref: ReferenceOrbit, epoch: datetime,
              progress: ProgressCallback | None = None, *,
              forecast_profile: SolarProfile | None = None,
-             initial: tuple[np.ndarray, ReferenceTrack] | None = None) -> SimulationResult:
+             initial: tuple[np.ndarray, ReferenceTrack] | None = None,
+             node_burns: Sequence[NodeBurnCommand] | None = None) -> SimulationResult:
     """Run Galski & Orlando's Figure 1 loop for ``config.days`` from ``epoch``; see the module docstring.
 
     ``truth_profile`` drives the truth atmosphere (may be None for the exponential / no-drag models).
@@ -586,7 +631,9 @@ def simulate(config: SimulationConfig, controller: Controller, truth_profile: So
     ``forecast``, ``forecast_profile`` or ``profile``) is checked to cover the run.
     ``progress(fraction)`` is called about once a simulated day. All validation happens before the
     first propagation step. ``initial = (y0, track)``: start from that osculating EME2000 state, D measured
-    on that reference track (default: on the reference at ``config.u0_rad``, D = 0).
+    on that reference track (default: on the reference at ``config.u0_rad``, D = 0). ``node_burns``: out-of-plane
+    burns the loop executes at the estimated node passes (``NodeBurnCommand``; an LTDN band); the result's
+    ``out_of_plane`` then lists them with the daily orbit-averaged Ω and i of the truth (also for an empty list).
     """
     _validate_inputs(config, controller, truth_profile, satellite, ref, epoch, forecast_profile)
     wall0 = time.perf_counter()
@@ -597,6 +644,7 @@ def simulate(config: SimulationConfig, controller: Controller, truth_profile: So
     else:  # the caller's osculating state and the reference track its D is measured against
         y0, track = np.asarray(initial[0], dtype=float), initial[1]
     loop = _Loop(config, controller, truth, satellite, ref, y0, track)
+    loop.node_queue = sorted(node_burns or (), key=lambda c: c.t_s)
 
     dt = float(config.dt_c_s)
     n = int(round(config.days * 86400.0 / dt))
@@ -631,6 +679,8 @@ def simulate(config: SimulationConfig, controller: Controller, truth_profile: So
             cmd = controller.observe(Observation(t, d, sig, a, ex, ey, u))
             if cmd is not None:
                 loop.schedule(cmd, t, est.copy(), u)
+        if loop.node_queue:
+            loop.schedule_nodes(t, u)
         if r < rec_idx.size and rec_idx[r] == k:
             sm = _controller_smoothed_drift(controller)
             if sm is not None:
@@ -714,7 +764,8 @@ def simulate(config: SimulationConfig, controller: Controller, truth_profile: So
     el = nonsingular_arrays(truth_y)
     raw_true = _continuous_drift(track, t_all, el["raan"], el["u"])
     true_d_all = _window_average(t_all, raw_true, period, t_all)
-    intervals = [(log.t_first, log.t_last) for log in loop.logs if not math.isnan(log.t_first)]
+    intervals = sorted([*((log.t_first, log.t_last) for log in loop.logs if not math.isnan(log.t_first)),
+                        *((b[0], b[0]) for b in loop.node_done)])
     mean = {key: _segment_average(t_all, el[key], period, intervals) for key in ("a", "ex", "ey")}
     ts = t_all[: n + 1]
     true_d = true_d_all[: n + 1]
@@ -781,6 +832,17 @@ def simulate(config: SimulationConfig, controller: Controller, truth_profile: So
         "est_drift_rms_error_m": float(np.sqrt(np.mean((est_d - raw_wrapped)[settled] ** 2))),
         "provenance": provenance,
     }
+    oop = None
+    if node_burns is not None:
+        day = max(1, int(round(86400.0 / dt)))
+        seg = {key: orbit_average(t_all, el[key], period)[: n + 1:day] for key in ("raan", "i")}  # as the verifier
+        summary["out_of_plane_burns"] = len(loop.node_done)
+        summary["out_of_plane_dv_mps"] = float(sum(b[1] for b in loop.node_done))
+        summary["out_of_plane_propellant_kg"] = float(sum(b[2] for b in loop.node_done))
+        oop = {"burns": [{"t_s": b[0], "dv_mps": b[1], "propellant_kg": b[2], "truth_u_rad": b[3]}
+                         for b in loop.node_done],
+               "unexecuted": len(loop.node_queue), "t_s": ts[::day], "raan_avg_rad": seg["raan"],
+               "i_avg_rad": seg["i"]}
     return SimulationResult(
         config=config,
         controller_name=ctl_name,
@@ -792,4 +854,5 @@ def simulate(config: SimulationConfig, controller: Controller, truth_profile: So
         maneuvers=tuple(maneuvers),
         summary=summary,
         provenance=provenance,
+        out_of_plane=oop,
     )

@@ -42,6 +42,7 @@ from planner.ltdn_schedule import plan_ltdn
 YEAR_S = 365.25 * SECONDS_PER_DAY
 MAX_SPAN_S = 10 * YEAR_S
 MAX_POINTS = 2000
+ANCHOR_S = 86400.0  # s: the burn-free run that anchors the closed loop's averaged Ω and i at t = 0
 MAX_MARGIN_FRACTION = 0.5  # the periodic margin takes at most half the band
 
 
@@ -263,3 +264,90 @@ def with_truth_check(part: LtdnPlan, verification: VerificationOut) -> LtdnPlan:
         "truth_min_excursion_min": s["ltdn_min_excursion_min"], "truth_max_excursion_min": s["ltdn_max_excursion_min"],
         "truth_days_outside_band": s["days_outside_ltdn_band"], "truth_inside_band": s["ltdn_within_band"]})
     return replace(part, report=report)
+
+
+# --- the closed loop with the node burns ----------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ClosedLoopLtdn:
+    """A closed-loop run (``analytics.closed_loop.simulate``) that executes the LTDN schedule's node burns."""
+
+    result: Any  # analytics.closed_loop.SimulationResult
+    part: LtdnPlan
+    ltdn: TruthLtdn
+    summary: dict[str, Any]
+
+
+def closed_loop_with_ltdn(req: PlanRequest, law: str = "nlp-mpc", navigation: bool = True, seed: int = 1,
+                          progress: Any = None, execute_node_burns: bool = True) -> ClosedLoopLtdn:
+    """The request's case in Galski & Orlando's closed loop (``law``: an in-plane controller of
+    ``analytics.scenario``) with the out-of-plane maneuvers of :func:`ltdn_part` executed in it: each group of node
+    burns at the passes of its nodes the navigator's estimate predicts (``closed_loop.NodeBurnCommand``), their
+    impulse equivalents in the truth (:func:`out_of_plane_burns`); the in-plane controller sees the plane change
+    only through the drift it leaves (its tangential parts cancel ∂Ḋ/∂i Δi). Judged on the truth: D against the
+    ground-track band, the mean LTDN (:func:`truth_ltdn`, daily orbit-averaged node and inclination) against
+    ±``ltdn_band_min``; in-plane and out-of-plane ΔV, propellant and counts apart. ``execute_node_burns=False``:
+    the same run without them (the reference the band is held against)."""
+    from analytics.case import build_case
+    from analytics.closed_loop import NodeBurnCommand, SimulationConfig, simulate
+    from analytics.scenario import Scenario, build_controller, ddot_model
+    from planner.plan import Plan, PlanStatus
+
+    band = req.ltdn_band_min
+    if band is None:
+        raise ValueError("closed_loop_with_ltdn: the request has no ltdn_band_min")
+    wall = time.perf_counter()
+    sc = build_case(req, with_profile=True)
+    if sc.profile is None:  # pragma: no cover - build_case(with_profile=True)
+        raise ValueError("closed_loop_with_ltdn: no solar profile")
+    empty = Plan(strategy=req.strategy, status=PlanStatus.OPTIMAL, horizon_s=sc.horizon_s)
+    part = ltdn_part(req, PlanOutcome(plan=empty, scenario=sc), sc)  # node times on the model's phase
+    eqs = out_of_plane_burns(part, sc.ref.a_m)
+    nodes = [(j, b) for j, m in enumerate(part.schedule.maneuvers) for b in m.burns]
+    cmds = [NodeBurnCommand(eq.t_s, 0.0 if b.node == "ascending" else math.pi,
+                            (float(eq.dv_rtn_mps[0]), float(eq.dv_rtn_mps[1]), float(eq.dv_rtn_mps[2])), j)
+            for eq, (j, b) in zip(eqs, nodes, strict=True)] if execute_node_burns else []
+    lo, hi = sc.band_m
+    lsc = Scenario(law=law, profile=sc.profile, deadband_m=0.5 * (hi - lo), days=req.horizon_days,
+                   navigation=navigation, epoch=sc.epoch, seed=seed, satellite=sc.satellite, reference=sc.ref)
+    ddot = ddot_model(lsc.ddot, sc.profile, sc.satellite, sc.ref, sc.epoch, lsc.days)
+    controller = build_controller(lsc, sc.ref, ddot, limits_m=(lo, hi))
+    cfg = SimulationConfig(days=req.horizon_days, deadband_m=max(abs(lo), abs(hi)), navigation=navigation, seed=seed)
+    res = simulate(cfg, controller, sc.profile, sc.satellite, sc.ref, sc.epoch, progress, forecast_profile=sc.profile,
+                   initial=(sc.y0, sc.track), node_burns=cmds)
+    oop = res.out_of_plane
+    assert oop is not None  # node_burns was given
+    # the averages at t = 0 of the burn-free orbit (the loop's first window may hold a node burn), as the verifier
+    from models.elements import nonsingular_arrays
+    from models.propagator import orbit_average
+    from models.truth import default_truth
+
+    period = 2.0 * math.pi / sc.ref.u_dot
+    t0 = np.arange(0.0, max(ANCHOR_S, 2.0 * period), cfg.dt_c_s)
+    el0 = nonsingular_arrays(default_truth(sc.satellite, sc.epoch, sc.profile, sc.ref).propagate(sc.y0, t0)[0])
+    lt = truth_ltdn(np.asarray(oop["t_s"]), np.asarray(oop["raan_avg_rad"]), np.asarray(oop["i_avg_rad"]), sc, band,
+                    float(orbit_average(t0, el0["raan"], period)[0]), float(orbit_average(t0, el0["i"], period)[0]))
+    d = np.asarray(res.samples.true_drift_m, dtype=float)
+    out_d = float(np.count_nonzero((d < lo) | (d > hi))) * cfg.dt_c_s / SECONDS_PER_DAY
+    s = res.summary
+    node_err = [math.degrees(abs((b["truth_u_rad"] + 0.5 * math.pi) % math.pi - 0.5 * math.pi)) for b in oop["burns"]]
+    summary = {
+        "law": law, "navigation": navigation, "seed": seed, "days": req.horizon_days,
+        "ground_track_band_m": [lo, hi], "ltdn_band_min": band,
+        "in_plane_count": int(s["maneuver_count"]), "in_plane_dv_mps": float(s["total_dv_mps"]),
+        "in_plane_propellant_kg": float(s["propellant_kg"]),
+        "out_of_plane_maneuvers": len(part.schedule.maneuvers), "out_of_plane_burns": len(oop["burns"]),
+        "out_of_plane_dv_mps": float(sum(b["dv_mps"] for b in oop["burns"])),
+        "out_of_plane_propellant_kg": float(sum(b["propellant_kg"] for b in oop["burns"])),
+        "node_burns_unexecuted": int(oop["unexecuted"]),
+        "node_burn_u_error_deg_max": max(node_err) if node_err else 0.0,
+        "drift_min_m": float(d.min()), "drift_max_m": float(d.max()), "days_outside_ground_track_band": out_d,
+        "ltdn_min_excursion_min": float(lt.offset_min.min()), "ltdn_max_excursion_min": float(lt.offset_min.max()),
+        "days_outside_ltdn_band": lt.days_outside,
+        "both_bands_held": out_d == 0.0 and lt.days_outside == 0.0,
+        "rejected_commands": int(s["rejected_commands"]), "unexecuted_commands": int(s["unexecuted_commands"]),
+        "final_mass_kg": float(s["final_mass_kg"]), "wall_s": time.perf_counter() - wall,
+    }
+    summary["total_dv_mps"] = summary["in_plane_dv_mps"] + summary["out_of_plane_dv_mps"]
+    summary["total_propellant_kg"] = summary["in_plane_propellant_kg"] + summary["out_of_plane_propellant_kg"]
+    return ClosedLoopLtdn(res, part, lt, summary)
