@@ -36,6 +36,7 @@ from models.constants import MU_EARTH, R_EARTH, SECONDS_PER_DAY
 from models.drift import drift_rate_change_per_delta_a
 from models.ltdn import MINUTES_PER_RAD, jd_tt, local_time_offset_min, ltdn_drift, ltdn_h, periodic_ltdn_excursion_min
 from models.propagator import Burn, ForceModel, TruthPropagator
+from planner.ltdn_bound import out_of_plane_bounds
 from planner.ltdn_law import conservative_from_drift
 from planner.ltdn_schedule import plan_ltdn
 
@@ -89,6 +90,9 @@ def ltdn_part(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> LtdnPlan:
             method += f", plus ∂Ω̇/∂a of the in-plane plan's mean-a offsets ({pred.model})"
     else:
         method += "; the in-plane plan gave no mean-a prediction (its node-rate term is left out)"
+    bounds = out_of_plane_bounds(offset0_min=offset0, bias0_rad=bias0, i_dot_rad_per_s=drift.i_dot_rad_per_s,
+                                 gain_min_per_s_per_rad=k, half_band_min=band, horizon_s=sc.horizon_s,
+                                 a_m=sc.ref.a_m).to_dict()
     bad = np.abs(offs) > band + 1e-6
     dt = np.diff(t)
     outside_days = float(np.sum(dt[bad[1:] | bad[:-1]])) / SECONDS_PER_DAY if t.size > 1 else 0.0
@@ -99,7 +103,8 @@ def ltdn_part(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> LtdnPlan:
         ltdn_acceleration_min_per_day2=drift.l2_min_per_day2,
         law={**conservative_from_drift(drift, band - margin, xi).to_dict(), "drift": drift.to_dict(),
              "averaged_over_days": span / SECONDS_PER_DAY, "periodic_margin_min": margin,
-             "periodic_excursion_min": [lo_p, hi_p], "planning_half_band_min": band - margin},
+             "periodic_excursion_min": [lo_p, hi_p], "planning_half_band_min": band - margin,
+             "out_of_plane_bounds": bounds},
         method=method, t_days=(t[keep] / SECONDS_PER_DAY).tolist(), offset_min=offs[keep].tolist(),
         max_excursion_min=float(np.max(np.abs(offs))), days_outside_band=outside_days,
         inside_band=not bool(np.any(bad)), message=sched.message,

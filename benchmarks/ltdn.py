@@ -205,6 +205,53 @@ def plan_section(years: float, strategy: str = "kuga", epoch: str | None = None)
               f"{lt.max_excursion_min:.2f} min, {lt.days_outside_band:.1f} days outside; planning band "
               f"±{lt.law.get('planning_half_band_min', float('nan')):.3f} min (periodic margin "
               f"{lt.law.get('periodic_margin_min', float('nan')):.3f} min).\n")
+        ob = lt.law.get("out_of_plane_bounds")
+        fb = res.provenance.get("fuel_bound") or {}
+        if ob:
+            print(f"Bounds (planner.ltdn_bound, the nominal parabola over the horizon): out-of-plane Σ|Δi| ≥ "
+                  f"{ob['lower_delta_i_deg']:.4f}°, ΔV ≥ {ob['lower_dv_mps']:.3f} m/s, ≥ {ob['min_maneuvers']} "
+                  f"maneuver(s) (a feasible grid plan {ob['upper_delta_i_deg']:.4f}°, {ob['upper_dv_mps']:.3f} m/s)"
+                  + (f"; in-plane propellant ≥ {fb['lower_kg']:.3f} kg (planner.fuel_bound)" if fb.get("lower_kg")
+                     is not None else "") + ".\n")
+
+
+def closed_section(years: float, law: str, navigation: bool, seed: int, reference: bool) -> None:
+    """The LTDN schedule's node burns executed in the closed loop (analytics.ltdn_plan.closed_loop_with_ltdn)."""
+    from analytics.ltdn_plan import closed_loop_with_ltdn
+    from analytics.schema import PlanRequest
+
+    req = PlanRequest.model_validate({
+        "horizon_days": years * 365.25, "strategy": "kuga", "deadband": {"min_m": -3900.0, "max_m": 3900.0},
+        "solar_profile": {"kind": "preset", "name": "moderate"}, "rehearsal": {"enabled": False},
+        "ltdn_band_min": 10.0})
+    runs = [("with the node burns", closed_loop_with_ltdn(req, law=law, navigation=navigation, seed=seed))]
+    if reference:
+        runs.append(("without them", closed_loop_with_ltdn(req, law=law, navigation=navigation, seed=seed,
+                                                            execute_node_burns=False)))
+    nav = "GPS + Kalman navigation" if navigation else "noise-free navigation"
+    print(f"## 4. A {years:g}-year CBERS closed loop: {law} law, {nav} (seed {seed}), ±3.9 km, moderate profile, "
+          f"ltdn_band_min 10, from {req.epoch:%Y-%m-%d}\n")
+    print("| run | in-plane count | in-plane ΔV m/s | in-plane kg | out-of-plane maneuvers / node burns | "
+          "out-of-plane ΔV m/s | out-of-plane kg | total ΔV m/s | total kg | truth D min..max m | days outside "
+          "±3.9 km | truth LTDN min..max min | days outside ±10 min | node-burn distance from node, deg | "
+          "both bands | wall s |")
+    print("|" + "---|" * 16)
+    for name, r in runs:
+        s = r.summary
+        print(f"| {name} | {s['in_plane_count']} | {s['in_plane_dv_mps']:.3f} | {s['in_plane_propellant_kg']:.3f} | "
+              f"{s['out_of_plane_maneuvers'] if s['out_of_plane_burns'] else 0} / {s['out_of_plane_burns']} | "
+              f"{s['out_of_plane_dv_mps']:.3f} | {s['out_of_plane_propellant_kg']:.3f} | {s['total_dv_mps']:.3f} | "
+              f"{s['total_propellant_kg']:.3f} | {s['drift_min_m']:.0f} .. {s['drift_max_m']:.0f} | "
+              f"{s['days_outside_ground_track_band']:.2f} | {s['ltdn_min_excursion_min']:+.2f} .. "
+              f"{s['ltdn_max_excursion_min']:+.2f} | {s['days_outside_ltdn_band']:.1f} | "
+              f"{s['node_burn_u_error_deg_max']:.2f} | {'yes' if s['both_bands_held'] else 'no'} | "
+              f"{s['wall_s']:.0f} |")
+    r = runs[0]
+    for m in r.part.schedule.maneuvers:
+        print(f"\n* out-of-plane +{m.epoch_s / 86400:.1f} d: Δi {math.degrees(m.delta_i_rad):+.4f}°, {len(m.burns)} "
+              f"node burns, {m.total_dv_mps:.2f} m/s ({m.reason})")
+    print(f"\nRejected / unexecuted in-plane commands: {r.summary['rejected_commands']} / "
+          f"{r.summary['unexecuted_commands']}; node burns unexecuted: {r.summary['node_burns_unexecuted']}.\n")
 
 
 def main() -> None:
@@ -213,12 +260,21 @@ def main() -> None:
     ap.add_argument("--plan-years", type=float, default=5.0)
     ap.add_argument("--plan-strategy", default="kuga", choices=["kuga", "nlp"])
     ap.add_argument("--plan-epoch", default=None, help="ISO epoch of the on-reference initial state")
+    ap.add_argument("--closed-years", type=float, default=5.0)
+    ap.add_argument("--closed-law", default="nlp-mpc", choices=["nlp-mpc", "galski", "kuga"])
+    ap.add_argument("--closed-noise-free", action="store_true", help="closed loop without navigation noise")
+    ap.add_argument("--closed-seed", type=int, default=1)
+    ap.add_argument("--closed-reference", action="store_true", help="also the loop without the node burns")
     args = ap.parse_args()
     sections = set(args.sections.split(","))
     t0 = time.perf_counter()
     print("# LTDN model and laws against the Cowell truth\n")
     extra = (f" --plan-years {args.plan_years:g} --plan-strategy {args.plan_strategy}"
              + (f" --plan-epoch {args.plan_epoch}" if args.plan_epoch else "")) if "plan" in sections else ""
+    if "closed" in sections:
+        extra += (f" --closed-years {args.closed_years:g} --closed-law {args.closed_law} --closed-seed "
+                  f"{args.closed_seed}" + (" --closed-noise-free" if args.closed_noise_free else "")
+                  + (" --closed-reference" if args.closed_reference else ""))
     print(f"Command: `PYTHONPATH=. python -m benchmarks.ltdn --sections {args.sections}{extra}`\n")
     print(f"Machine: {platform.machine()}, Python {sys.version.split()[0]}; run "
           f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC.\n")
@@ -226,6 +282,9 @@ def main() -> None:
         year_section()
     if "plan" in sections:
         plan_section(args.plan_years, args.plan_strategy, args.plan_epoch)
+    if "closed" in sections:
+        closed_section(args.closed_years, args.closed_law, not args.closed_noise_free, args.closed_seed,
+                       args.closed_reference)
     if "cycles" not in sections:
         print(f"Wall {time.perf_counter() - t0:.0f} s.")
         return
