@@ -156,7 +156,7 @@ def target_with_node_burns(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> 
     prop = default_truth(sc.satellite, sc.epoch, sc.profile, sc.ref)
     u0 = float(sc.mean0.u_rad)
     ends = np.array([*(m.epoch_s for m in ms[1:]), sc.horizon_s])
-    d_next = np.interp(ends, np.asarray(pred.t_s, dtype=float), np.asarray(pred.d_m, dtype=float))
+    d_next = np.interp(ends, np.asarray(pred.t_s, dtype=float), np.asarray(pred.drift_m, dtype=float))
     prov = outcome.provenance
     rounds = prov.get("truth_targeting", {}).get("rounds", [])
     margin = float(rounds[-1].get("margin_m", 0.0)) if rounds else 0.0

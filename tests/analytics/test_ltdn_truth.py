@@ -113,6 +113,11 @@ def test_plan_whose_truth_ltdn_stays_in_band_passes_and_the_truth_run_includes_t
     assert res.ltdn is not None and res.ltdn.check == "truth" and res.ltdn.truth_inside_band is True
     assert res.ltdn.method.startswith("truth")
     assert res.status == "optimal", res.message
+    # the in-plane burns were re-targeted in a truth run holding the node burns (analytics.ltdn_plan), and that run
+    # is the one verified: D inside the band with the plane change
+    nbt = res.provenance["node_burn_targeting"]
+    assert nbt["out_of_plane_burns"] == n_node and nbt["truth_time_outside_band_s"] == 0.0
+    assert res.verification.summary["days_outside_band"] == 0.0
 
 
 @pytest.mark.parametrize("fault", ["removed", "mis-signed"])
