@@ -336,7 +336,7 @@ def closed_loop_with_ltdn(req: PlanRequest, law: str = "nlp-mpc", navigation: bo
     out_d = float(np.count_nonzero((d < lo) | (d > hi))) * cfg.dt_c_s / SECONDS_PER_DAY
     s = res.summary
     node_err = [math.degrees(abs((b["truth_u_rad"] + 0.5 * math.pi) % math.pi - 0.5 * math.pi)) for b in oop["burns"]]
-    summary = {
+    summary: dict[str, Any] = {
         "law": law, "navigation": navigation, "seed": seed, "days": req.horizon_days,
         "ground_track_band_m": [lo, hi], "ltdn_band_min": band,
         "in_plane_count": int(s["maneuver_count"]), "in_plane_dv_mps": float(s["total_dv_mps"]),
@@ -353,6 +353,6 @@ def closed_loop_with_ltdn(req: PlanRequest, law: str = "nlp-mpc", navigation: bo
         "rejected_commands": int(s["rejected_commands"]), "unexecuted_commands": int(s["unexecuted_commands"]),
         "final_mass_kg": float(s["final_mass_kg"]), "wall_s": time.perf_counter() - wall,
     }
-    summary["total_dv_mps"] = summary["in_plane_dv_mps"] + summary["out_of_plane_dv_mps"]
-    summary["total_propellant_kg"] = summary["in_plane_propellant_kg"] + summary["out_of_plane_propellant_kg"]
+    summary["total_dv_mps"] = float(s["total_dv_mps"]) + summary["out_of_plane_dv_mps"]
+    summary["total_propellant_kg"] = float(s["propellant_kg"]) + summary["out_of_plane_propellant_kg"]
     return ClosedLoopLtdn(res, part, lt, summary)

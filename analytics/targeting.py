@@ -242,9 +242,9 @@ def target_in_truth(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack
     for k, m in enumerate(ms):
         t1 = float(starts[k])
         if y is None:
-            for b in (b for b in extra if b.t_s < t1):  # node burns before the first maneuver
-                st.advance_to(b.t_s)
-                st.apply_impulse(b.dv_rtn_mps)
+            for xb in (xb for xb in extra if xb.t_s < t1):  # node burns before the first maneuver
+                st.advance_to(xb.t_s)
+                st.apply_impulse(xb.dv_rtn_mps)
             y = st.advance_to(t1)
             mass = st.mass_kg
         last = k == len(ms) - 1

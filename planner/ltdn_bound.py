@@ -35,7 +35,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-import cvxpy as cp
+import cvxpy as _cvxpy
 import numpy as np
 
 from models.constants import MU_EARTH
@@ -44,6 +44,7 @@ from planner.plan import PlanStatus
 from planner.validation import real as _real
 
 DAY = 86400.0
+cp: Any = _cvxpy  # cvxpy's atoms are lazy module attributes that mypy cannot see (as planner.fuel_bound)
 MDEG = math.radians(1e-3)  # rad per millidegree
 _MAX_POINTS = 20000
 _LOWER_SLACK = 1e-6
