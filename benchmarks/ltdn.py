@@ -224,7 +224,13 @@ def closed_section(years: float, law: str, navigation: bool, seed: int, referenc
         "horizon_days": years * 365.25, "strategy": "kuga", "deadband": {"min_m": -3900.0, "max_m": 3900.0},
         "solar_profile": {"kind": "preset", "name": "moderate"}, "rehearsal": {"enabled": False},
         "ltdn_band_min": 10.0})
-    runs = [("with the node burns", closed_loop_with_ltdn(req, law=law, navigation=navigation, seed=seed))]
+    def progress(f: float) -> None:
+        day = f * years * 365.25
+        if int(day) % 100 == 0:
+            print(f"  closed loop day {day:.0f}", file=sys.stderr, flush=True)
+
+    runs = [("with the node burns", closed_loop_with_ltdn(req, law=law, navigation=navigation, seed=seed,
+                                                          progress=progress))]
     if reference:
         runs.append(("without them", closed_loop_with_ltdn(req, law=law, navigation=navigation, seed=seed,
                                                             execute_node_burns=False)))
