@@ -252,7 +252,7 @@ def closed_section(years: float, law: str, navigation: bool, seed: int, referenc
               f"{s['ltdn_max_excursion_min']:+.2f} | {s['days_outside_ltdn_band']:.1f} | "
               f"{s['node_burn_u_error_deg_max']:.2f} | {'yes' if s['both_bands_held'] else 'no'} | "
               f"{s['wall_s']:.0f} |")
-    r = runs[0]
+    r = runs[0][1]
     for m in r.part.schedule.maneuvers:
         print(f"\n* out-of-plane +{m.epoch_s / 86400:.1f} d: Δi {math.degrees(m.delta_i_rad):+.4f}°, {len(m.burns)} "
               f"node burns, {m.total_dv_mps:.2f} m/s ({m.reason})")
