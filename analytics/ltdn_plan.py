@@ -12,7 +12,12 @@ semi-major-axis offsets (``∂Ω̇/∂a δa(t)`` from the strategy's drift predi
 mean-element model. (4) The truth check (``analytics.verify.open_loop_truth_verifier``): the node burns
 (:func:`out_of_plane_burns`) executed with the in-plane burns in one Cowell run, the truth's LTDN from its
 orbit-averaged node (:func:`truth_ltdn`) against the band; :func:`with_truth_check` puts its figures into the
-plan's LTDN block, whose ``check`` then says ``truth``.
+plan's LTDN block, whose ``check`` then says ``truth``. (5) Before it, :func:`target_with_node_burns` re-targets a
+truth-targeted in-plane plan (nlp, milp) in a truth run that executes the node burns too (the plane change's
+drift-rate step, ``models.ltdn.drift_rate_change_per_rad``, is cancelled by the node burns' tangential parts to
+≈ 0.5 %; the truth takes up the rest). (6) :func:`closed_loop_with_ltdn`: the schedule executed in Galski &
+Orlando's closed loop (``analytics.closed_loop.simulate``'s ``node_burns``), both bands judged on the truth. The
+plan's LTDN block also carries the out-of-plane bounds (``planner.ltdn_bound``).
 
 Truth execution of a node burn: the truth applies impulses; a finite burn of duration τ centred on the node
 delivers ``sinc(nτ/2)`` of its normal ΔV as Δi (planner.ltdn_law), so its impulse equivalent is the commanded
