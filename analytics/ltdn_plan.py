@@ -12,7 +12,12 @@ semi-major-axis offsets (``∂Ω̇/∂a δa(t)`` from the strategy's drift predi
 mean-element model. (4) The truth check (``analytics.verify.open_loop_truth_verifier``): the node burns
 (:func:`out_of_plane_burns`) executed with the in-plane burns in one Cowell run, the truth's LTDN from its
 orbit-averaged node (:func:`truth_ltdn`) against the band; :func:`with_truth_check` puts its figures into the
-plan's LTDN block, whose ``check`` then says ``truth``.
+plan's LTDN block, whose ``check`` then says ``truth``. (5) Before it, :func:`target_with_node_burns` re-targets a
+truth-targeted in-plane plan (nlp, milp) in a truth run that executes the node burns too (the plane change's
+drift-rate step, ``models.ltdn.drift_rate_change_per_rad``, is cancelled by the node burns' tangential parts to
+≈ 0.5 %; the truth takes up the rest). (6) :func:`closed_loop_with_ltdn`: the schedule executed in Galski &
+Orlando's closed loop (``analytics.closed_loop.simulate``'s ``node_burns``), both bands judged on the truth. The
+plan's LTDN block also carries the out-of-plane bounds (``planner.ltdn_bound``).
 
 Truth execution of a node burn: the truth applies impulses; a finite burn of duration τ centred on the node
 delivers ``sinc(nτ/2)`` of its normal ΔV as Δi (planner.ltdn_law), so its impulse equivalent is the commanded
@@ -23,6 +28,7 @@ component unchanged (a short tangential arc changes a by its full ΔV to first o
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -32,14 +38,17 @@ from analytics.case import Case
 from analytics.outcome import LtdnPlan, PlanOutcome
 from analytics.schema import LtdnOut, PlanRequest, VerificationOut
 from models.constants import MU_EARTH, R_EARTH, SECONDS_PER_DAY
+from models.drift import drift_rate_change_per_delta_a
 from models.ltdn import MINUTES_PER_RAD, jd_tt, local_time_offset_min, ltdn_drift, ltdn_h, periodic_ltdn_excursion_min
 from models.propagator import Burn, ForceModel, TruthPropagator
+from planner.ltdn_bound import out_of_plane_bounds
 from planner.ltdn_law import conservative_from_drift
 from planner.ltdn_schedule import plan_ltdn
 
 YEAR_S = 365.25 * SECONDS_PER_DAY
 MAX_SPAN_S = 10 * YEAR_S
 MAX_POINTS = 2000
+ANCHOR_S = 86400.0  # s: the burn-free run that anchors the closed loop's averaged Ω and i at t = 0
 MAX_MARGIN_FRACTION = 0.5  # the periodic margin takes at most half the band
 
 
@@ -86,6 +95,9 @@ def ltdn_part(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> LtdnPlan:
             method += f", plus ∂Ω̇/∂a of the in-plane plan's mean-a offsets ({pred.model})"
     else:
         method += "; the in-plane plan gave no mean-a prediction (its node-rate term is left out)"
+    bounds = out_of_plane_bounds(offset0_min=offset0, bias0_rad=bias0, i_dot_rad_per_s=drift.i_dot_rad_per_s,
+                                 gain_min_per_s_per_rad=k, half_band_min=band, horizon_s=sc.horizon_s,
+                                 a_m=sc.ref.a_m).to_dict()
     bad = np.abs(offs) > band + 1e-6
     dt = np.diff(t)
     outside_days = float(np.sum(dt[bad[1:] | bad[:-1]])) / SECONDS_PER_DAY if t.size > 1 else 0.0
@@ -96,7 +108,8 @@ def ltdn_part(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> LtdnPlan:
         ltdn_acceleration_min_per_day2=drift.l2_min_per_day2,
         law={**conservative_from_drift(drift, band - margin, xi).to_dict(), "drift": drift.to_dict(),
              "averaged_over_days": span / SECONDS_PER_DAY, "periodic_margin_min": margin,
-             "periodic_excursion_min": [lo_p, hi_p], "planning_half_band_min": band - margin},
+             "periodic_excursion_min": [lo_p, hi_p], "planning_half_band_min": band - margin,
+             "out_of_plane_bounds": bounds},
         method=method, t_days=(t[keep] / SECONDS_PER_DAY).tolist(), offset_min=offs[keep].tolist(),
         max_excursion_min=float(np.max(np.abs(offs))), days_outside_band=outside_days,
         inside_band=not bool(np.any(bad)), message=sched.message,
@@ -120,6 +133,51 @@ def _truth_phase(outcome: PlanOutcome, sc: Case) -> tuple[np.ndarray | None, np.
     if not (np.all(np.isfinite(d)) and np.all(np.isfinite(d_raan))):
         return None, None
     return t, sc.ref.revs_per_day * ((d - d[0]) / R_EARTH - d_raan)
+
+
+# --- the in-plane plan re-targeted with the node burns -------------------------------------------------
+
+def target_with_node_burns(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> PlanOutcome:
+    """The strategy's truth-targeted in-plane burns re-aimed in a truth run that holds the node burns too.
+
+    A plane change moves the drift rate by ``∂Ḋ/∂i Δi`` (``models.ltdn.drift_rate_change_per_rad``, 2 km/day for
+    CBERS's 0.153°); each node burn's tangential part cancels it (planner.ltdn_schedule), which the truth confirms
+    to ≈ 0.5 % (≈ −10 m/day after the 0.153° change of the 3-year plan, ≈ 460 m of D): enough to take a plan that
+    runs within tens of metres of the band's edges out of it. So when the strategy targeted its burns in the truth
+    (nlp, milp: ``outcome.truth_run``), they are targeted again (``analytics.targeting.target_in_truth``, the
+    same aim, the plan model's D at each next burn, and the same margin) with the node burns executed at their
+    times; the combined truth run becomes the outcome's (the verifier reuses it). Other strategies are returned as
+    they are."""
+    from analytics.targeting import execute, scaled, target_in_truth
+    from models.truth import default_truth
+
+    part, pred, run = outcome.ltdn, outcome.prediction, outcome.truth_run
+    oop = out_of_plane_burns(part, sc.ref.a_m)
+    ms = sorted(outcome.plan.maneuvers, key=lambda m: m.epoch_s)
+    if (not oop or run is None or pred is None or not ms or sc.profile is None or not req.truth_targeting
+            or np.asarray(pred.t_s).size < 2):
+        return outcome
+    wall = time.perf_counter()
+    prop = default_truth(sc.satellite, sc.epoch, sc.profile, sc.ref)
+    u0 = float(sc.mean0.u_rad)
+    ends = np.array([*(m.epoch_s for m in ms[1:]), sc.horizon_s])
+    d_next = np.interp(ends, np.asarray(pred.t_s, dtype=float), np.asarray(pred.drift_m, dtype=float))
+    prov = outcome.provenance
+    rounds = prov.get("truth_targeting", {}).get("rounds", [])
+    margin = float(rounds[-1].get("margin_m", 0.0)) if rounds else 0.0
+    gain = float(prov.get("initial_drift_state", {}).get("gain_per_s", drift_rate_change_per_delta_a(sc.ref)))
+    tg = target_in_truth(prop, sc.y0, sc.track, u0, ms, d_next, sc.horizon_s, sc.band_m, gain, 0.5 * margin,
+                         extra_burns=oop)
+    scales = list(tg.scales) + [1.0] * (len(ms) - len(tg.scales))
+    new_run = execute(prop, sc.y0, sc.track, u0, ms, sc.horizon_s, scales, e0_dev=sc.e0_dev, extra_burns=oop)
+    lo, hi = sc.band_m
+    dt = float(new_run.t_s[1] - new_run.t_s[0])
+    info = {**tg.to_dict(), "out_of_plane_burns": len(oop), "margin_m": margin,
+            "truth_min_drift_m": float(new_run.drift_m.min()), "truth_max_drift_m": float(new_run.drift_m.max()),
+            "truth_time_outside_band_s": float(np.sum((new_run.drift_m < lo) | (new_run.drift_m > hi))) * dt,
+            "wall_s": time.perf_counter() - wall}
+    plan = replace(outcome.plan, maneuvers=scaled(ms, scales, " (again, with the out-of-plane node burns)"))
+    return replace(outcome, plan=plan, truth_run=new_run, provenance={**prov, "node_burn_targeting": info})
 
 
 # --- the truth check ------------------------------------------------------------------------------------
@@ -216,3 +274,90 @@ def with_truth_check(part: LtdnPlan, verification: VerificationOut) -> LtdnPlan:
         "truth_min_excursion_min": s["ltdn_min_excursion_min"], "truth_max_excursion_min": s["ltdn_max_excursion_min"],
         "truth_days_outside_band": s["days_outside_ltdn_band"], "truth_inside_band": s["ltdn_within_band"]})
     return replace(part, report=report)
+
+
+# --- the closed loop with the node burns ----------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ClosedLoopLtdn:
+    """A closed-loop run (``analytics.closed_loop.simulate``) that executes the LTDN schedule's node burns."""
+
+    result: Any  # analytics.closed_loop.SimulationResult
+    part: LtdnPlan
+    ltdn: TruthLtdn
+    summary: dict[str, Any]
+
+
+def closed_loop_with_ltdn(req: PlanRequest, law: str = "nlp-mpc", navigation: bool = True, seed: int = 1,
+                          progress: Any = None, execute_node_burns: bool = True) -> ClosedLoopLtdn:
+    """The request's case in Galski & Orlando's closed loop (``law``: an in-plane controller of
+    ``analytics.scenario``) with the out-of-plane maneuvers of :func:`ltdn_part` executed in it: each group of node
+    burns at the passes of its nodes the navigator's estimate predicts (``closed_loop.NodeBurnCommand``), their
+    impulse equivalents in the truth (:func:`out_of_plane_burns`); the in-plane controller sees the plane change
+    only through the drift it leaves (its tangential parts cancel ∂Ḋ/∂i Δi). Judged on the truth: D against the
+    ground-track band, the mean LTDN (:func:`truth_ltdn`, daily orbit-averaged node and inclination) against
+    ±``ltdn_band_min``; in-plane and out-of-plane ΔV, propellant and counts apart. ``execute_node_burns=False``:
+    the same run without them (the reference the band is held against)."""
+    from analytics.case import build_case
+    from analytics.closed_loop import NodeBurnCommand, SimulationConfig, simulate
+    from analytics.scenario import Scenario, build_controller, ddot_model
+    from planner.plan import Plan, PlanStatus
+
+    band = req.ltdn_band_min
+    if band is None:
+        raise ValueError("closed_loop_with_ltdn: the request has no ltdn_band_min")
+    wall = time.perf_counter()
+    sc = build_case(req, with_profile=True)
+    if sc.profile is None:  # pragma: no cover - build_case(with_profile=True)
+        raise ValueError("closed_loop_with_ltdn: no solar profile")
+    empty = Plan(strategy=req.strategy, status=PlanStatus.OPTIMAL, horizon_s=sc.horizon_s)
+    part = ltdn_part(req, PlanOutcome(plan=empty, scenario=sc), sc)  # node times on the model's phase
+    eqs = out_of_plane_burns(part, sc.ref.a_m)
+    nodes = [(j, b) for j, m in enumerate(part.schedule.maneuvers) for b in m.burns]
+    cmds = [NodeBurnCommand(eq.t_s, 0.0 if b.node == "ascending" else math.pi,
+                            (float(eq.dv_rtn_mps[0]), float(eq.dv_rtn_mps[1]), float(eq.dv_rtn_mps[2])), j)
+            for eq, (j, b) in zip(eqs, nodes, strict=True)] if execute_node_burns else []
+    lo, hi = sc.band_m
+    lsc = Scenario(law=law, profile=sc.profile, deadband_m=0.5 * (hi - lo), days=req.horizon_days,
+                   navigation=navigation, epoch=sc.epoch, seed=seed, satellite=sc.satellite, reference=sc.ref)
+    ddot = ddot_model(lsc.ddot, sc.profile, sc.satellite, sc.ref, sc.epoch, lsc.days)
+    controller = build_controller(lsc, sc.ref, ddot, limits_m=(lo, hi))
+    cfg = SimulationConfig(days=req.horizon_days, deadband_m=max(abs(lo), abs(hi)), navigation=navigation, seed=seed)
+    res = simulate(cfg, controller, sc.profile, sc.satellite, sc.ref, sc.epoch, progress, forecast_profile=sc.profile,
+                   initial=(sc.y0, sc.track), node_burns=cmds)
+    oop = res.out_of_plane
+    assert oop is not None  # node_burns was given
+    # the averages at t = 0 of the burn-free orbit (the loop's first window may hold a node burn), as the verifier
+    from models.elements import nonsingular_arrays
+    from models.propagator import orbit_average
+    from models.truth import default_truth
+
+    period = 2.0 * math.pi / sc.ref.u_dot
+    t0 = np.arange(0.0, max(ANCHOR_S, 2.0 * period), cfg.dt_c_s)
+    el0 = nonsingular_arrays(default_truth(sc.satellite, sc.epoch, sc.profile, sc.ref).propagate(sc.y0, t0)[0])
+    lt = truth_ltdn(np.asarray(oop["t_s"]), np.asarray(oop["raan_avg_rad"]), np.asarray(oop["i_avg_rad"]), sc, band,
+                    float(orbit_average(t0, el0["raan"], period)[0]), float(orbit_average(t0, el0["i"], period)[0]))
+    d = np.asarray(res.samples.true_drift_m, dtype=float)
+    out_d = float(np.count_nonzero((d < lo) | (d > hi))) * cfg.dt_c_s / SECONDS_PER_DAY
+    s = res.summary
+    node_err = [math.degrees(abs((b["truth_u_rad"] + 0.5 * math.pi) % math.pi - 0.5 * math.pi)) for b in oop["burns"]]
+    summary: dict[str, Any] = {
+        "law": law, "navigation": navigation, "seed": seed, "days": req.horizon_days,
+        "ground_track_band_m": [lo, hi], "ltdn_band_min": band,
+        "in_plane_count": int(s["maneuver_count"]), "in_plane_dv_mps": float(s["total_dv_mps"]),
+        "in_plane_propellant_kg": float(s["propellant_kg"]),
+        "out_of_plane_maneuvers": len(part.schedule.maneuvers), "out_of_plane_burns": len(oop["burns"]),
+        "out_of_plane_dv_mps": float(sum(b["dv_mps"] for b in oop["burns"])),
+        "out_of_plane_propellant_kg": float(sum(b["propellant_kg"] for b in oop["burns"])),
+        "node_burns_unexecuted": int(oop["unexecuted"]),
+        "node_burn_u_error_deg_max": max(node_err) if node_err else 0.0,
+        "drift_min_m": float(d.min()), "drift_max_m": float(d.max()), "days_outside_ground_track_band": out_d,
+        "ltdn_min_excursion_min": float(lt.offset_min.min()), "ltdn_max_excursion_min": float(lt.offset_min.max()),
+        "days_outside_ltdn_band": lt.days_outside,
+        "both_bands_held": out_d == 0.0 and lt.days_outside == 0.0,
+        "rejected_commands": int(s["rejected_commands"]), "unexecuted_commands": int(s["unexecuted_commands"]),
+        "final_mass_kg": float(s["final_mass_kg"]), "wall_s": time.perf_counter() - wall,
+    }
+    summary["total_dv_mps"] = float(s["total_dv_mps"]) + summary["out_of_plane_dv_mps"]
+    summary["total_propellant_kg"] = float(s["propellant_kg"]) + summary["out_of_plane_propellant_kg"]
+    return ClosedLoopLtdn(res, part, lt, summary)
