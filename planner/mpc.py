@@ -230,6 +230,10 @@ class MpcDecision:
     ddot_ratio: float = 1.0  # the learnt ratio of the observed to the forecast D̈ the plan used
 
 
+MAX_SIGMA_D_M = 1e5  # m, Margins.sigma_d_m's range
+MAX_SIGMA_D_DOT_MPS = 0.1  # m/s, Margins.sigma_d_dot_mps's range
+
+
 @dataclass
 class _Burn:
     t_jump_s: float  # effective time of the Ḋ jump (the middle of a two-burn pair)
@@ -578,6 +582,10 @@ class NlpMpcController:
         else:
             r = max(span, 1.0) / w_future
             post_d, post_v = s_d * math.sqrt(r), s_v * r ** 1.5
+        # a fit the navigation has lost (σ past the envelope's range, e.g. 0.31 m/s of σ_Ḋ seen in a 5-year run) is
+        # held at that range: the margins then fill the band and the plan falls back to the greedy's first burn
+        s_d, post_d = min(s_d, MAX_SIGMA_D_M), min(post_d, MAX_SIGMA_D_M)
+        s_v, post_v = min(s_v, MAX_SIGMA_D_DOT_MPS), min(post_v, MAX_SIGMA_D_DOT_MPS)
         half = 0.5 * (st.d_max_m - st.d_min_m)
         # hysteresis: arcs after a planned burn keep a reserve above D_min the current arc does not, so an error of
         # the executed burn is absorbed instead of answered by a corrective burn at the bottom of the band

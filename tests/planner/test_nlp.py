@@ -592,3 +592,28 @@ def test_arcs_moved_onto_negative_ddot_are_reclassified_and_solved_again() -> No
     assert plan.maneuver_count == len(ws.epochs_s)
     d = model.predict(p.x0, plan.maneuvers, np.arange(0.0, p.t_end_s, 60.0)).d_m
     assert float(np.min(d)) >= -100.0 - 0.01 and float(np.max(d)) <= 100.0 + 0.01, (np.min(d), np.max(d))
+
+
+def test_mpc_survives_a_lost_navigation_fit() -> None:
+    """A 5-year closed loop stopped with InputError 'margins.sigma_d_dot_mps = 0.3113 m/s is outside the allowed
+    range' when the fit's σ went past the robust envelope's range. Observations with a 50 km σ (navigation lost)
+    must give decisions, not an exception; once the σ is back to 20 m the controller plans again."""
+    t = np.arange(0.0, 30 * DAY, 6 * 3600.0)
+    forecast = DdotProfile(t, np.full(t.size, C))
+    plant = PredictionModel.from_reference(REF, forecast)
+    ctl = NlpMpcController(MpcSettings(-1000.0, 1000.0, replan_interval_s=12 * 3600.0), REF, forecast)
+    x0 = DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey)
+    rng = np.random.default_rng(3)
+    for tk in np.arange(0.0, 6 * DAY, 300.0):
+        d = float(plant.predict(x0, [], [tk]).d_m[0])
+        sigma = 5e4 if tk < 3 * DAY else 20.0
+        obs = Observation(float(tk), d + rng.normal(0.0, min(sigma, 5e3)), sigma, REF.a_m, REF.ex, REF.ey,
+                          (REF.u_dot * tk) % (2 * math.pi))
+        cmd = ctl.observe(obs)
+        if cmd is not None:
+            ctl.notify_executed(cmd, float(tk))
+    lost = [d for d in ctl.decisions if d.t_s < 3 * DAY]
+    from planner.mpc import MAX_SIGMA_D_DOT_MPS
+
+    assert lost and max(d.sigma_d_dot_mps for d in lost) == MAX_SIGMA_D_DOT_MPS  # held at the range (it raised)
+    assert any(d.t_s > 4 * DAY and d.sigma_d_m < 100.0 for d in ctl.decisions)
