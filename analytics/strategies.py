@@ -209,6 +209,7 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
     u0 = float(sc.mean0.u_rad)
     if targeting["enabled"] and finite and plan.status in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED):
         rounds: list[dict[str, Any]] = []
+        kept: tuple[float, Plan, Plan, Any, PredictionModel, DriftState, int] | None = None  # the round returned
         for rnd in range(2):
             ms = sorted(plan.maneuvers, key=lambda m: m.epoch_s)
             ends = np.array([*(m.epoch_s for m in ms[1:]), sc.horizon_s])
@@ -229,19 +230,23 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
                            "truth_min_drift_m": float(run.drift_m.min()),
                            "truth_max_drift_m": float(run.drift_m.max()),
                            "truth_time_outside_band_s": out, "identified_bias": bias})
-            solved = plan  # the model's own solution, before the truth corrections
-            plan = replace(plan, maneuvers=scaled(ms, scales))
-            final_run = run
+            if kept is None or out <= kept[0]:  # a second round that does worse in the truth is not returned
+                # (plan: the model's own solution before the truth corrections, kept for the prediction)
+                kept = (out, replace(plan, maneuvers=scaled(ms, scales)), plan, run, model, x_plan, rnd)
             if out == 0.0 or rnd == 1:
                 break
-            # second round: the model identified from this truth run
+            # second round: the model identified from this truth run, and twice the margin (the in-arc error of
+            # the first round's model went past it)
             model = replace(model, ddot=prof_id, gain_per_s=gam_id)
             x_plan = DriftState(0.0, x0.d_m, v0_id, x0.ex, x0.ey)  # D0 is known; the fit's intercept is noise
+            margin *= 2.0
             grid_id = np.asarray(prof_id.t_s, dtype=float)
             replanned = solve(DdotProfile(grid_id, prof_id.ddot_mps2, source=prof_id.source), gam_id, x_plan, margin)
             if not replanned.maneuvers or replanned.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED):
                 break
             plan = replanned
+        assert kept is not None
+        _, plan, solved, final_run, model, x_plan, targeting["returned_round"] = kept
         targeting["rounds"] = rounds
     targeting["wall_s"] = time.perf_counter() - t_solve - solve_s
     targeting["first_solve_s"] = solve_s

@@ -302,14 +302,14 @@ def target_in_truth(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack
                     break  # the run just made is within tol_m of the aim: keep it, no further truth run
                 scale = x_end
                 continue
-            a, b = scale - 0.3 * abs(scale) - 0.05, scale + 0.3 * abs(scale) + 0.05
+            x_lo, x_hi = scale - 0.3 * abs(scale) - 0.05, scale + 0.3 * abs(scale) + 0.05
             for _ in range(80):  # ternary search on the concave clearance
-                m1, m2 = a + (b - a) / 3, b - (b - a) / 3
+                m1, m2 = x_lo + (x_hi - x_lo) / 3, x_hi - (x_hi - x_lo) / 3
                 if clearance(m1) < clearance(m2):
-                    a = m1
+                    x_lo = m1
                 else:
-                    b = m2
-            scale = 0.5 * (a + b)
+                    x_hi = m2
+            scale = 0.5 * (x_lo + x_hi)
         w = (ts > m.epoch_s + period) & (ts <= t_e)
         clear.append(float(min(hi_b - np.max(d[w]), np.min(d[w]) - lo_b)) if np.any(w) else math.nan)
         scales.append(scale)
