@@ -640,6 +640,45 @@ def simulate(config: SimulationConfig, controller: Controller, truth_profile: So
         if progress is not None and k % progress_every == 0:
             progress(k / n if n else 1.0)
 
+    observe_block = getattr(controller, "observe_block", None)
+
+    def after_steps(k0: int, t_steps: np.ndarray, obs: np.ndarray) -> int:
+        """``after_step`` of the steps k0, k0 + 1, ... of a block with the controller's ``observe_block`` (the
+        same observations, commands, records and progress calls in the same order; the controller's smoothed D
+        per step from the call); returns the index of the step the block ends at (a command left impulses
+        pending) or the last."""
+        nonlocal r
+        assert observe_block is not None
+        m = len(t_steps)
+        est_d[k0:k0 + m] = obs[:, 0]
+        est_sig[k0:k0 + m] = obs[:, 1]
+        before = _controller_smoothed_drift(controller)
+        smoothed = np.full(m, math.nan if before is None else before)
+        i = int(np.searchsorted(t_steps, warmup, side="left"))  # the first step at t >= warmup
+        end = m - 1
+        while i < m:
+            sm_i = smoothed[i:]
+            res = observe_block(t_steps[i:], obs[i:], sm_i)
+            if res is None:
+                break
+            j = i + int(res[0])
+            loop.schedule(res[1], float(t_steps[j]), est_y[k0 + j].copy(), float(obs[j, 5]))
+            if loop.truth_pending or loop.nav_pending:
+                end = j
+                break
+            i = j + 1
+        mass = loop.stepper.mass_kg
+        while r < rec_idx.size and rec_idx[r] <= k0 + end:
+            sm = float(smoothed[rec_idx[r] - k0])
+            if math.isfinite(sm):
+                rec_smoothed[r] = sm
+            rec_mass[r] = mass
+            r += 1
+        if progress is not None:
+            for kk in range(k0 + (-k0) % progress_every, k0 + end + 1, progress_every):
+                progress(kk / n if n else 1.0)
+        return end
+
     k = 0
     while k <= n:
         t = k * dt
@@ -655,23 +694,29 @@ def simulate(config: SimulationConfig, controller: Controller, truth_profile: So
             z, _ = loop.gps.positions(times, states, consume=False)
             err2 = np.sum(((z - states[:, :3]) ** 2).reshape(m_blk, -1), axis=1)
             xs, ps, obs = nav.process_steps(times, z, sub, t_steps, loop.consts)
-            obs_l = obs.tolist()
             t_l = t_steps.tolist()
             # the block's truth, estimates, fix count and error sums are stored up to the step it ends at (the
             # controller sees none of them before; the GPS noise is consumed at the end, nothing draws it meanwhile)
             truth_y[k:k + m_blk] = states[sub - 1::sub]
             est_y[k:k + m_blk] = xs[:, :6]
             i_end = m_blk - 1
-            for i in range(m_blk):
-                kk = k + i
-                tk = t_l[i]
-                loop.t_truth = tk
-                after_step(kk, tk, est_y[kk], *obs_l[i])
-                if loop.truth_pending or loop.nav_pending:
-                    if i < m_blk - 1:
-                        nav.restore(tk, xs[i], ps[i], n_upd + (i + 1) * sub)
-                    i_end = i
-                    break
+            if observe_block is not None:  # the controller takes the block in one call
+                i_end = after_steps(k, t_steps, obs)
+                loop.t_truth = t_l[i_end]
+                if i_end < m_blk - 1:
+                    nav.restore(t_l[i_end], xs[i_end], ps[i_end], n_upd + (i_end + 1) * sub)
+            else:
+                obs_l = obs.tolist()
+                for i in range(m_blk):
+                    kk = k + i
+                    tk = t_l[i]
+                    loop.t_truth = tk
+                    after_step(kk, tk, est_y[kk], *obs_l[i])
+                    if loop.truth_pending or loop.nav_pending:
+                        if i < m_blk - 1:
+                            nav.restore(tk, xs[i], ps[i], n_upd + (i + 1) * sub)
+                        i_end = i
+                        break
             loop.gps.consume(sub * (i_end + 1))
             for e2 in err2[:i_end + 1].tolist():  # summed in step order, as step by step
                 gps_err2 += e2

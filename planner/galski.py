@@ -52,17 +52,21 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Literal
 
+import numba
 import numpy as np
+import numpy.typing as npt
 
 from models.constants import R_EARTH
 from models.errors import InputError
 from models.reference import ReferenceOrbit
 from planner.controller import ManeuverCommand, Observation
-from planner.ddot import DdotModel
+from planner.ddot import DdotModel, TabulatedDdot
 
 Weighting = Literal["unit", "inverse_variance"]
 WEIGHTINGS: tuple[str, ...] = ("unit", "inverse_variance")
 SECONDS_PER_DAY = 86400.0  # s
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 
 
 # --------------------------------------------------------------------------------------------------
@@ -367,13 +371,199 @@ class DriftEstimate:
 
 
 # --------------------------------------------------------------------------------------------------
+# The front end compiled (issue 18): Eqs 2-4 and the Eq 6-7 triggers over a block of observations
+# --------------------------------------------------------------------------------------------------
+# The controller's state lives in two arrays and two ring buffers so that one compiled call can process a
+# block of observations (the closed loop computes many steps ahead); the arithmetic is WeightedMovingAverage's
+# and SmoothedTriggerController's, operation for operation (bit for bit: tests/planner/test_galski.py).
+# Float state: last_t, restart_t, prev_t, prev_dbar, prev_tbar, last_exec_t, last_cmd_t, then per smoother
+# (offset 7 for D, 15 for D-dot) sx, sw, st, sv, t0, value, sigma, mean_time.
+# Int state: has_last_t, has_restart_t, has_prev, then per smoother (offset 3 for D, 8 for D-dot)
+# k, since_resum, head, count, has_t0.
+_F_LAST_T, _F_RESTART_T, _F_PREV_T, _F_PREV_D, _F_PREV_TBAR, _F_LAST_EXEC, _F_LAST_CMD = range(7)
+_F_D, _F_DD = 7, 15
+_I_LAST_T, _I_RESTART_T, _I_PREV = range(3)
+_I_D, _I_DD = 3, 8
+_NF, _NI = 23, 13
+# per-step outputs: d_est, ddot_est, dddot, sigma, predicted_next, n_d_samples, n_ddot_samples, threshold
+_NOUT = 8
+
+
+@numba.njit(cache=True)
+def _fsum(v: FloatArray, m: int) -> float:  # pragma: no cover - compiled
+    """``math.fsum`` of v[:m] (CPython's algorithm: Shewchuk's partials, correctly rounded; finite inputs)."""
+    p = np.empty(m + 1)
+    n = 0
+    for idx in range(m):
+        x = v[idx]
+        i = 0
+        for j in range(n):
+            y = p[j]
+            if abs(x) < abs(y):
+                x, y = y, x
+            hi = x + y
+            yr = hi - x
+            lo = y - yr
+            if lo != 0.0:
+                p[i] = lo
+                i += 1
+            x = hi
+        n = i
+        if x != 0.0:
+            p[n] = x
+            n += 1
+    hi = 0.0
+    if n > 0:
+        n -= 1
+        hi = p[n]
+        lo = 0.0
+        while n > 0:
+            x = hi
+            n -= 1
+            y = p[n]
+            hi = x + y
+            yr = hi - x
+            lo = y - yr
+            if lo != 0.0:
+                break
+        if n > 0 and ((lo < 0.0 and p[n - 1] < 0.0) or (lo > 0.0 and p[n - 1] > 0.0)):
+            y = lo * 2.0
+            x = hi + y
+            yr = x - hi
+            if y == yr:
+                hi = x
+    return float(hi)
+
+
+@numba.njit(cache=True)
+def _wma_update(fs: FloatArray, fo: int, ist: IntArray, io: int, buf: FloatArray, n: int, t_s: float, x: float,
+                w: float, sigma: float, scratch: FloatArray) -> float:  # pragma: no cover - compiled
+    """WeightedMovingAverage.update on the state at offsets fo (floats), io (ints) and the ring buffer."""
+    if ist[io + 4] == 0:
+        fs[fo + 4] = t_s
+        ist[io + 4] = 1
+    t0 = fs[fo + 4]
+    tau = t_s - t0
+    k = ist[io]
+    f = 1.0 if k < n else (n - 1) / n
+    num = f * fs[fo] + w * x
+    den = f * fs[fo + 1] + w
+    value = num / den
+    fs[fo + 5] = value
+    fs[fo + 7] = t0 + (f * fs[fo + 2] + w * tau) / den
+    fs[fo + 6] = math.sqrt(max(f * f * fs[fo + 3] + w * w * sigma * sigma, 0.0)) / den
+    cap = n + 1
+    head, count = ist[io + 2], ist[io + 3]
+    slot = (head + count) % cap
+    v = w * w * sigma * sigma
+    buf[slot, 0] = tau
+    buf[slot, 1] = x
+    buf[slot, 2] = w
+    buf[slot, 3] = v
+    count += 1
+    fs[fo] += w * x
+    fs[fo + 1] += w
+    fs[fo + 2] += w * tau
+    fs[fo + 3] += v
+    if count > n:
+        fs[fo] -= buf[head, 2] * buf[head, 1]
+        fs[fo + 1] -= buf[head, 2]
+        fs[fo + 2] -= buf[head, 2] * buf[head, 0]
+        fs[fo + 3] -= buf[head, 3]
+        head = (head + 1) % cap
+        count -= 1
+    ist[io + 2], ist[io + 3] = head, count
+    ist[io + 1] += 1
+    if ist[io + 1] >= n:  # _resum: the sums re-added exactly from the window
+        for c in range(4):
+            for j in range(count):
+                s = (head + j) % cap
+                if c == 0:
+                    scratch[j] = buf[s, 2] * buf[s, 1]
+                elif c == 1:
+                    scratch[j] = buf[s, 2]
+                elif c == 2:
+                    scratch[j] = buf[s, 2] * buf[s, 0]
+                else:
+                    scratch[j] = buf[s, 3]
+            fs[fo + c] = _fsum(scratch, count)
+        ist[io + 1] = 0
+    ist[io] = k + 1
+    return float(value)
+
+
+@numba.njit(cache=True)
+def _front_end(t: FloatArray, d: FloatArray, sig: FloatArray, dddot: FloatArray, i0: int, inverse_variance: bool,
+               lag_compensation: bool, n_d: int, n_dd: int, n_sigma: float, d_max: float, dt_c: float,
+               warmup: float, lockout: float, min_spacing: float, triggers: bool, fs: FloatArray, ist: IntArray,
+               buf_d: FloatArray, buf_dd: FloatArray, out: FloatArray) -> int:  # pragma: no cover - compiled
+    """SmoothedTriggerController._smooth (and, with ``triggers``, the rate limits and Eqs 6-7 of ``observe``)
+    for observations i0, i0 + 1, ...; returns the first index whose triggers fire (its state and ``out`` row
+    are those after its smoothing) or -1 when none did. ``out[i]``: see _NOUT."""
+    scratch = np.empty(max(n_d, n_dd) + 1)
+    for i in range(i0, t.size):
+        ti = t[i]
+        s = sig[i]
+        w = 1.0 / (s * s) if inverse_variance else 1.0
+        fs[_F_LAST_T] = ti
+        ist[_I_LAST_T] = 1
+        if ist[_I_RESTART_T] == 0:
+            fs[_F_RESTART_T] = ti
+            ist[_I_RESTART_T] = 1
+        d_bar = _wma_update(fs, _F_D, ist, _I_D, buf_d, n_d, ti, d[i], w, s, scratch)
+        t_bar = fs[_F_D + 7]
+        if ist[_I_PREV] == 1:  # Eq 4, then Eqs 2-3 again
+            ddot_raw = (d_bar - fs[_F_PREV_D]) / (ti - fs[_F_PREV_T])
+            _wma_update(fs, _F_DD, ist, _I_DD, buf_dd, n_dd, 0.5 * (t_bar + fs[_F_PREV_TBAR]), ddot_raw, 1.0, 0.0,
+                        scratch)
+        fs[_F_PREV_T] = ti
+        fs[_F_PREV_D] = d_bar
+        fs[_F_PREV_TBAR] = t_bar
+        ist[_I_PREV] = 1
+        dd_k = ist[_I_DD]
+        dd3 = dddot[i]
+        d_est = d_bar
+        ddot_est = fs[_F_DD + 5] if dd_k else math.nan
+        if lag_compensation and dd_k:
+            ddot_est = ddot_est + dd3 * (ti - fs[_F_DD + 7])
+            tau = ti - t_bar
+            d_est = d_bar + ddot_est * tau - 0.5 * dd3 * tau * tau
+        pred = (d_est + ddot_est * dt_c + 0.5 * dd3 * dt_c * dt_c) if dd_k else math.nan  # Eq 5
+        sigma_m = fs[_F_D + 6]
+        threshold = d_max - n_sigma * sigma_m
+        out[i, 0] = d_est
+        out[i, 1] = ddot_est
+        out[i, 2] = dd3
+        out[i, 3] = sigma_m
+        out[i, 4] = pred
+        out[i, 5] = ist[_I_D]
+        out[i, 6] = dd_k
+        out[i, 7] = threshold
+        if not triggers:
+            continue
+        # _may_command: D-dot available, warm-up, lockout, spacing
+        if dd_k < 1 or ti - fs[_F_RESTART_T] < warmup - 1e-9 or ti - fs[_F_LAST_EXEC] < lockout:
+            continue
+        if not ti - fs[_F_LAST_CMD] >= min_spacing:
+            continue
+        if d_est > threshold or pred > threshold:  # Eq 6, Eq 7
+            return i
+    return -1
+
+
+# --------------------------------------------------------------------------------------------------
 # Controllers
 # --------------------------------------------------------------------------------------------------
 
 
 class SmoothedTriggerController(ABC):
     """Shared front end: Eqs 2-4 smoothing with restart, Eqs 5-7 triggers and rate limits.
-    Subclasses decide the size of the correction (``_command``)."""
+    Subclasses decide the size of the correction (``_command``).
+
+    The smoothing and the triggers are one compiled routine (``_front_end``, the arithmetic of
+    :class:`WeightedMovingAverage` operation for operation) over the controller's state arrays, so that
+    ``observe_block`` can take a whole block of observations in one call (issue 18); ``observe`` is the same
+    routine on one observation."""
 
     name: str = "smoothed-trigger"
 
@@ -393,49 +583,144 @@ class SmoothedTriggerController(ABC):
         self.lag_compensation = lag_compensation
         self.n_d = window_samples(smoothing_d_s, dt_c_s)
         self.n_ddot = window_samples(smoothing_ddot_s, dt_c_s)
-        self._d = WeightedMovingAverage(self.n_d)
-        self._dd = WeightedMovingAverage(self.n_ddot)
-        self._last_t: float | None = None
-        self._restart_t: float | None = None  # time of the first sample after the last restart
-        self._prev: tuple[float, float, float] | None = None  # (t_k-1, Dbar_k-1, mean time_k-1)
-        self._last_exec_t = -math.inf
-        self._last_cmd_t = -math.inf
+        self._fs = np.zeros(_NF)
+        self._is = np.zeros(_NI, dtype=np.int64)
+        self._buf_d = np.zeros((self.n_d + 1, 4))
+        self._buf_dd = np.zeros((self.n_ddot + 1, 4))
+        self._fs[_F_LAST_EXEC] = -math.inf
+        self._fs[_F_LAST_CMD] = -math.inf
+        self.restart()
         self.estimate: DriftEstimate | None = None
         self.executed: list[ManeuverCommand] = []
+
+    # --- state views (the compiled routine's arrays) ------------------------------------------------
+    @property
+    def _last_t(self) -> float | None:
+        return float(self._fs[_F_LAST_T]) if self._is[_I_LAST_T] else None
+
+    @property
+    def _restart_t(self) -> float | None:
+        """Time of the first sample after the last restart (None before it)."""
+        return float(self._fs[_F_RESTART_T]) if self._is[_I_RESTART_T] else None
+
+    @property
+    def _last_exec_t(self) -> float:
+        return float(self._fs[_F_LAST_EXEC])
+
+    @property
+    def _last_cmd_t(self) -> float:
+        return float(self._fs[_F_LAST_CMD])
 
     # --- Controller protocol ---------------------------------------------------------------------
     def notify_executed(self, cmd: ManeuverCommand, t_s: float) -> None:
         """Restart both smoothers (S1..S4 = 0) and start the lockout at ``t_s``."""
         if not math.isfinite(t_s):
             raise InputError(f"t_s: {t_s!r} is outside the allowed range: finite seconds")
-        self._last_exec_t = t_s
-        self._last_cmd_t = max(self._last_cmd_t, t_s)
+        self._fs[_F_LAST_EXEC] = t_s
+        self._fs[_F_LAST_CMD] = max(self._last_cmd_t, t_s)
         self.executed.append(cmd)
         self.restart()
 
     def observe(self, obs: Observation) -> ManeuverCommand | None:
-        est = self._smooth(obs)
-        if not self._may_command(obs.t_s, est):
+        t, d, sigma = self._checked(obs)
+        dddot = self._model_ddot(t)
+        res = self._run(np.array([t]), np.array([d]), np.array([sigma]), np.array([dddot]), 0, True)
+        if res is None:
             return None
-        threshold = self.d_max_m - self.n_sigma * est.sigma_m
-        if est.d_bar_m > threshold:
-            why = f"Eq 6: Dbar {est.d_bar_m:.1f} m > Dmax - n sigma {threshold:.1f} m"
-        elif est.predicted_next_m > threshold:
-            why = (f"Eq 7: Dbar(t+{self.dt_c_s:g} s) by Eq 5 {est.predicted_next_m:.1f} m > Dmax - n sigma "
-                   f"{threshold:.1f} m (Dbar {est.d_bar_m:.1f} m)")
-        else:
+        return res[1]
+
+    def observe_block(self, t_s: FloatArray, obs: FloatArray,
+                      smoothed_out: FloatArray | None = None) -> tuple[int, ManeuverCommand] | None:
+        """``observe`` of the observations ``obs[i] = (drift_m, drift_sigma_m, a_m, ex, ey, u_rad)`` at ``t_s[i]``
+        in order, up to the first that returns a command: ``(i, command)``, or None when none did (all taken).
+        The state afterwards is the one-by-one calls' (``estimate`` that of the last observation taken).
+        ``smoothed_out[i]`` (if given) receives the smoothed D after observation i (``estimate.d_bar_m``) for
+        the observations taken. Invalid input is handed to ``observe`` one by one (its error at its place)."""
+        t = np.ascontiguousarray(t_s, dtype=float)
+        m = t.size
+        if m == 0:
             return None
-        cmd = self._command(obs.t_s, est, why)
-        if cmd is not None:
-            self._last_cmd_t = obs.t_s
-        return cmd
+        d = np.ascontiguousarray(obs[:, 0], dtype=float)
+        sig = np.ascontiguousarray(obs[:, 1], dtype=float)
+        dddot = self._model_ddot_many(t)
+        last = self._last_t
+        ok = (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0.0) and (last is None or t[0] > last)
+              and np.all(np.isfinite(d)) and np.all(np.isfinite(sig)) and np.all(sig >= 0.0)
+              and (self.weighting != "inverse_variance" or np.all(sig > 0.0))
+              and dddot is not None)
+        if not ok or dddot is None:
+            for i in range(m):  # the scalar path raises the error at its observation
+                o = obs[i]
+                cmd = self.observe(Observation(float(t[i]), float(o[0]), float(o[1]), float(o[2]), float(o[3]),
+                                               float(o[4]), float(o[5])))
+                if smoothed_out is not None and self.estimate is not None:
+                    smoothed_out[i] = self.estimate.d_bar_m
+                if cmd is not None:
+                    return i, cmd
+            return None
+        return self._run(t, d, sig, dddot, 0, True, smoothed_out)
 
     # --- internals -------------------------------------------------------------------------------
+    def _run(self, t: FloatArray, d: FloatArray, sig: FloatArray, dddot: FloatArray, i0: int, triggers: bool,
+             smoothed_out: FloatArray | None = None) -> tuple[int, ManeuverCommand] | None:
+        out = np.empty((t.size, _NOUT))
+        while True:
+            i = int(_front_end(t, d, sig, dddot, i0, self.weighting == "inverse_variance", self.lag_compensation,
+                               self.n_d, self.n_ddot, float(self.n_sigma), float(self.d_max_m), float(self.dt_c_s),
+                               float(self.warmup_s), float(self.lockout_s), float(self.min_spacing_s), triggers,
+                               self._fs, self._is, self._buf_d, self._buf_dd, out))
+            j = t.size - 1 if i < 0 else i
+            if smoothed_out is not None:
+                smoothed_out[i0:j + 1] = out[i0:j + 1, 0]
+            est = self._estimate(float(t[j]), out[j])
+            if i < 0:
+                return None
+            threshold = float(out[i, 7])
+            if est.d_bar_m > threshold:
+                why = f"Eq 6: Dbar {est.d_bar_m:.1f} m > Dmax - n sigma {threshold:.1f} m"
+            else:
+                why = (f"Eq 7: Dbar(t+{self.dt_c_s:g} s) by Eq 5 {est.predicted_next_m:.1f} m > Dmax - n sigma "
+                       f"{threshold:.1f} m (Dbar {est.d_bar_m:.1f} m)")
+            cmd = self._command(est.t_s, est, why)
+            if cmd is not None:
+                self._fs[_F_LAST_CMD] = est.t_s
+                return i, cmd
+            i0 = i + 1
+            if i0 >= t.size:
+                return None
+
+    def _estimate(self, t: float, row: FloatArray) -> DriftEstimate:
+        r = row.tolist()
+        self.estimate = DriftEstimate(t, r[0], r[1], r[2], r[3], r[4], int(r[5]), int(r[6]))
+        return self.estimate
+
     def restart(self) -> None:
-        self._d.reset()
-        self._dd.reset()
-        self._prev = None
-        self._restart_t = None
+        """Restart both smoothers (S1 = S2 = S3 = S4 = 0, k = 0); D-dot needs two new D samples."""
+        fs, ist = self._fs, self._is
+        for fo, io in ((_F_D, _I_D), (_F_DD, _I_DD)):
+            fs[fo:fo + 4] = 0.0
+            fs[fo + 4:fo + 8] = math.nan
+            ist[io:io + 5] = 0
+        ist[_I_PREV] = 0
+        ist[_I_RESTART_T] = 0
+
+    def _checked(self, obs: Observation) -> tuple[float, float, float]:
+        t = float(obs.t_s)
+        if not math.isfinite(t):
+            raise InputError(f"obs.t_s: {obs.t_s!r} is outside the allowed range: finite seconds")
+        last = self._last_t
+        if last is not None and t <= last:
+            raise InputError(f"obs.t_s: {t!r} s is outside the allowed range: > the previous observation "
+                             f"time {last!r} s (observations must be in increasing time)")
+        if not math.isfinite(obs.drift_m):
+            raise InputError(f"obs.drift_m: {obs.drift_m!r} is outside the allowed range: finite metres")
+        sigma = float(obs.drift_sigma_m)
+        if not (math.isfinite(sigma) and sigma >= 0.0):
+            raise InputError(f"obs.drift_sigma_m: {sigma!r} is outside the allowed range: finite, >= 0 m")
+        if self.weighting == "inverse_variance" and sigma <= 0.0:
+            raise InputError(f"obs.drift_sigma_m: {sigma!r} is outside the allowed range: > 0 m "
+                             "(needed for inverse-variance weights w = 1/sigma^2)")
+        return t, float(obs.drift_m), sigma
 
     def _model_ddot(self, t_s: float) -> float:
         if self.ddot is None:
@@ -445,53 +730,23 @@ class SmoothedTriggerController(ABC):
             raise InputError(f"ddot_mps2({t_s:g}): {v!r} is outside the allowed range: finite m/s^2")
         return v
 
-    def _smooth(self, obs: Observation) -> DriftEstimate:
-        t = float(obs.t_s)
-        if not math.isfinite(t):
-            raise InputError(f"obs.t_s: {obs.t_s!r} is outside the allowed range: finite seconds")
-        if self._last_t is not None and t <= self._last_t:
-            raise InputError(f"obs.t_s: {t!r} s is outside the allowed range: > the previous observation "
-                             f"time {self._last_t!r} s (observations must be in increasing time)")
-        if not math.isfinite(obs.drift_m):
-            raise InputError(f"obs.drift_m: {obs.drift_m!r} is outside the allowed range: finite metres")
-        sigma = float(obs.drift_sigma_m)
-        if not (math.isfinite(sigma) and sigma >= 0.0):
-            raise InputError(f"obs.drift_sigma_m: {sigma!r} is outside the allowed range: finite, >= 0 m")
-        if self.weighting == "inverse_variance":
-            if sigma <= 0.0:
-                raise InputError(f"obs.drift_sigma_m: {sigma!r} is outside the allowed range: > 0 m "
-                                 "(needed for inverse-variance weights w = 1/sigma^2)")
-            w = 1.0 / (sigma * sigma)
+    def _model_ddot_many(self, t: FloatArray) -> FloatArray | None:
+        """The model D-ddot at each time (None if one is not finite: the scalar path names it)."""
+        if self.ddot is None:
+            return np.zeros(t.size)
+        if type(self.ddot) is TabulatedDdot:  # its scalar path is numpy.interp bit for bit
+            v = np.interp(t, self.ddot.t_s, self.ddot.values)
         else:
-            w = 1.0
-        self._last_t = t
-        if self._restart_t is None:
-            self._restart_t = t
-        d_bar = self._d.update(t, float(obs.drift_m), w, sigma)
-        t_bar = self._d.mean_time_s
-        if self._prev is not None:  # Eq 4, then Eqs 2-3 again
-            t_prev, d_prev, tbar_prev = self._prev
-            ddot_raw = (d_bar - d_prev) / (t - t_prev)
-            self._dd.update(0.5 * (t_bar + tbar_prev), ddot_raw)
-        self._prev = (t, d_bar, t_bar)
-        dddot = self._model_ddot(t)
-        d_est, ddot_est = d_bar, self._dd.value if self._dd.k else math.nan
-        if self.lag_compensation and self._dd.k:
-            ddot_est = ddot_est + dddot * (t - self._dd.mean_time_s)
-            tau = t - t_bar
-            d_est = d_bar + ddot_est * tau - 0.5 * dddot * tau * tau
-        pred = predict_drift_m(d_est, ddot_est, dddot, self.dt_c_s) if self._dd.k else math.nan
-        self.estimate = DriftEstimate(t, d_est, ddot_est, dddot, self._d.sigma, pred, self._d.k, self._dd.k)
-        return self.estimate
+            v = np.array([float(self.ddot.ddot_mps2(x)) for x in t.tolist()])
+        return v if bool(np.all(np.isfinite(v))) else None
 
-    def _may_command(self, t_s: float, est: DriftEstimate) -> bool:
-        if est.n_ddot_samples < 1 or self._restart_t is None:
-            return False  # no D-dot yet (needs two D samples after a restart)
-        if t_s - self._restart_t < self.warmup_s - 1e-9:
-            return False
-        if t_s - self._last_exec_t < self.lockout_s:
-            return False
-        return t_s - self._last_cmd_t >= self.min_spacing_s
+    def _smooth(self, obs: Observation) -> DriftEstimate:
+        """Eqs 2-4 for one observation (no triggers); the estimate after it."""
+        t, d, sigma = self._checked(obs)
+        dddot = self._model_ddot(t)
+        self._run(np.array([t]), np.array([d]), np.array([sigma]), np.array([dddot]), 0, False)
+        assert self.estimate is not None
+        return self.estimate
 
     @abstractmethod
     def _command(self, t_s: float, est: DriftEstimate, why: str) -> ManeuverCommand | None:
