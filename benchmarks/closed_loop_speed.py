@@ -129,11 +129,13 @@ def _run_child(code: str, args: list[str], tree: Path = ROOT) -> dict[str, Any]:
     raise RuntimeError(f"{' '.join(args)} failed:\n{proc.stderr[-3000:]}")
 
 
-def forecast_runs(seeds: list[int], workers: int) -> list[str]:
-    """The forecast-error table (markdown lines): learning on and off side by side per forecast and seed."""
+def forecast_runs(seeds: list[int], workers: int, both: bool = True) -> list[str]:
+    """The forecast-error table (markdown lines): learning on and off side by side per forecast and seed (``both``),
+    or with learning only."""
     from concurrent.futures import ThreadPoolExecutor
 
-    jobs = [(fc, seed, learn) for fc in FORECASTS for seed in seeds for learn in (False, True)]
+    modes = (False, True) if both else (True,)
+    jobs = [(fc, seed, learn) for fc in FORECASTS for seed in seeds for learn in modes]
     with ThreadPoolExecutor(max(1, workers)) as ex:
         futs = {j: ex.submit(_run_child, _CHILD_FORECAST, [j[0], str(FORECAST_BAND_M), str(j[1]), "1" if j[2]
                                                             else "0"]) for j in jobs}
@@ -141,6 +143,8 @@ def forecast_runs(seeds: list[int], workers: int) -> list[str]:
     for j, r in res.items():
         print(f"forecast {j}: {json.dumps(r)}", file=sys.stderr, flush=True)
     bound = truth_count_bound(FORECAST_BAND_M)
+    if not both:
+        return _forecast_table_learning(res, seeds, bound)
     lines = [f"## Forecast-error runs (nlp-mpc, moderate truth, ±{FORECAST_BAND_M:g} m, 365 days)", "",
              f"Count lower bound of the truth's D'' over the year: **{bound}** (the ratio's denominator; issue 18 "
              "target: count ≤ 1.2 × bound and 0 days outside with learning). Each cell: without → with the learnt "
@@ -158,6 +162,25 @@ def forecast_runs(seeds: list[int], workers: int) -> list[str]:
         lines.append(f"| {fc} | worst | {max(r['count'] for r in offs)} → {max(r['count'] for r in ons)} | "
                      f"{max(r['count'] for r in offs) / bound:.2f} → {max(r['count'] for r in ons) / bound:.2f} | "
                      f"{max(r['days_outside'] for r in offs):.2f} → {max(r['days_outside'] for r in ons):.2f} | | |")
+    return [*lines, ""]
+
+
+def _forecast_table_learning(res: dict[tuple[str, int, bool], dict[str, Any]], seeds: list[int],
+                             bound: int) -> list[str]:
+    lines = [f"## Forecast-error runs (nlp-mpc, moderate truth, ±{FORECAST_BAND_M:g} m, 365 days)", "",
+             f"Count lower bound of the truth's D'' over the year: **{bound}** (the ratio's denominator; issue 18 "
+             "target: count ≤ 1.2 × bound and 0 days outside). With the learnt D'' ratio "
+             "(`MpcSettings.learn_ddot_ratio`, the default) only.", "",
+             "| forecast | seed | count | count / bound | days outside | learnt ratio at the end | CPU s |",
+             "|---|---|---|---|---|---|---|"]
+    for fc in FORECASTS:
+        rs = [res[(fc, seed, True)] for seed in seeds]
+        for seed, on in zip(seeds, rs, strict=True):
+            lines.append(f"| {fc} | {seed} | {on['count']} | {on['count'] / bound:.2f} | {on['days_outside']:.2f} | "
+                         f"{on['ratio_end']:.3f} | {on['cpu_s']:.0f} |")
+        worst = max(r["count"] for r in rs)
+        lines.append(f"| {fc} | worst | {worst} | {worst / bound:.2f} | {max(r['days_outside'] for r in rs):.2f} | "
+                     f"| |")
     return [*lines, ""]
 
 
@@ -199,6 +222,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", default=None, help="also write the markdown here")
     ap.add_argument("--forecast-seeds", default="", help="seeds of the forecast-error runs (none: not run)")
     ap.add_argument("--workers", type=int, default=2, help="forecast-error runs at a time")
+    ap.add_argument("--forecast-learning", choices=("both", "on"), default="both",
+                    help="forecast-error runs without and with the D'' ratio learning, or with it only")
     args = ap.parse_args(argv)
     keys = [k.strip() for k in args.cases.split(",") if k.strip()]
     seeds = [int(x) for x in args.forecast_seeds.split(",") if x.strip()]
@@ -249,7 +274,7 @@ def main(argv: list[str] | None = None) -> None:
         *rows, "",
     ]
     if seeds:
-        lines += forecast_runs(seeds, args.workers)
+        lines += forecast_runs(seeds, args.workers, args.forecast_learning == "both")
     text = "\n".join(lines)
     print(text)
     if args.out:

@@ -547,6 +547,75 @@ class NlpMpcController:
             return ManeuverCommand(t, p.delta_a_m, p.delta_ex, p.delta_ey, p.reason)
         return None
 
+    def observe_block(self, t_s: FloatArray, obs: FloatArray,
+                      smoothed_out: FloatArray | None = None) -> tuple[int, ManeuverCommand] | None:
+        """``observe`` of ``obs[i] = (drift_m, drift_sigma_m, a_m, ex, ey, u_rad)`` at ``t_s[i]`` in order, up to the
+        first that returns a command: ``(i, command)``, or None (all taken). The observations before the next
+        decision time (or a pending command's time) are stored in one go, the window trimmed from the front exactly
+        where ``observe`` would trim it; from that time on the observations go through ``observe`` one by one.
+        The state afterwards is the one-by-one calls'. (``smoothed_out``: this controller has no smoothed D.)"""
+        t = np.asarray(t_s, dtype=float)
+        m = t.size
+        if not (bool(np.all(np.isfinite(t))) and bool(np.all(np.isfinite(obs[:, 0])))):
+            return self._observe_each(t, obs, 0)  # observe names the bad value
+        i = 0
+        while i < m:
+            due = self._next_decision_t if self._pending is None else min(self._next_decision_t, self._pending.t_s)
+            j = i + int(np.searchsorted(t[i:], due, side="left"))  # the first observation at t >= due
+            if j > i:
+                self._store(t[i:j], obs[i:j])
+            if j >= m:
+                return None
+            o = obs[j]
+            cmd = self.observe(Observation(float(t[j]), float(o[0]), float(o[1]), float(o[2]), float(o[3]),
+                                           float(o[4]), float(o[5])))
+            if cmd is not None:
+                return j, cmd
+            i = j + 1
+        return None
+
+    def _observe_each(self, t: FloatArray, obs: FloatArray, i0: int) -> tuple[int, ManeuverCommand] | None:
+        for i in range(i0, t.size):
+            o = obs[i]
+            cmd = self.observe(Observation(float(t[i]), float(o[0]), float(o[1]), float(o[2]), float(o[3]),
+                                           float(o[4]), float(o[5])))
+            if cmd is not None:
+                return i, cmd
+        return None
+
+    def _store(self, t: FloatArray, obs: FloatArray) -> None:
+        """The rows ``observe`` appends for observations that cannot command (before the next decision or pending
+        time), with its trimming of the window's front at the same observations."""
+        k = t.size
+        n = self._n1 - self._n0
+        if self._n1 + k > self._ob.shape[0]:  # room: the window's rows to the front, grown if needed
+            cap = self._ob.shape[0]
+            while n + k > cap // 2:
+                cap *= 2
+            grown = np.empty((cap, 6))
+            grown[:n] = self._ob[self._n0:self._n1]
+            self._ob = grown
+            self._n0, self._n1 = 0, n
+        n1 = self._n1
+        rows = self._ob[n1:n1 + k]
+        rows[:, 0] = t
+        rows[:, 1:3] = obs[:, 0:2]
+        rows[:, 3:6] = obs[:, 3:6]
+        keeps = t - self.settings.fit_window_s
+        lim = keeps - 3600.0
+        q = 0
+        while q < k:
+            # observe trims at the first observation j with (oldest row's time) < keep_j - 3600 s
+            hit = np.flatnonzero(lim[q:] > self._ob[self._n0, 0])
+            if hit.size == 0:
+                break
+            j = q + int(hit[0])
+            keep = float(keeps[j])
+            self._n0 += int(np.searchsorted(self._ob[self._n0:n1 + j + 1, 0], keep, side="left"))
+            self._burns = [b for b in self._burns if b.t_last_s >= keep]
+            q = j + 1
+        self._n1 = n1 + k
+
     def _decide(self, t_now: float) -> None:
         st = self.settings
         wall = time.perf_counter()
