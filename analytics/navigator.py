@@ -116,10 +116,34 @@ def gravity_params(zonal_degree: int) -> np.ndarray:
 
 @numba.njit(cache=True)
 def _accel_into(r0: float, r1: float, r2: float, p: np.ndarray, out: np.ndarray) -> None:
-    r = np.empty(3)
-    r[0], r[1], r[2] = r0, r1, r2
-    a = F.zonal_accel(r, p)
-    out[0], out[1], out[2] = a[0], a[1], a[2]
+    """models.forces.zonal_accel at (r0, r1, r2) into ``out``: its operations in its order (the same bits,
+    test_zonal_acceleration_into_matches_models_forces), without its two array allocations per call (issue 18: 30
+    calls per control step)."""
+    mu = p[F.P_MU]
+    re = p[F.P_RE]
+    nmax = int(p[F.P_NMAX])
+    rn = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    s = r2 / rn
+    ur0, ur1, ur2 = r0 / rn, r1 / rn, r2 / rn
+    k = mu / (rn * rn)
+    ax, ay, az = -k * ur0, -k * ur1, -k * ur2
+    pm2, pm1 = 1.0, s
+    dm2, dm1 = 0.0, 1.0
+    q = re / rn
+    qn = q
+    for n in range(2, nmax + 1):
+        pn = ((2 * n - 1) * s * pm1 - (n - 1) * pm2) / n
+        dn = dm2 + (2 * n - 1) * pm1
+        qn *= q
+        jn = p[F.P_J0 + n]
+        c = k * jn * qn
+        radial = (n + 1) * pn + dn * s
+        ax += c * (radial * ur0)
+        ay += c * (radial * ur1)
+        az += c * (radial * ur2 - dn)
+        pm2, pm1 = pm1, pn
+        dm2, dm1 = dm1, dn
+    out[0], out[1], out[2] = ax, ay, az
 
 
 @numba.njit(cache=True)
@@ -163,7 +187,13 @@ def _stage_accel(r: np.ndarray, p: np.ndarray, sun: np.ndarray, moon: np.ndarray
 def _gravity_gradient(r: np.ndarray, p: np.ndarray) -> np.ndarray:
     """d(acceleration)/d(position) by central differences of 1 m (truncation ~ h^2 |d3a/dr3|)."""
     g = np.empty((3, 3))
-    ap, am = np.empty(3), np.empty(3)
+    _gravity_gradient_into(r, p, g, np.empty(3), np.empty(3))
+    return g
+
+
+@numba.njit(cache=True)
+def _gravity_gradient_into(r: np.ndarray, p: np.ndarray, g: np.ndarray, ap: np.ndarray, am: np.ndarray) -> None:
+    """:func:`_gravity_gradient` into ``g`` (ap, am: work arrays of 3)."""
     h = 1.0
     for j in range(3):
         d0 = h if j == 0 else 0.0
@@ -173,7 +203,6 @@ def _gravity_gradient(r: np.ndarray, p: np.ndarray) -> np.ndarray:
         _accel_into(r[0] - d0, r[1] - d1, r[2] - d2, p, am)
         for i in range(3):
             g[i, j] = (ap[i] - am[i]) / (2.0 * h)
-    return g
 
 
 @numba.njit(cache=True)
@@ -198,6 +227,8 @@ def _rk4_stm(y0: np.ndarray, t0: float, dt: float, p: np.ndarray, max_step: floa
     s0, m0 = np.zeros(3), np.zeros(3)  # Sun, Moon at the step start
     sh, mh = np.zeros(3), np.zeros(3)  # ... at its midpoint
     nodes = np.zeros((3, 6))
+    g = np.empty((3, 3))
+    ap, am = np.empty(3), np.empty(3)
     for step in range(n):
         c0 = step - step % _EPH_STEPS  # first step of this ephemeris interval
         n_c = min(_EPH_STEPS, n - c0)
@@ -235,7 +266,7 @@ def _rk4_stm(y0: np.ndarray, t0: float, dt: float, p: np.ndarray, max_step: floa
         for i in range(6):
             y[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         # transition of the step: I + Ah + (Ah)^2/2 + (Ah)^3/6 + (Ah)^4/24
-        g = _gravity_gradient(rm, p)
+        _gravity_gradient_into(rm, p, g, ap, am)
         h2, h3, h4 = h * h, h * h * h, h * h * h * h
         for i in range(3):
             for j in range(3):
@@ -408,6 +439,12 @@ def _elements(y: np.ndarray, mu: float) -> tuple[float, float, float, float, flo
 def _drift(y: np.ndarray, t: float, c: np.ndarray) -> float:
     """Galski Eq 1 from the osculating RAAN and u; c = (mu, R_e, raan0, raan_dot, u0, u_dot, revs)."""
     _, _, _, _, raan, u = _elements(y, c[0])
+    return _drift_of(raan, u, t, c)
+
+
+@numba.njit(cache=True)
+def _drift_of(raan: float, u: float, t: float, c: np.ndarray) -> float:
+    """:func:`_drift` from the state's osculating RAAN and mean argument of latitude."""
     d_raan = _wrap_pi(raan - (c[2] + c[3] * t))
     d_u = _wrap_pi(u - (c[4] + c[5] * t))
     return float(c[1] * (d_raan + d_u / c[6]))
@@ -418,8 +455,8 @@ def _observe(y: np.ndarray, P6: np.ndarray, t: float, c: np.ndarray) -> tuple[fl
                                                                               float, float]:
     """(D, sigma_D, a, ex, ey, u) of an estimate; sigma_D = sqrt(g P g^T) with g = dD/dy by central
     differences (1 m, 1 mm/s). P6 all zero gives sigma_D = 0 without the differences."""
-    a, ex, ey, _, _, u = _elements(y, c[0])
-    d = _drift(y, t, c)
+    a, ex, ey, _, raan, u = _elements(y, c[0])
+    d = _drift_of(raan, u, t, c)
     has_cov = False
     for i in range(6):
         if P6[i, i] > 0.0:

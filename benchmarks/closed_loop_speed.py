@@ -68,19 +68,15 @@ _CHILD_FORECAST = r"""
 import json, sys, time
 from dataclasses import replace
 from analytics.closed_loop import SimulationConfig, simulate
-from analytics.scenario import Scenario, build_controller, ddot_model, load_profile
-from models import satellite as satellite_mod
-from models.reference import design_reference
+from analytics.scenario import Scenario, build_controller, ddot_model, scenario_inputs
 fc, band, seed, learn = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), sys.argv[4] == "1"
 sc = Scenario(law="nlp-mpc", profile="moderate", forecast=fc, deadband_m=band, days=365.0, seed=seed)
 w, c = time.perf_counter(), time.process_time()
-sat, ref = satellite_mod.preset(sc.satellite), design_reference(14, 9, 26, 10.5)
-truth = load_profile(sc.profile, sc.epoch, sc.days)
-forecast = load_profile(sc.forecast, sc.epoch, sc.days)
-ctl = build_controller(sc, ref, ddot_model(sc.ddot, forecast, sat, ref, sc.epoch, sc.days))
+sat, ref, epoch, truth, forecast = scenario_inputs(sc)  # as run_scenario
+ctl = build_controller(sc, ref, ddot_model(sc.ddot, forecast, sat, ref, epoch, sc.days))
 ctl.settings = replace(ctl.settings, learn_ddot_ratio=learn)  # run_scenario's controller, learning on or off
 cfg = SimulationConfig(days=sc.days, deadband_m=sc.deadband_m, navigation=sc.navigation, seed=sc.seed)
-res = simulate(cfg, ctl, truth, sat, ref, sc.epoch, forecast_profile=forecast)
+res = simulate(cfg, ctl, truth, sat, ref, epoch, forecast_profile=forecast)
 s = res.summary
 print("RESULT " + json.dumps({"wall_s": time.perf_counter() - w, "cpu_s": time.process_time() - c,
                               "count": s["maneuver_count"], "days_outside": s["time_outside_band_s"] / 86400.0,
