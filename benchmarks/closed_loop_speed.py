@@ -12,14 +12,15 @@ baseline's CPU seconds over today's.
     PYTHONPATH=. python -m benchmarks.closed_loop_speed [--baseline efbbd86] [--reps 1] \
         [--cases nlp3900,nlp100,galski] [--out benchmarks/results/closed_loop_speed.md]
 
-``--out`` rewrites the table part of the file and keeps its notes from the heading "## What changed" on.
+``--out`` rewrites the table part of the file and keeps its notes from the line "<!-- notes: ... -->" on.
 
 Forecast-error runs (``--forecast-seeds 1,2,...``, issue 18): nlp-mpc years at ±1 km on the moderate truth with
 the controller's forecast wrong by a flux scale of 0.8 or 1.2 (``moderate@scale=k``) or a 9-day phase shift of
 the 27-day oscillation (``moderate@shift=9``), each seed once with the D'' ratio learning
-(``MpcSettings.learn_ddot_ratio``) and once without it, in this tree and the same run (``--workers`` subprocesses
-at a time). Reported: count, its ratio to the count lower bound of the truth's D'' (``planner.bounds``, the
-mean-element D'' of the truth profile at the reference a, hourly), days outside the band.
+(``MpcSettings.learn_ddot_ratio``) and once without it (``--forecast-learning on``: with it only), in this tree and
+the same run (``--workers`` subprocesses at a time; ``--forecast-days`` shortens them). ``--baseline`` also takes a
+directory holding the baseline tree. Reported: count, its ratio to the count lower bound of the truth's D''
+(``planner.bounds``, the mean-element D'' of the truth profile at the reference a, hourly), days outside the band.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-_NOTES = "## What changed"  # --out: from this heading on, the file's notes are kept
+_NOTES = "<!-- notes: from here on kept by closed_loop_speed --out -->"  # --out keeps the file from this line on
 
 # key: (label, law, band m, target s of work)
 CASES: dict[str, tuple[str, str, float, float]] = {
@@ -70,7 +71,8 @@ from dataclasses import replace
 from analytics.closed_loop import SimulationConfig, simulate
 from analytics.scenario import Scenario, build_controller, ddot_model, scenario_inputs
 fc, band, seed, learn = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), sys.argv[4] == "1"
-sc = Scenario(law="nlp-mpc", profile="moderate", forecast=fc, deadband_m=band, days=365.0, seed=seed)
+days = float(sys.argv[5]) if len(sys.argv) > 5 else 365.0
+sc = Scenario(law="nlp-mpc", profile="moderate", forecast=fc, deadband_m=band, days=days, seed=seed)
 w, c = time.perf_counter(), time.process_time()
 sat, ref, epoch, truth, forecast = scenario_inputs(sc)  # as run_scenario
 ctl = build_controller(sc, ref, ddot_model(sc.ddot, forecast, sat, ref, epoch, sc.days))
@@ -125,7 +127,7 @@ def _run_child(code: str, args: list[str], tree: Path = ROOT) -> dict[str, Any]:
     raise RuntimeError(f"{' '.join(args)} failed:\n{proc.stderr[-3000:]}")
 
 
-def forecast_runs(seeds: list[int], workers: int, both: bool = True) -> list[str]:
+def forecast_runs(seeds: list[int], workers: int, both: bool = True, days: float = 365.0) -> list[str]:
     """The forecast-error table (markdown lines): learning on and off side by side per forecast and seed (``both``),
     or with learning only."""
     from concurrent.futures import ThreadPoolExecutor
@@ -134,17 +136,17 @@ def forecast_runs(seeds: list[int], workers: int, both: bool = True) -> list[str
     jobs = [(fc, seed, learn) for fc in FORECASTS for seed in seeds for learn in modes]
     with ThreadPoolExecutor(max(1, workers)) as ex:
         futs = {j: ex.submit(_run_child, _CHILD_FORECAST, [j[0], str(FORECAST_BAND_M), str(j[1]), "1" if j[2]
-                                                            else "0"]) for j in jobs}
+                                                            else "0", str(days)]) for j in jobs}
         res = {j: f.result() for j, f in futs.items()}
     for j, r in res.items():
         print(f"forecast {j}: {json.dumps(r)}", file=sys.stderr, flush=True)
-    bound = truth_count_bound(FORECAST_BAND_M)
+    bound = truth_count_bound(FORECAST_BAND_M, days)
     if not both:
-        return _forecast_table_learning(res, seeds, bound)
-    lines = [f"## Forecast-error runs (nlp-mpc, moderate truth, ±{FORECAST_BAND_M:g} m, 365 days)", "",
-             f"Count lower bound of the truth's D'' over the year: **{bound}** (the ratio's denominator; issue 18 "
-             "target: count ≤ 1.2 × bound and 0 days outside with learning). Each cell: without → with the learnt "
-             "D'' ratio (`MpcSettings.learn_ddot_ratio`), same tree, same run, same seed.", "",
+        return _forecast_table_learning(res, seeds, bound, days)
+    lines = [f"## Forecast-error runs (nlp-mpc, moderate truth, ±{FORECAST_BAND_M:g} m, {days:g} days)", "",
+             f"Count lower bound of the truth's D'' over the {days:g} days: **{bound}** (the ratio's denominator; "
+             "issue 18 target: count ≤ 1.2 × bound and 0 days outside with learning). Each cell: without → with the "
+             "learnt D'' ratio (`MpcSettings.learn_ddot_ratio`), same tree, same run, same seed.", "",
              "| forecast | seed | count | count / bound | days outside | learnt ratio at the end | CPU s |",
              "|---|---|---|---|---|---|---|"]
     for fc in FORECASTS:
@@ -162,10 +164,10 @@ def forecast_runs(seeds: list[int], workers: int, both: bool = True) -> list[str
 
 
 def _forecast_table_learning(res: dict[tuple[str, int, bool], dict[str, Any]], seeds: list[int],
-                             bound: int) -> list[str]:
-    lines = [f"## Forecast-error runs (nlp-mpc, moderate truth, ±{FORECAST_BAND_M:g} m, 365 days)", "",
-             f"Count lower bound of the truth's D'' over the year: **{bound}** (the ratio's denominator; issue 18 "
-             "target: count ≤ 1.2 × bound and 0 days outside). With the learnt D'' ratio "
+                             bound: int, days: float) -> list[str]:
+    lines = [f"## Forecast-error runs (nlp-mpc, moderate truth, ±{FORECAST_BAND_M:g} m, {days:g} days)", "",
+             f"Count lower bound of the truth's D'' over the {days:g} days: **{bound}** (the ratio's denominator; "
+             "issue 18 target: count ≤ 1.2 × bound and 0 days outside). With the learnt D'' ratio "
              "(`MpcSettings.learn_ddot_ratio`, the default) only.", "",
              "| forecast | seed | count | count / bound | days outside | learnt ratio at the end | CPU s |",
              "|---|---|---|---|---|---|---|"]
@@ -181,7 +183,10 @@ def _forecast_table_learning(res: dict[tuple[str, int, bool], dict[str, Any]], s
 
 
 def baseline_tree(rev: str) -> Path:
-    """The baseline revision's files (``git archive``), extracted once into the temporary directory."""
+    """The baseline revision's files (``git archive``), extracted once into the temporary directory (a directory
+    given instead of a revision: that tree as it is)."""
+    if Path(rev).is_dir():
+        return Path(rev)
     full = subprocess.run(["git", "rev-parse", rev], cwd=ROOT, check=True, capture_output=True,
                           text=True).stdout.strip()
     dest = Path(tempfile.gettempdir()) / f"trackkeeper-baseline-{full[:12]}"
@@ -218,6 +223,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", default=None, help="also write the markdown here")
     ap.add_argument("--forecast-seeds", default="", help="seeds of the forecast-error runs (none: not run)")
     ap.add_argument("--workers", type=int, default=2, help="forecast-error runs at a time")
+    ap.add_argument("--forecast-days", type=float, default=365.0, help="length of the forecast-error runs")
     ap.add_argument("--forecast-learning", choices=("both", "on"), default="both",
                     help="forecast-error runs without and with the D'' ratio learning, or with it only")
     args = ap.parse_args(argv)
@@ -270,7 +276,7 @@ def main(argv: list[str] | None = None) -> None:
         *rows, "",
     ]
     if seeds:
-        lines += forecast_runs(seeds, args.workers, args.forecast_learning == "both")
+        lines += forecast_runs(seeds, args.workers, args.forecast_learning == "both", args.forecast_days)
     text = "\n".join(lines)
     print(text)
     if args.out:
