@@ -19,6 +19,12 @@
 * :class:`PlanGate` — synchronous plans: a bounded number in flight per server (429 beyond it) and
   the Idempotency-Key claimed in the database *before* any work, so concurrent requests with one key
   wait for the one computation and a different body is refused at once.
+* :class:`Admission` — the case checks of admission (``analytics.case.build_case``: the initial state
+  propagated against the reference, ~40 ms of CPU per request; profile data against the span) run in
+  a small pool of admission *processes* (spawn, niced ``ADMISSION_NICE``), never in the server's
+  threads: 80 admissions at once would otherwise hold the server's GIL for seconds, and ``/healthz``
+  and reads wait behind them (measured: loop lag max 216 ms, health p99 ~200 ms; benchmarks/load.py).
+  A verdict is cached per request (a retry with the same body is not checked twice).
 * Job functions have the signature ``fn(inputs: dict, ctx: JobContext) -> dict`` (JSON in, JSON out)
   and must be module-level (they travel to the workers by reference, module and name).
 """
@@ -28,6 +34,7 @@ from __future__ import annotations
 import importlib
 import logging
 import math
+import multiprocessing
 import os
 import queue
 import signal
@@ -36,7 +43,10 @@ import threading
 import time
 import traceback
 import uuid
+from collections import OrderedDict
 from collections.abc import Callable, Mapping
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -44,6 +54,7 @@ from distributed.diagnostics.plugin import WorkerPlugin
 
 from analytics.outcome import JobContext, JobFn
 from api.storage import JobRow, Storage, StorageError, StorageWriteError
+from models.errors import InputError
 
 log = logging.getLogger("trackkeeper.jobs")
 
@@ -409,8 +420,6 @@ class JobRunner:
             return
         if _cancelled(exc):
             return
-        from models.errors import InputError
-
         etype = "input_error" if isinstance(exc, InputError) else type(exc).__name__
         if not isinstance(exc, InputError):
             log.error("job %s failed: %s", job_id, "".join(traceback.format_exception(exc)))
@@ -658,3 +667,104 @@ class PlanGate:
             raise
         finally:
             engine.where.pop(key, None)
+
+
+# --------------------------------------------------------------------------------------------------
+# admission checks (in their own processes: the server's GIL stays with health, reads and I/O)
+# --------------------------------------------------------------------------------------------------
+ADMISSION_NICE = 5  # admission processes: behind the event loop (nice 0), ahead of the workers (nice +10)
+ADMISSION_CACHE = 1024  # verdicts kept (request JSON + span -> None or the InputError message)
+ADMISSION_WARM = ("numpy", "scipy.integrate", "models.truth", "models.mean_elements", "analytics.case")
+
+
+def _admission_init() -> None:
+    """Admission process start-up: lower priority, the heavy imports."""
+    try:
+        os.nice(ADMISSION_NICE)
+    except OSError:  # pragma: no cover - not allowed: the default priority
+        pass
+    for name in ADMISSION_WARM:
+        try:
+            importlib.import_module(name)
+        except ImportError:  # pragma: no cover - a missing optional module only costs the warm-up
+            pass
+
+
+def check_case(spec_type: type[Any], spec_json: str, span_days: float) -> str | None:
+    """The checks the worker would make on the case, in an admission process: ``None`` if the case can be
+    built (profile data cover ``span_days``, initial state near the reference node...), else the
+    InputError message (the exception itself is not sent back: its message is all the 422 needs)."""
+    from analytics.case import build_case, build_profile
+    from analytics.schema import PresetProfile
+
+    spec = spec_type.model_validate_json(spec_json)
+    try:
+        build_case(spec, with_profile=False)
+        if not isinstance(spec.solar_profile, PresetProfile):  # data that may end before the span does
+            build_profile(spec, span_days)
+    except InputError as exc:
+        return str(exc)
+    return None
+
+
+class Admission:
+    """A pool of ``processes`` admission processes (created at start, warmed up in the background)."""
+
+    def __init__(self, processes: int) -> None:
+        self.processes = max(1, int(processes))
+        self._lock = threading.Lock()
+        self._verdicts: OrderedDict[tuple[str, str, float], str | None] = OrderedDict()
+        self._pool: ProcessPoolExecutor | None = None
+        self._closed = False
+        self._new_pool()
+
+    def _new_pool(self) -> ProcessPoolExecutor:
+        pool = ProcessPoolExecutor(max_workers=self.processes, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_admission_init)
+        for _ in range(self.processes):  # start the processes now (imports), not at the first request
+            pool.submit(os.getpid)
+        self._pool = pool
+        return pool
+
+    def run(self, fn: Callable[..., Any], *args: Any) -> Any:
+        """``fn(*args)`` in an admission process (module-level ``fn``); a pool broken by a dead process is
+        replaced and the call made once more."""
+        for attempt in (0, 1):
+            with self._lock:
+                if self._closed:
+                    raise WorkLost("the server is shutting down; retry shortly")
+                pool = self._pool if self._pool is not None else self._new_pool()
+            try:
+                return pool.submit(fn, *args).result()
+            except BrokenProcessPool:
+                with self._lock:
+                    if self._pool is pool:
+                        self._pool = None
+                pool.shutdown(wait=False, cancel_futures=True)
+                if attempt:
+                    raise WorkLost("the admission process died twice on this request; retry") from None
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def check(self, spec: Any, span_days: float) -> None:
+        """InputError (the message the worker would raise) if the case of ``spec`` cannot be built."""
+        key = (f"{type(spec).__module__}.{type(spec).__qualname__}", spec.model_dump_json(), float(span_days))
+        with self._lock:
+            hit = key in self._verdicts
+            verdict = self._verdicts.get(key)
+            if hit:
+                self._verdicts.move_to_end(key)
+        if not hit:
+            verdict = self.run(check_case, type(spec), key[1], float(span_days))
+            with self._lock:
+                self._verdicts[key] = verdict
+                while len(self._verdicts) > ADMISSION_CACHE:
+                    self._verdicts.popitem(last=False)
+        if verdict is not None:
+            raise InputError(verdict)
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)  # its processes end on their own

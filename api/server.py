@@ -26,13 +26,16 @@ body is an :class:`~api.schemas.ErrorResponse`, 422s listing field, value and al
 first, with the closest known name; long inputs described, not echoed); a body not sent as JSON is 415 naming
 ``Content-Type``. HEAD is answered on every GET route, OPTIONS with the path's ``Allow`` list. Handlers hold no
 logic: they call :class:`api.service.PlanService`. Plans wait for their computation in their own thread pool, so health
-and reads never queue behind them; a plan whose client disconnects is stopped. The ASGI middlewares (body limit,
-OPTIONS/HEAD) are in api/middleware.py.
+and reads never queue behind them; their admission checks (case and profile, ~40 ms of CPU each) run in admission
+processes (``api.jobs.Admission``), so a burst of plans does not hold this process's GIL either (benchmarks/load.py
+``--engine``: ``/healthz`` p99 under an 80-plan burst); a plan whose client disconnects is stopped. The ASGI
+middlewares (body limit, OPTIONS/HEAD) are in api/middleware.py.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import hmac
 import json
 import logging
@@ -457,6 +460,7 @@ def create_app(settings: Settings | None = None, registry: Registry | None = Non
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.plan_limiter = anyio.CapacityLimiter(cfg.max_queued_jobs + 8)
         await anyio.to_thread.run_sync(service.start)
+        gc.freeze()  # the start-up's objects (imports, registry, engine) out of the collector's way: shorter pauses
         restore = _drain_on_signals(service)
         try:
             yield

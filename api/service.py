@@ -43,12 +43,11 @@ from typing import Any
 
 from pydantic import BaseModel
 
-from analytics.case import build_case, build_profile
 from analytics.outcome import JobContext, JobFn, StrategyFn
 from analytics.plan_path import Registry, execute_plan, run_strategy
 from analytics.plan_result import API_VERSION, request_hash
 from analytics.registry import default_registry
-from api.jobs import Conflict, JobRunner, PlanGate, QueueFull, WorkLost
+from api.jobs import Admission, Conflict, JobRunner, PlanGate, QueueFull, WorkLost, check_case
 from api.schemas import (
     DAYS_PER_YEAR,
     MIN_HORIZON_DAYS,
@@ -65,7 +64,6 @@ from api.schemas import (
     PlanRequest,
     PlanResponse,
     PlanResult,
-    PresetProfile,
     field_of_message,
 )
 from api.settings import Settings
@@ -151,6 +149,7 @@ class PlanService:
         self._storage: Storage | None = None
         self._runner: JobRunner | None = None
         self._gate: PlanGate | None = None
+        self._admission: Admission | None = None  # the case checks, in admission processes (api/jobs.py)
         self.recovered: dict[str, int] = {"interrupted": 0, "requeued": 0}
 
     # --- lifecycle ---------------------------------------------------------------------------------
@@ -173,6 +172,7 @@ class PlanService:
         self._storage = storage
         self._runner = runner
         self._gate = PlanGate(runner, storage, self.settings.max_queued_jobs, self.settings.retry_after_s)
+        self._admission = Admission(self.settings.admission_processes)
         runner.wake()
         atexit.register(self._hand_back_at_exit)
 
@@ -190,6 +190,9 @@ class PlanService:
         if self._gate is not None:
             grace = self._gate.grace_left(grace)
             self._gate.stopping.set()
+        if self._admission is not None:
+            self._admission.close()
+            self._admission = None
         if self._runner is not None:
             handed = self._runner.shutdown(grace)
             if handed:
@@ -372,6 +375,11 @@ class PlanService:
             self._strategy(name, ["body", "strategies", k])
         return self._submit_job("comparison", req, idempotency_key)
 
+    def _queue_full(self, kind: str, limit: int) -> QueueFull:
+        return QueueFull(f"{limit} {kind} jobs are queued or running, the limit of this server "
+                         f"(max_queued_jobs = {limit}); retry later or cancel one (DELETE /v1/jobs/{{id}})",
+                         self.settings.retry_after_s)
+
     def _submit_job(self, kind: str, req: BaseModel, idempotency_key: str | None) -> tuple[JobResponse, bool]:
         """Queue a job (202): the key and the row in one transaction, at most ``max_queued_jobs`` per kind."""
         jk = self.registry.job_kinds.get(kind)
@@ -383,6 +391,9 @@ class PlanService:
             replay = self._replay(f"jobs:{kind}", idempotency_key, h)
             if replay is not None:
                 return self.get_job(replay), True
+        limit = self.settings.max_queued_jobs
+        if self.storage.active_jobs(kind) >= limit:  # a full queue answers at once, before the case checks
+            raise self._queue_full(kind, limit)
         if isinstance(req, BudgetRequest):
             total_days = req.years * DAYS_PER_YEAR
             if not total_days >= MIN_HORIZON_DAYS:
@@ -396,28 +407,28 @@ class PlanService:
         if self.gate.draining:
             raise WorkLost("the server is shutting down; retry shortly", self.settings.retry_after_s)
         job_id = f"job_{uuid.uuid4().hex}"
-        limit = self.settings.max_queued_jobs
         try:
             stored, created = self.storage.insert_job(job_id, kind, {"request": req.model_dump(mode="json")}, h,
                                                       idempotency_key, max_active=limit)
         except IdempotencyConflict as exc:
             raise self._conflict(exc) from exc
         except ActiveLimit as exc:
-            raise QueueFull(f"{exc.active} {kind} jobs are queued or running, the limit of this server "
-                            f"(max_queued_jobs = {limit}); retry later or cancel one (DELETE /v1/jobs/{{id}})",
-                            self.settings.retry_after_s) from exc
+            raise self._queue_full(kind, limit) from exc
         if created:
             self.runner.wake()
         return self.get_job(stored), not created
 
-    @staticmethod
-    def _admit(spec: PlanRequest, span_days: float, loc: Sequence[str | int]) -> None:
+    def _admit(self, spec: PlanRequest, span_days: float, loc: Sequence[str | int]) -> None:
         """The checks the worker would make on the case (profile data cover the span, initial state near
-        the reference node...), made here so a bad request is a 422 before any work or stored job."""
+        the reference node...), made here so a bad request is a 422 before any work or stored job. They run
+        in an admission process (``api.jobs.Admission``), not in this one: health and reads never wait."""
         try:
-            build_case(spec, with_profile=False)
-            if not isinstance(spec.solar_profile, PresetProfile):  # data that may end before the span does
-                build_profile(spec, span_days)
+            if self._admission is not None:
+                self._admission.check(spec, span_days)
+            else:  # not started (a service driven in-process): the same check here
+                msg = check_case(type(spec), spec.model_dump_json(), span_days)
+                if msg is not None:
+                    raise InputError(msg)
         except InputError as exc:
             raise input_error_rejection(exc, loc) from exc
 

@@ -18,6 +18,7 @@ environment variable               field                           default
                                                                   ``tcp://HOST:PORT``: that cluster
 ``TRACKKEEPER_TASK_RETRIES``       ``task_retries``                2 (a task survives 2 dead workers)
 ``TRACKKEEPER_JOB_SLOTS``          ``job_slots``                   unset: worker threads - 1 (min 1)
+``TRACKKEEPER_ADMISSION_PROCESSES`` ``admission_processes``      1 process for the admission checks
 ``TRACKKEEPER_MAX_QUEUED_JOBS``    ``max_queued_jobs``             32 per kind (plans in flight too)
 ``TRACKKEEPER_RETRY_AFTER_S``      ``retry_after_s``               30 s (``Retry-After`` of 429/503)
 ``TRACKKEEPER_PLAN_TIMEOUT_S``     ``plan_timeout_s``              600 s (the computation is stopped)
@@ -61,6 +62,8 @@ class Settings(BaseSettings):
                                   description="address of an existing Dask scheduler; unset: embedded cluster")
     task_retries: int = Field(default=2, ge=0, le=10, description="dead workers a task may survive")
     job_slots: int | None = Field(default=None, ge=1, le=1024, description="jobs running at once")
+    admission_processes: int = Field(default=1, ge=1, le=64,
+                                     description="processes running the admission checks (case, profile)")
     max_queued_jobs: int = Field(default=32, ge=1, le=100_000, description="queued + running jobs per kind")
     retry_after_s: float = Field(default=30.0, gt=0.0, le=3600.0, allow_inf_nan=False)
     plan_timeout_s: float = Field(default=600.0, gt=0.0, le=86400.0, allow_inf_nan=False)

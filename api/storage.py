@@ -416,6 +416,12 @@ class Storage:
                       "VALUES (?, ?, 'queued', 0, 'queued', ?, ?, ?)", (job_id, kind, text, now, now))
         return job_id, True
 
+    def active_jobs(self, kind: str) -> int:
+        """Queued + running jobs of ``kind`` (a read: ``insert_job`` makes the binding check)."""
+        r = self._reader().execute("SELECT COUNT(*) FROM jobs WHERE kind = ? AND status IN ('queued', 'running')",
+                                   (kind,)).fetchone()
+        return int(r[0])
+
     def get_job(self, job_id: str) -> JobRow | None:
         r = self._reader().execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return None if r is None else _job_row(r)

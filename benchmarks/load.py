@@ -333,6 +333,42 @@ def _fmt_ms(xs: list[float]) -> str:
     return f"{p50:.0f} / {p99:.0f} / {mx:.0f}"
 
 
+async def _plan_codes(base: str, n: int, horizon_days: float, timeout_s: float) -> list[int]:
+    """``n`` plan POSTs at once from one asyncio client (one connection each); the status codes (-1: no answer)."""
+    limits = httpx.Limits(max_connections=n, max_keepalive_connections=n)
+    async with httpx.AsyncClient(base_url=base, timeout=timeout_s, limits=limits) as client:
+        async def one(k: int) -> int:
+            try:
+                return (await client.post("/v1/plans", json=plan_body(k, horizon_days))).status_code
+            except httpx.HTTPError:
+                return -1
+
+        return list(await asyncio.gather(*(one(k) for k in range(n))))
+
+
+def health_under_burst(srv: Server, n: int, timeout_s: float, tmp: Path
+                       ) -> tuple[list[float], int, list[float], dict[int, int], float]:
+    """``/healthz`` sampled every 20 ms from a second process during a burst of ``n`` plan POSTs (10-day kuga,
+    distinct bodies) sent by one asyncio client in this one (the burst's threads parsing large plan bodies
+    would otherwise delay a sampler here). Returns the health latencies (s), their errors, the sampler's own
+    wake-up overshoot of its 20 ms sleeps (s: the CPU the machine left the client, not the server's doing),
+    the plans' status counts and the burst's wall time (s)."""
+    stop_file, hz_file = tmp / f"hz-{srv.port}.stop", tmp / f"hz-{srv.port}.json"
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    sampler = subprocess.Popen([sys.executable, "-m", "benchmarks.load", "--health-sampler", srv.base,
+                                "--result-file", str(hz_file), "--stop-file", str(stop_file)], cwd=ROOT, env=env)
+    time.sleep(2.0)
+    t0 = time.perf_counter()
+    codes = asyncio.run(_plan_codes(srv.base, n, 10.0, timeout_s))
+    wall = time.perf_counter() - t0
+    stop_file.touch()
+    sampler.wait(timeout=60.0)
+    sampled = json.loads(hz_file.read_text())
+    by_code = {c: codes.count(c) for c in sorted(set(codes))}
+    return sampled["latencies"], int(sampled["errors"]), sampled["wake"], by_code, wall
+
+
 def engine_phases(tmp: Path, args: argparse.Namespace) -> list[str]:
     from concurrent.futures import ThreadPoolExecutor
 
@@ -346,24 +382,7 @@ def engine_phases(tmp: Path, args: argparse.Namespace) -> list[str]:
                            args.timeout_s)[1] for k in range(3)]
         idle_s = float(np.median(idle))
 
-        # /healthz during a burst of plan POSTs, sampled from a second process (the burst's 80 client threads
-        # reading large plan bodies would otherwise delay the sampler in this one: measured, 0.5 s at p99)
-        stop_file, hz_file = tmp / "hz.stop", tmp / "hz.json"
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-        sampler = subprocess.Popen([sys.executable, "-m", "benchmarks.load", "--health-sampler", srv.base,
-                                    "--result-file", str(hz_file), "--stop-file", str(stop_file)], cwd=ROOT, env=env)
-        time.sleep(2.0)
-        t0 = time.perf_counter()
-        with ThreadPoolExecutor(args.engine_burst) as ex:
-            codes = list(ex.map(lambda k: _post_plan(srv.base, plan_body(k, 10.0), args.timeout_s)[0],
-                                range(args.engine_burst)))
-        burst_wall = time.perf_counter() - t0
-        stop_file.touch()
-        sampler.wait(timeout=60.0)
-        sampled = json.loads(hz_file.read_text())
-        hz, hz_err = sampled["latencies"], [sampled["errors"]]
-        by_code = {c: codes.count(c) for c in sorted(set(codes))}
+        hz, hz_err, wake, by_code, burst_wall = health_under_burst(srv, args.engine_burst, args.timeout_s, tmp)
 
         # 20 concurrent same-key POSTs: worker CPU against one plan's
         one_body = plan_body(7777, 30.0)
@@ -401,7 +420,8 @@ def engine_phases(tmp: Path, args: argparse.Namespace) -> list[str]:
               "default limits (max_queued_jobs 32 per kind, one job slot: the other worker is kept for plans).", "",
               "| target | measured | |", "|---|---|---|",
               f"| `/healthz` p99 ≤ 100 ms under an {args.engine_burst}-request plan burst | p50 / p99 / max "
-              f"{_fmt_ms(hz)} ms over {len(hz)} samples, {hz_err[0]} errors | plans: {json.dumps(by_code)} "
+              f"{_fmt_ms(hz)} ms over {len(hz)} samples, {hz_err} errors (the sampler's own 20 ms sleeps ended late "
+              f"by p50 / p99 / max {_fmt_ms(wake)} ms) | plans: {json.dumps(by_code)} "
               f"in {burst_wall:.1f} s (429 = beyond the bound, answered at once) |",
               f"| 20 concurrent same-key POSTs: worker CPU ≤ 1.5 × one plan's | {same_cpu:.2f} s vs {one_cpu:.2f} s "
               f"= **{same_cpu / max(one_cpu, 1e-9):.2f} ×** | statuses {same_codes}, latency p50 / p99 / max "
@@ -529,6 +549,7 @@ def _schemathesis_live(base: str, scale: float) -> tuple[dict[tuple[str, int], i
 def health_sampler(base: str, result_file: str, stop_file: str) -> None:
     """``GET /healthz`` every 20 ms until ``stop_file`` exists (at most 10 minutes); latencies to JSON."""
     lat: list[float] = []
+    wake: list[float] = []  # s, how late each 20 ms sleep ended (the sampler's own CPU wait)
     errors = 0
     t_end = time.monotonic() + 600.0
     with httpx.Client(base_url=base, timeout=30.0) as c:
@@ -540,8 +561,10 @@ def health_sampler(base: str, result_file: str, stop_file: str) -> None:
                 ok = False
             lat.append(time.perf_counter() - t)
             errors += 0 if ok else 1
+            t = time.perf_counter()
             time.sleep(0.02)
-    Path(result_file).write_text(json.dumps({"latencies": lat, "errors": errors}))
+            wake.append(max(0.0, time.perf_counter() - t - 0.02))
+    Path(result_file).write_text(json.dumps({"latencies": lat, "errors": errors, "wake": wake}))
 
 
 def main(argv: list[str] | None = None) -> int:

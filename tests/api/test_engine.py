@@ -429,9 +429,10 @@ _RAAN0 = {"kind": "elements", "epoch": "2001-01-01T00:00:00Z", "semi_major_axis_
 
 
 def test_bad_cases_rejected_before_any_work(tmp_path: Path, gate: Path) -> None:
-    """Issue 19 finding 7: a CelesTrak profile past 2041-10-01 and an elements state with RAAN 0 were accepted
-    with 202 and failed in the worker, leaving a stored failed job; ``years: 5e-324`` was a job that
-    succeeded with 0 periods. The gate stays closed: a request that reached a worker would hang."""
+    """Issue 19 finding 7: a CelesTrak profile past 2041-10-01, an elements state with RAAN 0, galski with a
+    0.05-day horizon and nlp with ``fuel_budget_kg`` 0 were accepted with 202 (or 422 after 15 s of work) and
+    failed in the worker, leaving a stored failed job; ``years: 5e-324`` was a job that succeeded with 0
+    periods. The gate stays closed: a request that reached a worker would hang."""
     with TestClient(_app(tmp_path / "data")) as c:
         past = {"horizon_days": 30.0, "initial_state": {"kind": "on_reference", "epoch": "2041-09-20T00:00:00Z"},
                 "solar_profile": {"kind": "celestrak", "start": "2041-09-20", "end": "2041-12-31"}}
@@ -440,7 +441,11 @@ def test_bad_cases_rejected_before_any_work(tmp_path: Path, gate: Path) -> None:
                  ("/v1/budgets", {"years": 0.2, "scenario": {"horizon_days": 10.0, "initial_state": _RAAN0}}, "raan"),
                  ("/v1/plans", {"horizon_days": 10.0, "initial_state": _RAAN0}, "raan"),
                  ("/v1/plans", past, "2041-10-01"),
-                 ("/v1/budgets", {"years": 5e-324}, "years")]
+                 ("/v1/budgets", {"years": 5e-324}, "years"),
+                 ("/v1/plans", {"strategy": "galski", "horizon_days": 0.05}, "galski"),
+                 ("/v1/budgets", {"years": 0.2, "scenario": {"strategy": "galski", "horizon_days": 0.05}}, "galski"),
+                 ("/v1/plans", {"strategy": "nlp", "horizon_days": 10.0, "fuel_budget_kg": 0}, "fuel_budget_kg"),
+                 ("/v1/comparisons", {"scenario": {"horizon_days": 10.0, "fuel_budget_kg": 0}}, "fuel_budget_kg")]
         for url, body, word in cases:
             r = c.post(url, content=json.dumps(body), headers={"Content-Type": "application/json"})
             assert r.status_code == 422, (url, r.text)
@@ -560,6 +565,26 @@ def test_unusable_data_dir_is_one_line(tmp_path: Path) -> None:
         assert p.returncode == 2 and len(lines) == 1 and str(d) in lines[0], p.stderr
 
 
+def _no_file_growth() -> None:  # preexec_fn: every write that grows a file fails with EFBIG (a full disk)
+    import resource
+
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (0, 0))
+
+
+def test_full_data_dir_at_start_is_one_line(tmp_path: Path) -> None:
+    """Issue 19 finding 12, the full disk: no file may grow (RLIMIT_FSIZE 0, the kernel's EFBIG as a full
+    disk would answer ENOSPC), so the new database cannot be written; one line naming it, exit 2."""
+    d = tmp_path / "full"
+    d.mkdir()
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "TRACKKEEPER_DATA_DIR": str(d), "PYTHONDONTWRITEBYTECODE": "1"}
+    p = subprocess.run([sys.executable, "-m", "api.server", "--port", str(_free_port())], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=60, preexec_fn=_no_file_growth)
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert p.returncode == 2 and len(lines) == 1, p.stderr
+    assert str(d / "trackkeeper.sqlite3") in lines[0] and "cannot be opened for writing" in lines[0], lines
+
+
 def test_storage_migrates_a_version_1_database(tmp_path: Path) -> None:
     """The jobs table of schema 1 (no 'cancelled' status) is rebuilt with its rows."""
     con = sqlite3.connect(tmp_path / "trackkeeper.sqlite3")
@@ -620,3 +645,60 @@ def test_embedded_workers_compute_below_the_event_loop() -> None:
         assert seen and all(v == min(19, mine + WORKER_NICE) for v in seen.values()), (mine, seen)
     finally:
         eng.close()
+
+
+# --------------------------------------------------------------------------------------------------
+# finding 5, the server process: admission's case checks run in admission processes
+# --------------------------------------------------------------------------------------------------
+def test_case_checks_run_outside_the_server_process(tmp_path: Path, gate: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 19 finding 5, measured again with the Dask engine: /healthz p99 ~200 ms under an 80-plan burst,
+    the server's GIL held by 80 admissions (``build_case`` propagates the initial state, ~40 ms of CPU each;
+    benchmarks/load.py). The checks now run in an admission process: ``build_case`` replaced in *this*
+    process is never called, yet the RAAN-0 state is still refused with the real check's message; a full
+    job queue is 429 before any check (the 3,000-budget backlog phase). The gate stays closed."""
+    import analytics.case
+    import api.service
+
+    calls: list[str] = []
+
+    def spy(*args: Any, **kwargs: Any) -> Any:
+        calls.append("build_case")
+        raise AssertionError("build_case ran in the server process")
+
+    monkeypatch.setattr(analytics.case, "build_case", spy)
+    monkeypatch.setattr(api.service, "build_case", spy, raising=False)  # where the former service called it
+    with TestClient(_app(tmp_path / "data", max_queued_jobs=1)) as c:
+        r = c.post("/v1/plans", json={"horizon_days": 10.0, "initial_state": _RAAN0})
+        assert r.status_code == 422 and "raan" in r.json()["message"], r.text
+        first = c.post("/v1/budgets", json={"years": 0.05, "scenario": {"horizon_days": 10.0}})
+        assert first.status_code == 202, first.text
+        full = c.post("/v1/budgets", json={"years": 0.2, "scenario": {"horizon_days": 10.0, "initial_state": _RAAN0}})
+        assert full.status_code == 429 and full.json()["error"] == "queue_full", full.text
+        assert c.get("/healthz").status_code == 200
+    assert calls == []
+
+
+def test_admission_process_death_is_survived() -> None:
+    """A dead admission process (OOM, kill -9) breaks its pool; the next check gets a new pool and the same
+    verdict as ``analytics.case.build_case`` run here (the authority: the worker builds the case with it)."""
+    from analytics.case import build_case
+    from api.jobs import Admission
+    from models.errors import InputError
+
+    bad = PlanRequest.model_validate({"horizon_days": 10.0, "initial_state": _RAAN0})
+    with pytest.raises(InputError) as here:
+        build_case(bad, with_profile=False)
+    adm = Admission(1)
+    try:
+        pid = adm.run(os.getpid)
+        assert pid != os.getpid()
+        os.kill(pid, signal.SIGKILL)
+        time.sleep(0.5)
+        with pytest.raises(InputError) as there:
+            adm.check(bad, 10.0)
+        assert str(there.value) == str(here.value)
+        assert adm.run(os.getpid) not in (pid, os.getpid())  # a new process
+        adm.check(PlanRequest.model_validate({"horizon_days": 10.0}), 10.0)  # a good case passes
+    finally:
+        adm.close()
