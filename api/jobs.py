@@ -677,8 +677,17 @@ ADMISSION_CACHE = 1024  # verdicts kept (request JSON + span -> None or the Inpu
 ADMISSION_WARM = ("numpy", "scipy.integrate", "models.truth", "models.mean_elements", "analytics.case")
 
 
-def _admission_init() -> None:
-    """Admission process start-up: lower priority, the heavy imports."""
+def _exit_with_parent(parent: int) -> None:
+    """An admission process ends when the server does (a SIGKILLed server leaves no admission process)."""
+    while os.getppid() == parent:
+        time.sleep(1.0)
+    os._exit(0)
+
+
+def _admission_init(server_pid: int) -> None:
+    """Admission process start-up: a watch on the server (its pid given: it may be gone by now), lower
+    priority, the heavy imports."""
+    threading.Thread(target=_exit_with_parent, args=(server_pid,), name="parent-watch", daemon=True).start()
     try:
         os.nice(ADMISSION_NICE)
     except OSError:  # pragma: no cover - not allowed: the default priority
@@ -720,7 +729,7 @@ class Admission:
 
     def _new_pool(self) -> ProcessPoolExecutor:
         pool = ProcessPoolExecutor(max_workers=self.processes, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_admission_init)
+                                   initializer=_admission_init, initargs=(os.getpid(),))
         for _ in range(self.processes):  # start the processes now (imports), not at the first request
             pool.submit(os.getpid)
         self._pool = pool
