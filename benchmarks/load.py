@@ -21,8 +21,9 @@ server's memory (RSS) at start, after the burst and after the steady phase.
 
 ``--engine`` (issue 19, the service on Dask distributed) runs instead, each on a fresh server:
 
-* idle latency of a short plan; ``/healthz`` sampled every 20 ms during a burst of ``--engine-burst`` plan
-  POSTs (the plans beyond ``max_queued_jobs`` answered 429);
+* idle latency of a short plan; ``/healthz`` sampled every 20 ms from a second process during ``--bursts``
+  bursts of ``--engine-burst`` plan POSTs from one asyncio client (the plans beyond ``max_queued_jobs``
+  answered 429), with the sampler's own wake-up lateness (the CPU the shared machine left the client);
 * 20 concurrent POSTs with one Idempotency-Key: worker CPU (user + system of the server's descendant
   processes, psutil) against one plan's;
 * ``--backlog`` 15-year budgets posted as fast as 16 client threads can: 202 up to the bound, 429 beyond;
@@ -346,14 +347,14 @@ async def _plan_codes(base: str, n: int, horizon_days: float, timeout_s: float) 
         return list(await asyncio.gather(*(one(k) for k in range(n))))
 
 
-def health_under_burst(srv: Server, n: int, timeout_s: float, tmp: Path
+def health_under_burst(srv: Server, n: int, timeout_s: float, tmp: Path, tag: str = ""
                        ) -> tuple[list[float], int, list[float], dict[int, int], float]:
     """``/healthz`` sampled every 20 ms from a second process during a burst of ``n`` plan POSTs (10-day kuga,
     distinct bodies) sent by one asyncio client in this one (the burst's threads parsing large plan bodies
     would otherwise delay a sampler here). Returns the health latencies (s), their errors, the sampler's own
     wake-up overshoot of its 20 ms sleeps (s: the CPU the machine left the client, not the server's doing),
     the plans' status counts and the burst's wall time (s)."""
-    stop_file, hz_file = tmp / f"hz-{srv.port}.stop", tmp / f"hz-{srv.port}.json"
+    stop_file, hz_file = tmp / f"hz-{srv.port}{tag}.stop", tmp / f"hz-{srv.port}{tag}.json"
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     sampler = subprocess.Popen([sys.executable, "-m", "benchmarks.load", "--health-sampler", srv.base,
@@ -382,7 +383,13 @@ def engine_phases(tmp: Path, args: argparse.Namespace) -> list[str]:
                            args.timeout_s)[1] for k in range(3)]
         idle_s = float(np.median(idle))
 
-        hz, hz_err, wake, by_code, burst_wall = health_under_burst(srv, args.engine_burst, args.timeout_s, tmp)
+        runs = [health_under_burst(srv, args.engine_burst, args.timeout_s, tmp, f"-{k}") for k in range(args.bursts)]
+        hz = [x for r in runs for x in r[0]]  # pooled over the bursts
+        hz_err = sum(r[1] for r in runs)
+        wake = [x for r in runs for x in r[2]]
+        by_code = {c: sum(r[3].get(c, 0) for r in runs) for c in sorted({c for r in runs for c in r[3]})}
+        per_burst = ", ".join(f"{_pcts(r[0])[2] * 1e3:.0f}" for r in runs)
+        burst_wall = ", ".join(f"{r[4]:.1f}" for r in runs)
 
         # 20 concurrent same-key POSTs: worker CPU against one plan's
         one_body = plan_body(7777, 30.0)
@@ -420,9 +427,9 @@ def engine_phases(tmp: Path, args: argparse.Namespace) -> list[str]:
               "default limits (max_queued_jobs 32 per kind, one job slot: the other worker is kept for plans).", "",
               "| target | measured | |", "|---|---|---|",
               f"| `/healthz` p99 ≤ 100 ms under an {args.engine_burst}-request plan burst | p50 / p99 / max "
-              f"{_fmt_ms(hz)} ms over {len(hz)} samples, {hz_err} errors (the sampler's own 20 ms sleeps ended late "
-              f"by p50 / p99 / max {_fmt_ms(wake)} ms) | plans: {json.dumps(by_code)} "
-              f"in {burst_wall:.1f} s (429 = beyond the bound, answered at once) |",
+              f"{_fmt_ms(hz)} ms over {len(hz)} samples of {args.bursts} bursts (p99 per burst {per_burst} ms), "
+              f"{hz_err} errors (the sampler's own 20 ms sleeps ended late by p50 / p99 / max {_fmt_ms(wake)} ms) "
+              f"| plans: {json.dumps(by_code)} in {burst_wall} s (429 = beyond the bound, answered at once) |",
               f"| 20 concurrent same-key POSTs: worker CPU ≤ 1.5 × one plan's | {same_cpu:.2f} s vs {one_cpu:.2f} s "
               f"= **{same_cpu / max(one_cpu, 1e-9):.2f} ×** | statuses {same_codes}, latency p50 / p99 / max "
               f"{_fmt_ms(same_lat)} ms |",
@@ -584,6 +591,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--engine", action="store_true", help="run the issue-19 engine phases instead")
     ap.add_argument("--engine-burst", type=int, default=80, help="plan POSTs in the /healthz burst")
+    ap.add_argument("--bursts", type=int, default=3, help="/healthz bursts, one after the other (pooled)")
     ap.add_argument("--backlog", type=int, default=3000, help="15-year budgets posted for the backlog phase")
     ap.add_argument("--health-sampler", default=None, help=argparse.SUPPRESS)  # internal: the 2nd process
     ap.add_argument("--stop-file", default="", help=argparse.SUPPRESS)

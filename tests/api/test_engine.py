@@ -585,6 +585,33 @@ def test_full_data_dir_at_start_is_one_line(tmp_path: Path) -> None:
     assert str(d / "trackkeeper.sqlite3") in lines[0] and "cannot be opened for writing" in lines[0], lines
 
 
+def _chattr(flag: str, *paths: Path) -> bool:
+    import shutil
+
+    exe = shutil.which("chattr")
+    return exe is not None and subprocess.run([exe, flag, *map(str, paths)], capture_output=True).returncode == 0
+
+
+def test_read_only_data_dir_at_start_is_one_line(tmp_path: Path) -> None:
+    """Issue 19 finding 12, the read-only data directory: made immutable (``chattr +i``: refused even to root,
+    which file modes are not), empty and with an existing database; one line naming the path, exit 2."""
+    empty, used = tmp_path / "empty", tmp_path / "used"
+    empty.mkdir()
+    Storage(used).close()
+    if not _chattr("+i", empty, used, *used.iterdir()):
+        pytest.skip("chattr +i is not available on this file system")
+    try:
+        for d in (empty, used):
+            env = {**os.environ, "PYTHONPATH": str(ROOT), "TRACKKEEPER_DATA_DIR": str(d),
+                   "PYTHONDONTWRITEBYTECODE": "1"}
+            p = subprocess.run([sys.executable, "-m", "api.server", "--port", str(_free_port())], cwd=ROOT, env=env,
+                               capture_output=True, text=True, timeout=60)
+            lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+            assert p.returncode == 2 and len(lines) == 1 and str(d) in lines[0], (d, p.stderr)
+    finally:
+        _chattr("-i", empty, used, *used.iterdir())
+
+
 def test_storage_migrates_a_version_1_database(tmp_path: Path) -> None:
     """The jobs table of schema 1 (no 'cancelled' status) is rebuilt with its rows."""
     con = sqlite3.connect(tmp_path / "trackkeeper.sqlite3")
