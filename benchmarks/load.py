@@ -496,7 +496,8 @@ def engine_phases(tmp: Path, args: argparse.Namespace) -> list[str]:
     try:
         srv.start()
         t0 = time.perf_counter()
-        counts, version = _schemathesis_live(srv.base, args.fuzz_scale)
+        failures: list[str] = []
+        counts, version = _schemathesis_live(srv.base, args.fuzz_scale, failures)
         fuzz_wall = time.perf_counter() - t0
     finally:
         srv.stop()
@@ -511,10 +512,14 @@ def engine_phases(tmp: Path, args: argparse.Namespace) -> list[str]:
               "| operation | requests | statuses |", "|---|---|---|"]
     lines += [f"| {label} | {sum(c.values())} | {json.dumps(c)} |" for label, c in by_op.items()]
     lines.append("")
+    if failures:
+        lines += [f"Failed checks ({len(failures)}; the operation's remaining examples were not sent):", ""]
+        lines += [f"* {f}" for f in failures]
+        lines.append("")
     return lines
 
 
-def _schemathesis_live(base: str, scale: float) -> tuple[dict[tuple[str, int], int], str]:
+def _schemathesis_live(base: str, scale: float, failures: list[str]) -> tuple[dict[tuple[str, int], int], str]:
     import collections
 
     import schemathesis
@@ -541,15 +546,23 @@ def _schemathesis_live(base: str, scale: float) -> tuple[dict[tuple[str, int], i
     counts: collections.Counter[tuple[str, int]] = collections.Counter()
     from tests.api.test_fuzz import _fuzz, _with_path_parameter
 
+    def fuzz(label: str, strategy: Any, n: int) -> None:  # a failing check is recorded, the run goes on
+        try:
+            _fuzz(label, strategy, n, counts, excluded)
+        except BaseException as exc:  # hypothesis raises the (minimal) failing example, or a group of them
+            if isinstance(exc, KeyboardInterrupt):
+                raise
+            text = " ".join(str(exc).split())
+            failures.append(f"{label}: {type(exc).__name__}: {text[:600]}")
+
     for label, (n_pos, n_neg, n_ids) in EXAMPLES.items():
         op = ops[label]
         mult = scale * (1.5 if label.startswith("POST") else 12.0)  # reads are cheap: more of them
-        _fuzz(label, op.as_strategy(generation_mode=GenerationMode.POSITIVE), int(n_pos * mult), counts, excluded)
-        _fuzz(label, op.as_strategy(generation_mode=GenerationMode.NEGATIVE), int(n_neg * mult), counts, excluded)
+        fuzz(label, op.as_strategy(generation_mode=GenerationMode.POSITIVE), int(n_pos * mult))
+        fuzz(label, op.as_strategy(generation_mode=GenerationMode.NEGATIVE), int(n_neg * mult))
         if n_ids:
             name = "plan_id" if "{plan_id}" in op.path else "job_id"
-            _fuzz(label, st.sampled_from(seeds[name]).flatmap(_with_path_parameter(op, name)), int(n_ids * mult),
-                  counts, excluded)
+            fuzz(label, st.sampled_from(seeds[name]).flatmap(_with_path_parameter(op, name)), int(n_ids * mult))
     return dict(counts), str(schemathesis.__version__)
 
 
