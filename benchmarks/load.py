@@ -388,7 +388,7 @@ def engine_phases(tmp: Path, args: argparse.Namespace) -> list[str]:
         hz_err = sum(r[1] for r in runs)
         wake = [x for r in runs for x in r[2]]
         by_code = {c: sum(r[3].get(c, 0) for r in runs) for c in sorted({c for r in runs for c in r[3]})}
-        per_burst = ", ".join(f"{_pcts(r[0])[2] * 1e3:.0f}" for r in runs)
+        per_burst = ", ".join(f"{_pcts(r[0])[2]:.0f}" for r in runs)  # ms
         burst_wall = ", ".join(f"{r[4]:.1f}" for r in runs)
 
         # 20 concurrent same-key POSTs: worker CPU against one plan's
