@@ -21,8 +21,9 @@ server's memory (RSS) at start, after the burst and after the steady phase.
 
 ``--engine`` (issue 19, the service on Dask distributed) runs instead, each on a fresh server:
 
-* idle latency of a short plan; ``/healthz`` sampled every 20 ms during a burst of ``--engine-burst`` plan
-  POSTs (the plans beyond ``max_queued_jobs`` answered 429);
+* idle latency of a short plan; ``/healthz`` sampled every 20 ms from a second process during ``--bursts``
+  bursts of ``--engine-burst`` plan POSTs from one asyncio client (the plans beyond ``max_queued_jobs``
+  answered 429), with the sampler's own wake-up lateness (the CPU the shared machine left the client);
 * 20 concurrent POSTs with one Idempotency-Key: worker CPU (user + system of the server's descendant
   processes, psutil) against one plan's;
 * ``--backlog`` 15-year budgets posted as fast as 16 client threads can: 202 up to the bound, 429 beyond;
@@ -333,6 +334,42 @@ def _fmt_ms(xs: list[float]) -> str:
     return f"{p50:.0f} / {p99:.0f} / {mx:.0f}"
 
 
+async def _plan_codes(base: str, n: int, horizon_days: float, timeout_s: float) -> list[int]:
+    """``n`` plan POSTs at once from one asyncio client (one connection each); the status codes (-1: no answer)."""
+    limits = httpx.Limits(max_connections=n, max_keepalive_connections=n)
+    async with httpx.AsyncClient(base_url=base, timeout=timeout_s, limits=limits) as client:
+        async def one(k: int) -> int:
+            try:
+                return (await client.post("/v1/plans", json=plan_body(k, horizon_days))).status_code
+            except httpx.HTTPError:
+                return -1
+
+        return list(await asyncio.gather(*(one(k) for k in range(n))))
+
+
+def health_under_burst(srv: Server, n: int, timeout_s: float, tmp: Path, tag: str = ""
+                       ) -> tuple[list[float], int, list[float], dict[int, int], float]:
+    """``/healthz`` sampled every 20 ms from a second process during a burst of ``n`` plan POSTs (10-day kuga,
+    distinct bodies) sent by one asyncio client in this one (the burst's threads parsing large plan bodies
+    would otherwise delay a sampler here). Returns the health latencies (s), their errors, the sampler's own
+    wake-up overshoot of its 20 ms sleeps (s: the CPU the machine left the client, not the server's doing),
+    the plans' status counts and the burst's wall time (s)."""
+    stop_file, hz_file = tmp / f"hz-{srv.port}{tag}.stop", tmp / f"hz-{srv.port}{tag}.json"
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    sampler = subprocess.Popen([sys.executable, "-m", "benchmarks.load", "--health-sampler", srv.base,
+                                "--result-file", str(hz_file), "--stop-file", str(stop_file)], cwd=ROOT, env=env)
+    time.sleep(2.0)
+    t0 = time.perf_counter()
+    codes = asyncio.run(_plan_codes(srv.base, n, 10.0, timeout_s))
+    wall = time.perf_counter() - t0
+    stop_file.touch()
+    sampler.wait(timeout=60.0)
+    sampled = json.loads(hz_file.read_text())
+    by_code = {c: codes.count(c) for c in sorted(set(codes))}
+    return sampled["latencies"], int(sampled["errors"]), sampled["wake"], by_code, wall
+
+
 def engine_phases(tmp: Path, args: argparse.Namespace) -> list[str]:
     from concurrent.futures import ThreadPoolExecutor
 
@@ -346,24 +383,13 @@ def engine_phases(tmp: Path, args: argparse.Namespace) -> list[str]:
                            args.timeout_s)[1] for k in range(3)]
         idle_s = float(np.median(idle))
 
-        # /healthz during a burst of plan POSTs, sampled from a second process (the burst's 80 client threads
-        # reading large plan bodies would otherwise delay the sampler in this one: measured, 0.5 s at p99)
-        stop_file, hz_file = tmp / "hz.stop", tmp / "hz.json"
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-        sampler = subprocess.Popen([sys.executable, "-m", "benchmarks.load", "--health-sampler", srv.base,
-                                    "--result-file", str(hz_file), "--stop-file", str(stop_file)], cwd=ROOT, env=env)
-        time.sleep(2.0)
-        t0 = time.perf_counter()
-        with ThreadPoolExecutor(args.engine_burst) as ex:
-            codes = list(ex.map(lambda k: _post_plan(srv.base, plan_body(k, 10.0), args.timeout_s)[0],
-                                range(args.engine_burst)))
-        burst_wall = time.perf_counter() - t0
-        stop_file.touch()
-        sampler.wait(timeout=60.0)
-        sampled = json.loads(hz_file.read_text())
-        hz, hz_err = sampled["latencies"], [sampled["errors"]]
-        by_code = {c: codes.count(c) for c in sorted(set(codes))}
+        runs = [health_under_burst(srv, args.engine_burst, args.timeout_s, tmp, f"-{k}") for k in range(args.bursts)]
+        hz = [x for r in runs for x in r[0]]  # pooled over the bursts
+        hz_err = sum(r[1] for r in runs)
+        wake = [x for r in runs for x in r[2]]
+        by_code = {c: sum(r[3].get(c, 0) for r in runs) for c in sorted({c for r in runs for c in r[3]})}
+        per_burst = ", ".join(f"{_pcts(r[0])[2]:.0f}" for r in runs)  # ms
+        burst_wall = ", ".join(f"{r[4]:.1f}" for r in runs)
 
         # 20 concurrent same-key POSTs: worker CPU against one plan's
         one_body = plan_body(7777, 30.0)
@@ -401,8 +427,9 @@ def engine_phases(tmp: Path, args: argparse.Namespace) -> list[str]:
               "default limits (max_queued_jobs 32 per kind, one job slot: the other worker is kept for plans).", "",
               "| target | measured | |", "|---|---|---|",
               f"| `/healthz` p99 ≤ 100 ms under an {args.engine_burst}-request plan burst | p50 / p99 / max "
-              f"{_fmt_ms(hz)} ms over {len(hz)} samples, {hz_err[0]} errors | plans: {json.dumps(by_code)} "
-              f"in {burst_wall:.1f} s (429 = beyond the bound, answered at once) |",
+              f"{_fmt_ms(hz)} ms over {len(hz)} samples of {args.bursts} bursts (p99 per burst {per_burst} ms), "
+              f"{hz_err} errors (the sampler's own 20 ms sleeps ended late by p50 / p99 / max {_fmt_ms(wake)} ms) "
+              f"| plans: {json.dumps(by_code)} in {burst_wall} s (429 = beyond the bound, answered at once) |",
               f"| 20 concurrent same-key POSTs: worker CPU ≤ 1.5 × one plan's | {same_cpu:.2f} s vs {one_cpu:.2f} s "
               f"= **{same_cpu / max(one_cpu, 1e-9):.2f} ×** | statuses {same_codes}, latency p50 / p99 / max "
               f"{_fmt_ms(same_lat)} ms |",
@@ -469,7 +496,8 @@ def engine_phases(tmp: Path, args: argparse.Namespace) -> list[str]:
     try:
         srv.start()
         t0 = time.perf_counter()
-        counts, version = _schemathesis_live(srv.base, args.fuzz_scale)
+        failures: list[str] = []
+        counts, version = _schemathesis_live(srv.base, args.fuzz_scale, failures)
         fuzz_wall = time.perf_counter() - t0
     finally:
         srv.stop()
@@ -484,10 +512,14 @@ def engine_phases(tmp: Path, args: argparse.Namespace) -> list[str]:
               "| operation | requests | statuses |", "|---|---|---|"]
     lines += [f"| {label} | {sum(c.values())} | {json.dumps(c)} |" for label, c in by_op.items()]
     lines.append("")
+    if failures:
+        lines += [f"Failed checks ({len(failures)}; the operation's remaining examples were not sent):", ""]
+        lines += [f"* {f}" for f in failures]
+        lines.append("")
     return lines
 
 
-def _schemathesis_live(base: str, scale: float) -> tuple[dict[tuple[str, int], int], str]:
+def _schemathesis_live(base: str, scale: float, failures: list[str]) -> tuple[dict[tuple[str, int], int], str]:
     import collections
 
     import schemathesis
@@ -514,21 +546,30 @@ def _schemathesis_live(base: str, scale: float) -> tuple[dict[tuple[str, int], i
     counts: collections.Counter[tuple[str, int]] = collections.Counter()
     from tests.api.test_fuzz import _fuzz, _with_path_parameter
 
+    def fuzz(label: str, strategy: Any, n: int) -> None:  # a failing check is recorded, the run goes on
+        try:
+            _fuzz(label, strategy, n, counts, excluded)
+        except BaseException as exc:  # hypothesis raises the (minimal) failing example, or a group of them
+            if isinstance(exc, KeyboardInterrupt):
+                raise
+            text = " ".join(str(exc).split())
+            failures.append(f"{label}: {type(exc).__name__}: {text[:600]}")
+
     for label, (n_pos, n_neg, n_ids) in EXAMPLES.items():
         op = ops[label]
         mult = scale * (1.5 if label.startswith("POST") else 12.0)  # reads are cheap: more of them
-        _fuzz(label, op.as_strategy(generation_mode=GenerationMode.POSITIVE), int(n_pos * mult), counts, excluded)
-        _fuzz(label, op.as_strategy(generation_mode=GenerationMode.NEGATIVE), int(n_neg * mult), counts, excluded)
+        fuzz(label, op.as_strategy(generation_mode=GenerationMode.POSITIVE), int(n_pos * mult))
+        fuzz(label, op.as_strategy(generation_mode=GenerationMode.NEGATIVE), int(n_neg * mult))
         if n_ids:
             name = "plan_id" if "{plan_id}" in op.path else "job_id"
-            _fuzz(label, st.sampled_from(seeds[name]).flatmap(_with_path_parameter(op, name)), int(n_ids * mult),
-                  counts, excluded)
+            fuzz(label, st.sampled_from(seeds[name]).flatmap(_with_path_parameter(op, name)), int(n_ids * mult))
     return dict(counts), str(schemathesis.__version__)
 
 
 def health_sampler(base: str, result_file: str, stop_file: str) -> None:
     """``GET /healthz`` every 20 ms until ``stop_file`` exists (at most 10 minutes); latencies to JSON."""
     lat: list[float] = []
+    wake: list[float] = []  # s, how late each 20 ms sleep ended (the sampler's own CPU wait)
     errors = 0
     t_end = time.monotonic() + 600.0
     with httpx.Client(base_url=base, timeout=30.0) as c:
@@ -540,8 +581,10 @@ def health_sampler(base: str, result_file: str, stop_file: str) -> None:
                 ok = False
             lat.append(time.perf_counter() - t)
             errors += 0 if ok else 1
+            t = time.perf_counter()
             time.sleep(0.02)
-    Path(result_file).write_text(json.dumps({"latencies": lat, "errors": errors}))
+            wake.append(max(0.0, time.perf_counter() - t - 0.02))
+    Path(result_file).write_text(json.dumps({"latencies": lat, "errors": errors, "wake": wake}))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -561,6 +604,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--engine", action="store_true", help="run the issue-19 engine phases instead")
     ap.add_argument("--engine-burst", type=int, default=80, help="plan POSTs in the /healthz burst")
+    ap.add_argument("--bursts", type=int, default=3, help="/healthz bursts, one after the other (pooled)")
     ap.add_argument("--backlog", type=int, default=3000, help="15-year budgets posted for the backlog phase")
     ap.add_argument("--health-sampler", default=None, help=argparse.SUPPRESS)  # internal: the 2nd process
     ap.add_argument("--stop-file", default="", help=argparse.SUPPRESS)
