@@ -237,7 +237,9 @@ def target_in_truth(prop: TruthPropagator, y0: np.ndarray, track: ReferenceTrack
         s = prop.stepper(y, t1, mass)
         own = maneuver_burns(m, u0_rad, ref.u_dot, scale)
         t_keep = t_next if t_next is not None else math.inf  # the next arc starts there
-        seq = sorted([*own, *(b for b in extra if t1 <= b.t_s < min(t_stop, t_keep))], key=lambda b: b.t_s)
+        # the node burns up to the next maneuver's first burn (that arc starts there), or to the end for the last
+        seq = sorted([*own, *(b for b in extra if t1 <= b.t_s < (t_keep if t_next is not None else t_stop))],
+                     key=lambda b: b.t_s)
         ts_parts, x_parts = [], []  # grid samples between the impulses
         for b in seq:
             tg = on_grid(s.t, b.t_s)

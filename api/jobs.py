@@ -635,6 +635,8 @@ class PlanGate:
     def run(self, execute: Callable[..., dict[str, Any]], args: tuple[Any, ...], timeout_s: float,
             gone: threading.Event | None = None) -> dict[str, Any]:
         """Plan on the engine and wait; the computation is stopped on timeout, client gone or shutdown."""
+        if gone is not None and gone.is_set():  # left during admission: the plan is not sent (a task cancelled
+            raise ClientGone("the client closed the connection; the plan was not started")  # as it starts may run)
         key = f"plan-{uuid.uuid4().hex}"
         engine = self.runner.engine
         fut = engine.submit(run_plan, key, execute, *args, key=key, priority=PLAN_PRIORITY)

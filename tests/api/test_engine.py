@@ -409,15 +409,41 @@ def test_client_disconnect_stops_the_plan(live: Callable[..., Live], tmp_path: P
     g.mkdir()
     srv = live(TRACKKEEPER_PLUGINS=json.dumps([PLUGIN]), **{GATE_ENV: str(g)})
     srv.start()
-    with pytest.raises(httpx.ReadTimeout):
-        httpx.post(srv.url("/v1/plans"), json={"horizon_days": 3.0}, timeout=3.0)  # then the client leaves
-    _until(lambda: _count(g, "started-") == 1, 30.0, "the plan started")
-    time.sleep(2.0)
+    body = json.dumps({"horizon_days": 3.0}).encode()
+    # a raw connection the client closes once the plan computes (a client timeout could fire during admission,
+    # before the plan was sent to a worker: the server then never starts it, see the next test)
+    sock = socket.create_connection(("127.0.0.1", srv.port))
+    sock.sendall(b"POST /v1/plans HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+                 b"Content-Length: " + str(len(body)).encode() + b"\r\n\r\n" + body)
+    _until(lambda: _count(g, "started-") == 1, 60.0, "the plan started")
+    sock.close()  # the client leaves
+    time.sleep(3.0)
     (g / "release").touch()
     time.sleep(3.0)
     assert _count(g, "done-") == 0
     srv.signal(signal.SIGTERM)
     srv.wait(60.0)
+
+
+def test_client_gone_during_admission_starts_no_plan(tmp_path: Path, gate: Path) -> None:
+    """A client that left while its plan was admitted (the admission process can take seconds when cold): the plan
+    is not sent to a worker. Before, it was submitted and cancelled at once, and a task cancelled as it started
+    ran to its end (the disconnect test above failed that way with the admission process)."""
+    import threading
+
+    from analytics.schema import PlanRequest
+    from api.jobs import ClientGone
+
+    with TestClient(_app(tmp_path / "data")) as c:
+        svc = c.app.state.service  # type: ignore[attr-defined]
+        gone = threading.Event()
+        gone.set()
+        with pytest.raises(ClientGone):
+            svc.create_plan(PlanRequest.model_validate({"horizon_days": 3.0}), None, gone)
+        (gate / "release").touch()
+        time.sleep(3.0)
+        assert _count(gate, "started-") == 0 and _count(gate, "done-") == 0
+        assert c.get("/v1/plans").json()["total"] == 0  # nothing stored
 
 
 # --------------------------------------------------------------------------------------------------
