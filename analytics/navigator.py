@@ -116,34 +116,9 @@ def gravity_params(zonal_degree: int) -> np.ndarray:
 
 @numba.njit(cache=True)
 def _accel_into(r0: float, r1: float, r2: float, p: np.ndarray, out: np.ndarray) -> None:
-    """models.forces.zonal_accel at (r0, r1, r2) into ``out``: its operations in its order (the same bits,
-    test_zonal_acceleration_into_matches_models_forces), without its two array allocations per call (issue 18: 30
-    calls per control step)."""
-    mu = p[F.P_MU]
-    re = p[F.P_RE]
-    nmax = int(p[F.P_NMAX])
-    rn = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-    s = r2 / rn
-    ur0, ur1, ur2 = r0 / rn, r1 / rn, r2 / rn
-    k = mu / (rn * rn)
-    ax, ay, az = -k * ur0, -k * ur1, -k * ur2
-    pm2, pm1 = 1.0, s
-    dm2, dm1 = 0.0, 1.0
-    q = re / rn
-    qn = q
-    for n in range(2, nmax + 1):
-        pn = ((2 * n - 1) * s * pm1 - (n - 1) * pm2) / n
-        dn = dm2 + (2 * n - 1) * pm1
-        qn *= q
-        jn = p[F.P_J0 + n]
-        c = k * jn * qn
-        radial = (n + 1) * pn + dn * s
-        ax += c * (radial * ur0)
-        ay += c * (radial * ur1)
-        az += c * (radial * ur2 - dn)
-        pm2, pm1 = pm1, pn
-        dm2, dm1 = dm1, dn
-    out[0], out[1], out[2] = ax, ay, az
+    """models.forces.zonal_accel at (r0, r1, r2) into ``out`` (its scalar core, ``zonal_accel_xyz``), without an
+    array allocation per call (issue 18: 30 calls per control step)."""
+    out[0], out[1], out[2] = F.zonal_accel_xyz(r0, r1, r2, p)
 
 
 @numba.njit(cache=True)

@@ -32,13 +32,14 @@ DRAG_NONE, DRAG_EXPONENTIAL, DRAG_TABLE = 0, 1, 2
 
 
 @numba.njit(cache=True)
-def zonal_accel(r: np.ndarray, p: np.ndarray) -> np.ndarray:
+def zonal_accel_xyz(r0: float, r1: float, r2: float, p: np.ndarray) -> tuple[float, float, float]:
+    """Point mass + J2..J_nmax zonal acceleration at (r0, r1, r2), as three floats (no array allocated)."""
     mu = p[P_MU]
     re = p[P_RE]
     nmax = int(p[P_NMAX])
-    rn = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
-    s = r[2] / rn
-    ur0, ur1, ur2 = r[0] / rn, r[1] / rn, r[2] / rn
+    rn = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    s = r2 / rn
+    ur0, ur1, ur2 = r0 / rn, r1 / rn, r2 / rn
     # point mass
     k = mu / (rn * rn)
     ax, ay, az = -k * ur0, -k * ur1, -k * ur2
@@ -59,6 +60,12 @@ def zonal_accel(r: np.ndarray, p: np.ndarray) -> np.ndarray:
         az += c * (radial * ur2 - dn)
         pm2, pm1 = pm1, pn
         dm2, dm1 = dm1, dn
+    return ax, ay, az
+
+
+@numba.njit(cache=True)
+def zonal_accel(r: np.ndarray, p: np.ndarray) -> np.ndarray:
+    ax, ay, az = zonal_accel_xyz(r[0], r[1], r[2], p)
     return np.array([ax, ay, az])
 
 

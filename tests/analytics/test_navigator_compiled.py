@@ -1,7 +1,8 @@
-"""Issue 18: the navigator's allocation-free copies of compiled routines give the originals' numbers bit for bit.
+"""Issue 18: the navigator's allocation-free compiled routines.
 
-Reference: models.forces.zonal_accel (the truth's zonal gravity, J2..J6 from models/constants.py) and the
-navigator's own Eq 1 observation through two element evaluations (analytics.navigator._drift)."""
+References: the closed-form point-mass + J2 acceleration (Vallado, Fundamentals of Astrodynamics, Eq 8-30) for the
+navigator's gravity (which calls the truth's scalar core, models.forces.zonal_accel_xyz), and the navigator's own
+Eq 1 observation through two element evaluations (analytics.navigator._drift)."""
 
 from __future__ import annotations
 
@@ -12,16 +13,21 @@ from models import forces as F
 from models.constants import MU_EARTH, R_EARTH
 
 
-def test_zonal_acceleration_into_matches_models_forces() -> None:
+def test_zonal_acceleration_into_is_the_closed_form_j2_field() -> None:
     rng = np.random.default_rng(11)
     out = np.empty(3)
-    for degree in (0, 2, 6):
-        p = N.gravity_params(degree)
-        for _ in range(200):
-            r = rng.normal(0.0, 1.0, 3)
-            r *= rng.uniform(6.6e6, 4.2e7) / np.linalg.norm(r)
-            N._accel_into(float(r[0]), float(r[1]), float(r[2]), p, out)
-            assert np.array_equal(out, F.zonal_accel(r, p))
+    p = N.gravity_params(2)
+    j2 = float(p[F.P_J0 + 2])
+    for _ in range(200):
+        r = rng.normal(0.0, 1.0, 3)
+        r *= rng.uniform(6.6e6, 4.2e7) / np.linalg.norm(r)
+        N._accel_into(float(r[0]), float(r[1]), float(r[2]), p, out)
+        rn = float(np.linalg.norm(r))
+        z2 = (r[2] / rn) ** 2
+        kj = -1.5 * j2 * MU_EARTH * R_EARTH**2 / rn**5
+        ref = -MU_EARTH * r / rn**3 + kj * np.array([r[0] * (1 - 5 * z2), r[1] * (1 - 5 * z2), r[2] * (3 - 5 * z2)])
+        assert np.allclose(out, ref, rtol=1e-12, atol=0.0)
+        assert np.array_equal(out, F.zonal_accel(r, p))  # the truth's field, the same core
 
 
 def test_observation_drift_equals_the_drift_of_the_state() -> None:
