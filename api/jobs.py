@@ -27,6 +27,11 @@
   A verdict is cached per request (a retry with the same body is not checked twice).
 * Job functions have the signature ``fn(inputs: dict, ctx: JobContext) -> dict`` (JSON in, JSON out)
   and must be module-level (they travel to the workers by reference, module and name).
+
+Size (~780 lines, ~30 of them this docstring): the engine, the job runner, the plan gate and admission are one
+module because they are one protocol: the gate and the runner share the engine's futures, the claim rows and the
+cancel/stop path (a plan stopped for a timeout, a gone client or a cancel goes through the same worker restart),
+and admission answers before the gate claims. Split, each part would import the others' private state.
 """
 
 from __future__ import annotations

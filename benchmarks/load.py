@@ -33,6 +33,9 @@ server's memory (RSS) at start, after the burst and after the steady phase.
   response checked by schemathesis' checks, counted by status. That server runs the fuzz registry of
   tests/api/test_fuzz.py (real kuga; scenario-resolving stubs for nlp/milp and the jobs) through the
   plugin hook of this module (``TRACKKEEPER_PLUGINS=["benchmarks.load"]``) and the fuzz test's limits.
+
+Size (~760 lines, ~40 of them this docstring): one live server per run, shared by every section (start-up is
+the slow part), so the sections, their asyncio client and the markdown writer stay in one script.
 """
 
 from __future__ import annotations

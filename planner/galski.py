@@ -42,6 +42,11 @@ by about (dt_S,D + dt_S,Ddot)/2. With compensation the estimates are moved forwa
 model D-ddot (exact for a parabola once both windows are full). Without it the post-maneuver minimum
 lands above D_min by roughly D-dot*tau_D + 2 |Dbar-dot+| D-ddot tau_Ddot / (2 D-ddot) - the paper's
 behaviour, on the safe side.
+
+Size (~820 lines, ~50 of them this docstring): the paper's two laws and their one front end. The compiled front
+end (Eqs 2-7 over the controller's state arrays, ``_front_end``) and the Python controllers that own those
+arrays change together: the arrays' layout is their interface, and the bit-for-bit test of the compiled
+equations against the plain-Python ones (tests/planner/test_galski_block.py) covers both sides at once.
 """
 
 from __future__ import annotations

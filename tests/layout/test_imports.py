@@ -71,3 +71,28 @@ def test_api_is_under_a_fifth_of_the_code() -> None:
     lines = {layer: sum(len(p.read_text(encoding="utf-8").splitlines()) for p in (ROOT / layer).glob("*.py"))
              for layer in LAYERS}
     assert lines["api"] < 0.20 * sum(lines.values()), lines
+
+
+SIZE_LIMIT_LINES = 700  # issue 16: "no file over ~700 lines without a reason stated in its docstring"
+
+
+def test_every_long_file_states_why_it_is_long() -> None:
+    """A module longer than the limit opens with a ``Size (~N lines...): reason`` paragraph in its docstring, and N
+    is within 15 % of the real length (a stale figure is a stale reason)."""
+    import re
+
+    missing, stale = [], []
+    for layer in (*LAYERS, "benchmarks"):
+        for path in sorted((ROOT / layer).glob("*.py")):
+            text = path.read_text(encoding="utf-8")
+            n = len(text.splitlines())
+            if n <= SIZE_LIMIT_LINES:
+                continue
+            doc = ast.get_docstring(ast.parse(text)) or ""
+            m = re.search(r"Size \(~(\d+) lines", doc)
+            if m is None:
+                missing.append(f"{layer}/{path.name} ({n} lines)")
+            elif abs(int(m.group(1)) - n) > 0.15 * n:
+                stale.append(f"{layer}/{path.name}: docstring says ~{m.group(1)}, file has {n}")
+    assert not missing, f"long files without a stated reason: {missing}"
+    assert not stale, f"stale size statements: {stale}"
