@@ -464,12 +464,6 @@ class JobRunner:
             with self._lock:
                 self._unbooked.pop(job_id, None)
 
-    def unbooked_error(self, job_id: str) -> dict[str, Any] | None:
-        """The outcome of a job the database could not take yet (shown by reads until it is stored)."""
-        with self._lock:
-            item = self._unbooked.get(job_id)
-        return None if item is None else item[2]
-
     # --- cancel ------------------------------------------------------------------------------------
     def cancel(self, job_id: str) -> bool:
         """Cancel a queued or running job; False if it had already finished."""
