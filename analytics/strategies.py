@@ -15,7 +15,8 @@ become :class:`planner.nlp.PlanOptions` (:func:`plan_options`). After the solve,
 the truth (``analytics.targeting``): the plan keeps a margin of 1 % of the half band (≥ 7 m) inside the band
 for the prediction model's in-arc error; round 0 corrects the sizes arc by arc (an arc ending within a quarter
 of the margin of its aim is not re-run); if the truth still leaves the band, round 1 re-plans on the D'' and
-dḊ/dΔa identified from round 0's truth run and targets again (before, round 0 had no margin, and every arc
+dḊ/dΔa identified from round 0's truth run, with Ḋ0 refit on that run's burn-free coast (:func:`_coast_rate`),
+and targets again (before, round 0 had no margin, and every arc
 that touched an edge in the model ended a few metres outside it in the truth, so every plan took two
 rounds). Each round's corrections, clearances and identified bias are in
 ``provenance.truth_targeting``. The plan's drift prediction is the planner's own model on its own solution
@@ -170,9 +171,39 @@ def _fuel_bound(req: PlanRequest, sc: Case, prof: DdotProfile, gain: float, x0: 
             "grid_step_s": fb.grid_step_s, "solve_s": fb.solve_s, "solver": fb.solver, "message": fb.message}
 
 
+COAST_MIN_S = 86400.0  # s: a burn-free coast shorter than this leaves the identified year-long Ḋ0 as it is
+
+
+def _coast_rate(run: Any, model: PredictionModel, x0: DriftState, t_first_s: float, period_s: float,
+                v_fit_mps: float) -> float:
+    """Ḋ0 for a second planning round: the one that puts the identified model on the truth's burn-free coast.
+
+    The year-long identification fits Ḋ0 together with daily D'' nodes, and the two trade against each other over
+    the first days (an e = 1.5e-3 state: Ḋ0 identified at 13 m/day where the coast's is 49). The coast before the
+    first burn is where the first burn's epoch is decided, so Ḋ0 is refit there with D0 and the identified D''
+    held: least squares of D_truth(t) − D0 − ∬D'' = Ḋ0 t over the coast (its last half orbit left out: the first
+    burn's averaging window). A coast shorter than ``COAST_MIN_S`` (a first burn at once) keeps ``v_fit_mps``."""
+    t = np.asarray(run.t_s, dtype=float)
+    on = t <= t_first_s - 0.5 * period_s
+    if t_first_s - 0.5 * period_s < COAST_MIN_S or int(np.sum(on)) < 3:
+        return v_fit_mps
+    tc = t[on]
+    base = model.predict(DriftState(0.0, x0.d_m, 0.0, x0.ex, x0.ey), [], tc).d_m
+    r = np.asarray(run.drift_m, dtype=float)[on] - base
+    return float(r @ tc / (tc @ tc))
+
+
 def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
     """nlp / milp from the caller's state, targeted in the truth (see the module docstring)."""
-    from analytics.targeting import TARGET_TOL_M, centre_free_pairs, execute, identify, scaled, target_in_truth
+    from analytics.targeting import (
+        TARGET_TOL_M,
+        burn_times,
+        centre_free_pairs,
+        execute,
+        identify,
+        scaled,
+        target_in_truth,
+    )
     from models.truth import InitialState
 
     sc = build_case(req, with_profile=True)
@@ -238,7 +269,9 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
             # second round: the model identified from this truth run, and twice the margin (the in-arc error of
             # the first round's model went past it)
             model = replace(model, ddot=prof_id, gain_per_s=gam_id)
-            x_plan = DriftState(0.0, x0.d_m, v0_id, x0.ex, x0.ey)  # D0 is known; the fit's intercept is noise
+            v0 = _coast_rate(run, model, x0, burn_times(ms[0], u0, sc.ref.u_dot)[0], 2.0 * math.pi / sc.ref.u_dot,
+                             v0_id)
+            x_plan = DriftState(0.0, x0.d_m, v0, x0.ex, x0.ey)  # D0 is known
             margin *= 2.0
             grid_id = np.asarray(prof_id.t_s, dtype=float)
             replanned = solve(DdotProfile(grid_id, prof_id.ddot_mps2, source=prof_id.source), gam_id, x_plan, margin)

@@ -73,6 +73,7 @@ def test_targeting_joined_run_is_the_continuous_truth_of_the_targeted_burns() ->
     """The verification reads the targeting's kept arcs joined (each from the state the previous one left at its next
     burn) instead of a fresh run: they must be the same truth as one continuous ``execute`` of the targeted burns
     (an independent integration of the whole horizon, restarted only at the burns): D within 1 m, same burns."""
+
     import numpy as np
 
     from analytics.case import build_case
@@ -156,3 +157,54 @@ def test_requests_that_failed_in_the_worker_are_rejected_at_admission(extra: dic
     with pytest.raises(ValidationError) as exc:
         _request(**extra)
     assert field in str(exc.value)
+
+
+def test_second_round_takes_its_initial_rate_from_the_truth_coast() -> None:
+    """A state with e = 1.5e-3 at ω = 60° (far from the frozen point): the mean-element Ḋ0 is ~2 m/day off the
+    truth's coast, which put the first burn of a one-year plan late enough for the truth to pass the top edge by
+    37 m (benchmarks/results/plan_path.md, session 3). The second round's Ḋ0 is refit on the truth's burn-free coast
+    (``_coast_rate``); judged by the Cowell truth itself: with it the model's D at the end of a 9-day coast is
+    within 3 m of the truth's, where the mean-element Ḋ0 misses by more than 10 m."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from analytics.case import build_case
+    from analytics.strategies import _coast_rate, mean_element_model
+    from analytics.targeting import SAMPLE_S, _averaged
+    from models.elements import Keplerian, cartesian_from_keplerian, keplerian_from_cartesian
+    from models.truth import InitialState, default_truth
+    from planner.prediction import DriftState, PredictionModel, ddot_profile_from_mean_model, drift_rate_from_mean_model
+
+    on_ref = build_case(_request(horizon_days=12.0), with_profile=True)
+    kep = keplerian_from_cartesian(np.asarray(on_ref.y0[:3]), np.asarray(on_ref.y0[3:6]))
+    u, w = kep.argp_rad + kep.nu_rad, math.radians(60.0)
+    r, v = cartesian_from_keplerian(Keplerian(kep.a_m, 1.5e-3, kep.i_rad, kep.raan_rad, w, (u - w) % (2 * math.pi)))
+    st = {"kind": "cartesian", "epoch": on_ref.epoch.isoformat(), "frame": "EME2000", "position_m": list(r),
+          "velocity_mps": list(v)}
+    sc = build_case(_request(horizon_days=12.0, initial_state=st), with_profile=True)
+    assert sc.profile is not None
+    prop = default_truth(sc.satellite, sc.epoch, sc.profile, sc.ref)
+    mp, _ = mean_element_model(prop, sc.ref)
+    ini = InitialState(sc.y0, sc.mean0, sc.track)
+    prof = ddot_profile_from_mean_model(mp, ini, np.arange(0.0, 14 * 86400.0, 6 * 3600.0))
+    model = PredictionModel.from_reference(sc.ref, prof)
+    x0 = DriftState(0.0, sc.drift0_m, drift_rate_from_mean_model(mp, ini), float(sc.mean0.ex), float(sc.mean0.ey))
+    period = 2 * math.pi / sc.ref.u_dot
+    t = np.arange(0.0, 10 * 86400.0, SAMPLE_S)
+    d = _averaged(sc.track, t, prop.stepper(sc.y0, 0.0).states_at(t), period)[0]
+
+    class Run:  # the fields of analytics.targeting.TruthRun that _coast_rate reads
+        t_s, drift_m = t, d
+
+    t_first = 9.5 * 86400.0
+    v_coast = _coast_rate(Run, model, x0, t_first, period, v_fit_mps=0.0)
+    j = int(np.searchsorted(t, t_first - period))
+    for rate, tol in ((v_coast, 3.0), (x0.d_dot_mps, None)):
+        miss = abs(float(model.predict(replace(x0, d_dot_mps=rate), [], t[j:j + 1]).d_m[0]) - float(d[j]))
+        if tol is not None:
+            assert miss < tol, (rate * 86400.0, miss)
+        else:
+            assert miss > 10.0, "the mean-element Ḋ0 should miss on this state (else the test shows nothing)"
+    # a coast shorter than a day (a first burn at once) keeps the year-long fit's rate
+    assert _coast_rate(Run, model, x0, 0.5 * 86400.0, period, v_fit_mps=1.25e-4) == 1.25e-4
