@@ -149,6 +149,7 @@ def _utc_epoch(v: datetime, field: str) -> datetime:
 # --------------------------------------------------------------------------------------------------
 # satellite
 # --------------------------------------------------------------------------------------------------
+MIN_THRUST_ACCEL_MPS2 = 1e-6  # thrust / mass: a 0.1 m/s drag make-up burn within 1.2 days of thrusting
 _NAME_RE = r"^[A-Za-z0-9][A-Za-z0-9 _.\-]{0,63}$"
 _OBJECT_ID_RE = r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,31}$"
 
@@ -175,6 +176,23 @@ class SatelliteParameters(_Tagged):
     cr: float = phys(1.3, 0.0, 2.5, "-", "radiation pressure coefficient")
     isp_s: float = phys(..., 10.0, 1e4, "s", "specific impulse")
     thrust_n: float = phys(..., 1e-4, 1e4, "N", "thrust of the orbit-control thrusters")
+
+    @field_validator("thrust_n")
+    @classmethod
+    def _thrust_moves_the_mass(cls, thrust: float, info: ValidationInfo) -> float:
+        """Thrust over mass at least ``MIN_THRUST_ACCEL_MPS2``: below it one drag make-up burn (~0.1 m/s) lasts
+        more than a day of thrusting, which no maintenance law here models (a burn is split into arcs of at most
+        a fraction of an orbit, so such a plan runs to millions of impulses and past any timeout)."""
+        mass = info.data.get("mass_kg")
+        if isinstance(mass, float) and thrust < MIN_THRUST_ACCEL_MPS2 * mass:
+            raise PydanticCustomError(
+                "thrust_too_low",
+                "satellite.thrust_n = {value} N gives {acc:.2g} m/s^2 on {mass:g} kg, below the {lim:g} m/s^2 "
+                "a maintenance burn needs (a 0.1 m/s burn would last {days:.1f} days)",
+                {"value": thrust, "acc": thrust / mass, "mass": mass, "lim": MIN_THRUST_ACCEL_MPS2,
+                 "days": 0.1 * mass / thrust / 86400.0, "allowed": f"[{MIN_THRUST_ACCEL_MPS2 * mass:.3g}, 1e4] N"},
+            )
+        return thrust
 
 
 SatelliteSpec = Annotated[Union[SatellitePreset, SatelliteParameters], Field(discriminator="kind")]  # noqa: UP007
