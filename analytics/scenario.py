@@ -154,10 +154,13 @@ def ddot_model(kind: str, forecast: SolarProfile, sat: satellite_mod.Satellite, 
 
 
 # the symmetric arc across the band W after a burn whose Ḋ jump is off by a fraction s reaches its minimum
-# ≈ 4 s W deeper (apex depth Ḋ+²/2D'' with Ḋ+ ≈ √(2 D'' W)); 6σ of W is 1.5σ of that (measured on the moderate
-# ±3900 m rehearsal with 2 % errors, seed 1: reserve 2.5/8/12/16 % of W -> 13/13/12/12 burns; ±100 m 82 -> 74 burns,
-# 1.2 -> 0.53 days outside at 12 %)
-RESERVE_PER_SIGMA = 6.0
+# ≈ 4 s W deeper (apex depth Ḋ+²/2D'' with Ḋ+ ≈ √(2 D'' W)); 8σ of W is 2σ of that. Why 2σ: a reserve of kσ
+# of the depth leaves the arcs (1 − 4kσ) W, so the count grows by 1/√(1 − 4kσ), and the share P(z > k) of arcs
+# that still go deeper needs a lowering correction (one more burn each): at σ = 2 % the expected count
+# 1/√(1 − 0.08k) (1 + P(z > k)) is 1.208 / 1.137 / 1.116 / 1.125 × at k = 1 / 1.5 / 2 / 2.5. Measured (rehearsal,
+# 2 % errors, seed 1): moderate ±3900 m reserve 2.5/8/12/16 % of W -> 13/13/12/12 burns; moderate ±100 m 12 % ->
+# 74 burns, 0.533 days outside, 16 % -> 71 burns, 0 days outside
+RESERVE_PER_SIGMA = 8.0
 MAX_RESERVE_FRACTION = 0.2  # of the band width (MpcSettings.hysteresis_fraction's bound)
 
 

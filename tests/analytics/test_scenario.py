@@ -40,7 +40,7 @@ def test_control_margin_outside_half_the_band_is_refused(margin: float) -> None:
 def test_nlp_mpc_told_the_execution_error_keeps_a_reserve_for_it() -> None:
     """An overburn by a fraction s of the Ḋ jump deepens the next minimum of an arc across the band W by
     W((1 + 2s)² − 1) ≈ 4 s W (the parabola's depth Ḋ+²/2D'' with Ḋ+ = √(2 D'' W)). The rehearsal tells nlp-mpc the
-    1-σ magnitude error, and arcs after a burn keep RESERVE_PER_SIGMA σ of W above D_min (1.5 σ of that depth); not
+    1-σ magnitude error, and arcs after a burn keep RESERVE_PER_SIGMA σ of W above D_min (2 σ of that depth); not
     told, the reserve stays the controller's default hysteresis."""
     from analytics.scenario import MAX_RESERVE_FRACTION, RESERVE_PER_SIGMA, ddot_model, load_profile
     from planner.mpc import MpcSettings
@@ -49,7 +49,7 @@ def test_nlp_mpc_told_the_execution_error_keeps_a_reserve_for_it() -> None:
     v_post = math.sqrt(2.0 * c * w)
     deeper = ((1.0 + 2.0 * s) * v_post) ** 2 / (2.0 * c) - w
     assert deeper == pytest.approx(4.0 * s * w, rel=0.05)
-    assert RESERVE_PER_SIGMA * s * w == pytest.approx(1.5 * 4.0 * s * w)
+    assert RESERVE_PER_SIGMA * s * w == pytest.approx(2.0 * 4.0 * s * w)
     epoch = datetime(2001, 1, 1, tzinfo=UTC)
     base = Scenario(law="nlp-mpc", days=5.0, magnitude_error_pct=2.0)
     ref = base.ref
