@@ -230,6 +230,7 @@ class MpcDecision:
     ddot_ratio: float = 1.0  # the learnt ratio of the observed to the forecast D̈ the plan used
 
 
+HARMONIC_MIN_SPAN = 0.5  # the learnt bias harmonic is used once the ratio samples span this share of its period
 MAX_SIGMA_D_M = 1e5  # m, Margins.sigma_d_m's range
 MAX_SIGMA_D_DOT_MPS = 0.1  # m/s, Margins.sigma_d_dot_mps's range
 
@@ -474,7 +475,12 @@ class NlpMpcController:
         if not st.learn_ddot_ratio:
             return np.zeros(3)
         big = 1e12  # no harmonic: its amplitudes pinned at 0
-        h = 1.0 / st.harmonic_prior_sigma ** 2 if st.bias_period_s is not None else big
+        # ... nor while the samples span less than half its period: over a third of a period the cos/sin terms are
+        # nearly collinear with the ratio, and their least squares traded a +17 % ratio against the harmonic
+        # (moderate ±3900 m, day 9 of a perfect forecast: the first burn 7 % too large, a lowering burn 7 days on)
+        span = self.ratio_samples[-1][0] - self.ratio_samples[0][0] if self.ratio_samples else 0.0
+        learnt = st.bias_period_s is not None and span >= HARMONIC_MIN_SPAN * st.bias_period_s
+        h = 1.0 / st.harmonic_prior_sigma ** 2 if learnt else big
         th = np.linalg.solve(self._bias_m + np.diag([1.0 / st.ratio_prior_sigma ** 2, h, h]), self._bias_v)
         th[0] = min(max(1.0 + th[0], st.ratio_bounds[0]), st.ratio_bounds[1]) - 1.0
         return np.clip(th, [-math.inf, -2.0, -2.0], [math.inf, 2.0, 2.0])

@@ -60,3 +60,23 @@ def test_nlp_mpc_told_the_execution_error_keeps_a_reserve_for_it() -> None:
     assert untold.settings.hysteresis_fraction == MpcSettings.hysteresis_fraction  # type: ignore[attr-defined]
     wild = build_controller(replace(base, execution_reserve=True, magnitude_error_pct=20.0), ref, ddot)
     assert wild.settings.hysteresis_fraction == MAX_RESERVE_FRACTION  # type: ignore[attr-defined]
+
+
+def test_nlp_mpc_on_a_perfect_forecast_learns_no_bias_before_its_harmonic_is_observable() -> None:
+    """Closed loop on the truth (Cowell, NRLMSIS on the moderate profile, GPS and the navigator), the controller's
+    forecast the truth's own profile: the learnt D'' bias must stay near none (reference: the mean-element D''
+    model is within 1 % of the truth's, README). Before HARMONIC_MIN_SPAN the 27-day harmonic was fitted from the
+    first days, where its cos/sin columns are nearly collinear with the ratio: on day 9 the plan used a ratio of
+    1.17, its first burn was 7 % too large and a lowering burn followed a week later (11 burns a year, bound 10)."""
+    from analytics.closed_loop import SimulationConfig, simulate
+    from analytics.scenario import ddot_model, scenario_inputs
+
+    sc = Scenario(law="nlp-mpc", profile="moderate", deadband_m=3900.0, days=365.0, navigation=True, seed=1)
+    sat, ref, epoch, truth, forecast = scenario_inputs(sc)
+    ctl = build_controller(sc, ref, ddot_model(sc.ddot, forecast, sat, ref, epoch, sc.days))
+    simulate(SimulationConfig(days=10.5, deadband_m=3900.0, navigation=True, seed=1), ctl, truth, sat, ref, epoch,
+             forecast_profile=forecast)
+    ratios = [d.ddot_ratio for d in ctl.decisions]  # type: ignore[attr-defined]
+    assert len(ratios) > 10 and len(ctl.ratio_samples) >= 5  # type: ignore[attr-defined]
+    # measured: 5.7 % at most (the ratio alone, from a few samples of ±5 % scatter); 18.6 % with the harmonic fitted
+    assert max(abs(r - 1.0) for r in ratios) < 0.1, max(abs(r - 1.0) for r in ratios)
