@@ -231,6 +231,7 @@ class MpcDecision:
 
 
 HARMONIC_MIN_SPAN = 0.5  # the learnt bias harmonic is used once the ratio samples span this share of its period
+HARMONIC_CHI2 = 9.21  # ... and its amplitude is significant: χ² of 2 degrees of freedom at 1 % (scipy.stats.chi2)
 MAX_SIGMA_D_M = 1e5  # m, Margins.sigma_d_m's range
 MAX_SIGMA_D_DOT_MPS = 0.1  # m/s, Margins.sigma_d_dot_mps's range
 
@@ -481,7 +482,15 @@ class NlpMpcController:
         span = self.ratio_samples[-1][0] - self.ratio_samples[0][0] if self.ratio_samples else 0.0
         learnt = st.bias_period_s is not None and span >= HARMONIC_MIN_SPAN * st.bias_period_s
         h = 1.0 / st.harmonic_prior_sigma ** 2 if learnt else big
-        th = np.linalg.solve(self._bias_m + np.diag([1.0 / st.ratio_prior_sigma ** 2, h, h]), self._bias_v)
+        a = self._bias_m + np.diag([1.0 / st.ratio_prior_sigma ** 2, h, h])
+        th = np.linalg.solve(a, self._bias_v)
+        if learnt:  # ... and used only where the data tell it from none: its amplitude's χ² (2 dof) against its
+            # posterior covariance past HARMONIC_CHI2 (a harmonic fitted to the scatter of a perfect forecast's
+            # samples cost burns at ±100 m)
+            amp = th[1:]
+            if float(amp @ np.linalg.solve(np.linalg.inv(a)[1:, 1:], amp)) < HARMONIC_CHI2:
+                th = np.linalg.solve(self._bias_m + np.diag([1.0 / st.ratio_prior_sigma ** 2, big, big]),
+                                     self._bias_v)
         th[0] = min(max(1.0 + th[0], st.ratio_bounds[0]), st.ratio_bounds[1]) - 1.0
         return np.clip(th, [-math.inf, -2.0, -2.0], [math.inf, 2.0, 2.0])
 

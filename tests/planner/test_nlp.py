@@ -431,6 +431,24 @@ def test_mpc_learns_the_ratio_of_observed_to_forecast_ddot() -> None:
         MpcSettings(-100.0, 100.0, ratio_bounds=(1.1, 2.0))
 
 
+def test_mpc_uses_the_error_harmonic_only_where_the_data_show_one() -> None:
+    """The 27-day error harmonic of the D'' forecast (MpcSettings.bias_period_s) is used only once its amplitude is
+    significant (χ² of 2 dof past HARMONIC_CHI2) and the samples span half its period. References: the plants. A
+    forecast whose 27-day oscillation is 9 days out of phase with the plant's (amplitude 2 × 0.3 sin(π/3) ≈ 0.52 of
+    the mean D'') gets a harmonic; a perfect forecast with 20 m noise gets none (before the gate, the harmonic fitted
+    to the samples' scatter cost 7 burns a year at moderate ±100 m: 73 -> 66)."""
+    t = np.arange(0.0, 60 * DAY + 1.0, 3 * 3600.0)
+    osc = lambda shift_d: C * (1.0 + 0.3 * np.sin(2 * np.pi * (t - shift_d * DAY) / (27 * DAY)))  # noqa: E731
+    st = MpcSettings(-3000.0, 3000.0, replan_interval_s=12 * 3600.0)  # the default 27-day harmonic
+    amp = {}
+    for shift in (0.0, 9.0):
+        plant = PredictionModel.from_reference(REF, DdotProfile(t, osc(0.0)))
+        ctl, _, _, _ = _mpc_on_plant(st, DdotProfile(t, osc(shift)), plant, 30.0, 20.0, 3)
+        amp[shift] = float(np.hypot(*ctl.bias_theta[1:]))
+    assert amp[0.0] < 1e-6, amp  # pinned (6e-3 when fitted to the scatter)
+    assert 0.2 < amp[9.0] < 1.0, amp  # the plant's error harmonic relative to the forecast's mean D'': ~0.52
+
+
 def test_solver_cache_never_reuses_a_structure_built_for_other_constants() -> None:
     """The NLP embeds D'' values (fixed tables) and γ as constants: a cached structure from one forecast or
     gain must not answer a problem with another on the same grid. Reference: the same problem solved with a
