@@ -68,6 +68,7 @@ from analytics.fast_model import (
     DT_C_S,
     FAST_MODEL_ERROR,
     LOCKOUT_S,
+    MPC_HORIZON_S,
     MPC_HYSTERESIS_FRACTION,
     MPC_LATENCY_S,
     STORM_TABLE_AP,
@@ -586,6 +587,7 @@ def control_for(spec: BudgetSpec, sat: Satellite | None = None, noise: bool = Tr
         return FastControl(strategy=spec.strategy, lockout_s=LOCKOUT_S, warmup_s=0.0, min_spacing_s=SECONDS_PER_DAY,
                            anticipation_s=0.0, top_latency_s=MPC_LATENCY_S if mpc else 0.0,
                            bottom_reserve_m=MPC_HYSTERESIS_FRACTION * 2.0 * spec.deadband_m if mpc else 0.0,
+                           plan_horizon_s=MPC_HORIZON_S if mpc else None,
                            **common)
     profile_name = spec.profile if isinstance(spec.profile, str) else "user"
     sc = Scenario(law=spec.strategy, profile=profile_name, deadband_m=spec.deadband_m, step_m=spec.step_m)

@@ -137,6 +137,7 @@ STORM_TABLE_AP = 100.0  # the Ap of the storm NRLMSIS table (ln rho taken linear
 MPC_HYSTERESIS_FRACTION = 0.025  # planner.mpc.MpcSettings.hysteresis_fraction
 MPC_LATENCY_S = 6000.0  # s, planner.mpc.MpcSettings.execution_latency_s
 MAX_DELTA_A_M = 1000.0  # m, planner.mpc.MpcSettings.max_delta_a_m
+MPC_HORIZON_S = 90 * SECONDS_PER_DAY  # s, planner.mpc.MpcSettings.horizon_s
 # s, nlp laws: after a burn the arc's predicted bottom is checked at the lock-out's end, then this long after
 # each check (the fast model's stand-in for re-planning every 6 h: a correction is decided on days of data)
 ONE_MICROMETRE_M = 1e-6  # m, D on the band edge to round-off is inside it
@@ -371,6 +372,7 @@ class FastControl:
     drag_scales_with_mass: bool = True
     top_latency_s: float = 0.0  # nlp-mpc: the top lowered by the rise during the execution latency
     bottom_reserve_m: float = 0.0  # nlp-mpc: arcs after a burn keep this above the bottom
+    plan_horizon_s: float | None = None  # nlp-mpc: the receding horizon (planner.mpc.MpcSettings.horizon_s)
     drift0_m: float = 0.0
 
     @property
@@ -489,9 +491,10 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
     isp = ctl.isp_s * isp_factor
     noisy = rng is not None
     nlp_law = ctl.strategy in ("nlp", "nlp-mpc")
-    if nlp_law:  # the planner's forecast: the nominal table (no sample error), re-anchored at each burn
-        adot_f = np.interp(tf, tb_grid, sample_adot(basis, None))
-        dd_f = gain * adot_f
+    # the controllers' forecast: the nominal table (no sample error); the nlp laws re-anchor it at each burn
+    adot_f = np.interp(tf, tb_grid, sample_adot(basis, None))
+    dd_f = gain * adot_f
+    if nlp_law:
         i1f, i2f = _cumulative(dd_f, h)
         s_truth, s_fore = np.cumsum(adot), np.cumsum(adot_f)
 
@@ -573,11 +576,12 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
     t_allowed = ctl.first_obs_s + ctl.warmup_s
     e_d = sig_d * rng.standard_normal() if noisy else 0.0  # type: ignore[union-attr]
     def size_min_fuel(t0: float, d0: float, v0: float, r: float, target: float, lo: float, hi: float,
-                      bottom_only: bool = False) -> float:
+                      bottom_only: bool = False, bottom_target: bool = False) -> float:
         """Delta a in [lo, hi] that puts the arc's lowest point under the forecast D'' (drag part x r, the
         recent ratio of the observed to the forecast decay) at ``target``; NaN when Delta a = lo already
         brings the arc down to the target (no burn needed). ``bottom_only``: the lowest point of the arc
-        without a burn instead."""
+        without a burn instead. ``bottom_target`` (a burn at the top, nlp-mpc): at most the Delta a that brings the
+        arc back to the top at the receding horizon's end (``FastControl.plan_horizon_s``)."""
         a1g, a2g = cell(t0, dd_g, i1g, i2g)
         a1f, a2f = cell(t0, dd_f, i1f, i2f)
         k0 = min(int(t0 // h) + 1, n - 1)
@@ -602,6 +606,10 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
                 continue
             if float(np.min(arc + gain * lo * tau)) <= target:
                 return math.nan  # Delta a = lo already reaches the target: no burn
+            da_h = math.inf  # nlp-mpc: the burn that brings the arc back to the top at the plan's horizon
+            if ctl.plan_horizon_s is not None and ctl.plan_horizon_s <= float(tau[-1]):
+                d_h = float(np.interp(ctl.plan_horizon_s, tau, arc))
+                da_h = (band - d_h) / (gain * ctl.plan_horizon_s)
             # f(x) = min_t(arc + gain x tau) - target is concave, piecewise linear and decreasing in x: Newton
             # from the left overshoots to the right of the root once, then converges monotonically (exact)
             da = lo
@@ -614,8 +622,28 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
                     break
                 da = nxt
             if k1 == n or int(np.argmin(arc + gain * da * tau)) < tau.size - 1:
-                return da
+                # a full-depth arc longer than the horizon: one burn holds the band over the whole horizon, and the
+                # plan's smallest such burn returns the arc to the top at its end (MPC_HORIZON_S)
+                return min(da, max(da_h, lo)) if bottom_target else da
             w_steps *= 2
+
+    def ddot_forecast(t: FloatArray, ratio: float) -> FloatArray:
+        """The controllers' D'' forecast at ``t``: drag-free part + the nominal drag part x ``ratio``."""
+        return np.asarray(np.interp(t, tf, dd_g) + ratio * np.interp(t, tf, dd_f))
+
+    def kuga_mean_decay(t0: float, ddot_now: float, adot_now: float) -> float:
+        """``planner.kuga_control.KugaController._mean_decay_mps``: Eq 12's mean decay rate between the maneuvers,
+        the forecast D'' averaged over the cycle it predicts (fixed point from the nowcast, 4 passes, 49 points),
+        over Galski's Eq 13 gain. The forecast's drag part is re-anchored on the nowcast."""
+        if not ddot_now > 0.0:
+            return math.nan
+        k0 = min(int(t0 // h), n - 1)
+        ratio = adot_now / float(adot_f[k0]) if adot_f[k0] < 0.0 else 1.0
+        dd = ddot_now
+        for _ in range(4):
+            cycle = kuga.optimal(dd / ctl.gain_ctrl_per_s, 2.0 * band, ctl.a_ref_m).interval_s
+            dd = float(np.mean(np.maximum(ddot_forecast(t0 + np.linspace(0.0, cycle, 49), ratio), 1e-12)))
+        return dd / ctl.gain_ctrl_per_s
 
     def lag_of(t: float, tau: float) -> float:
         """Mean age of a smoother's window: tau once full, half the time since the restart before."""
@@ -680,18 +708,22 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
             v_est = v_at(max(t_trig - lag_of(t_trig, ctl.lag_ddot_s), t_b)) + e_v
         k_now = min(int(t_trig // h), n - 2)
         adot_now = float(adot[k_now] + (adot[k_now + 1] - adot[k_now]) * (t_trig - k_now * h) / h)
-        if ctl.drag_scales_with_mass:
+        # the controllers' D'' (planner.ddot.PhysicsDdot with the luni-solar terms, as analytics.scenario builds it):
+        # the whole D'' of the mean-element model at the reference, the drag part a nowcast (the current flux)
+        if ctl.drag_scales_with_mass:  # the nowcast is of the observed decay
             adot_now *= c
-        ddot_ctrl = ctl.gain_ctrl_per_s * adot_now  # nowcast of the drag D'' (no luni-solar term)
+        ddot_g_now = float(dd_g[k_now] + (dd_g[k_now + 1] - dd_g[k_now]) * (t_trig - k_now * h) / h)
+        ddot_ctrl = ddot_g_now + gain * adot_now
         if correction:
             pass
         elif nlp_law:
             da = size_min_fuel(t_trig, d_est, v_est, ratio_at(t_trig), -band + ctl.bottom_reserve_m, 0.0,
-                               MAX_DELTA_A_M)
+                               MAX_DELTA_A_M, bottom_target=True)
         elif ctl.strategy == "galski":
             da = galski_delta_a_m(d_est, v_est, ddot_ctrl, -band, ref)
         elif ctl.strategy == "kuga":
-            target = kuga.optimal(adot_now, 2.0 * band, ctl.a_ref_m).offset_m if adot_now < 0 else math.nan
+            decay = kuga_mean_decay(t_trig, ddot_ctrl, adot_now)
+            target = kuga.optimal(decay, 2.0 * band, ctl.a_ref_m).offset_m if decay < 0 else math.nan
             da = target - v_est / ctl.gain_ctrl_per_s
         else:
             # planner.galski.ConstantAmplitudeController: steps only while the smoothed D-dot is above

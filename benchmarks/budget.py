@@ -101,12 +101,10 @@ NOISE_SEEDS = (1, 2, 3, 4)
 
 
 def _fast_spec(profile: str, band: float, law: str, days: float, **kw: Any) -> B.BudgetSpec:
-    cell = C.Cell(profile, band, law, days, 1)
-    prof: Any = profile
-    if profile.isdigit():
-        prof = load_profile(profile, cell.epoch, days)
+    truth = load_profile(profile, None, days)  # the closed loop's epoch: the profile's first day (C.Cell.scenario)
+    prof: Any = truth if profile.isdigit() else profile
     return B.BudgetSpec(years=days * 86400.0 / B.JULIAN_YEAR_S, samples=kw.pop("samples", 1), seed=1,
-                        start=cell.epoch, profile=prof, deadband_m=band, strategy=law, **kw)
+                        start=truth.start, profile=prof, deadband_m=band, strategy=law, **kw)
 
 
 def closed_loop_task(cell: C.Cell) -> dict[str, Any]:
