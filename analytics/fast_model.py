@@ -22,8 +22,10 @@ ingredient comes from ``models.mean_elements.MeanElementPropagator`` with the tr
 (NRLMSIS 2.1 on the profile): ``D''_g`` by the finite difference along the drag-free mean flow that
 ``planner.prediction.ddot_profile_from_mean_model`` uses, ``a_dot`` from ``rates()`` along the
 reference (``planner.ddot.PhysicsDdot``'s geometry; the NRLMSIS table cut to the nodes the mean model
-reads, ``reduced_truth``: the same values, 1/8 of the calls). With D'' piecewise linear on a 1 h grid the
-drift between burns is integrated exactly (cubic arcs), so a year costs a few hundred numpy
+reads, ``reduced_truth``: the same values, 1/8 of the calls). D'_0 is the mean-element model's plus the offset
+a 5-day drag-free Cowell run from the closed loop's initial state shows (``truth_rate_offset``: 2-9 m/day with
+the epoch's Sun and Moon, which the closed loop's navigation measures). With D'' piecewise linear on a 1 h grid
+the drift between burns is integrated exactly (cubic arcs), so a year costs a few hundred numpy
 operations.
 
 The control is applied analytically, mirroring the closed loop's controllers:
@@ -35,19 +37,23 @@ The control is applied analytically, mirroring the closed loop's controllers:
   early, Eq 7), no sooner than the 24 h lockout, the warm-up after a restart and one orbit;
 * size: ``galski`` = Galski Eq 12 with D-ddot at the maneuver, then Eq 13 (the paper's law,
   ``planner.galski.galski_delta_a_m``), with the lagged smoothed D and D-dot; ``kuga`` = Kuga
-  Eq 11 offset for the decay rate at the maneuver minus the current offset (``planner.kuga.optimal``,
-  as ``planner.kuga_control.KugaController``); ``constant`` = a fixed Delta a (no lockout, while the
-  smoothed D-dot is above minus one step's change, as ``planner.galski.ConstantAmplitudeController``).
-  Windows, lockout, warm-up and spacing are ``analytics.scenario``'s. The controller's D-ddot is a
-  nowcast of the drag term (the current solar flux is observed when the burn is computed); the closed
-  loop's ``PhysicsDdot`` also has the luni-solar terms (±4-9 m/day² with the half-month lunar period),
-  which average out over the months a budget spans;
+  Eq 11 offset for the mean decay rate over the cycle it predicts minus the current offset
+  (``planner.kuga.optimal``, the fixed point of ``planner.kuga_control.KugaController._mean_decay_mps``);
+  ``constant`` = a fixed Delta a (no lockout, while the smoothed D-dot is above minus one step's change, as
+  ``planner.galski.ConstantAmplitudeController``). Windows, lockout, warm-up and spacing are
+  ``analytics.scenario``'s. The controllers' D-ddot is the closed loop's ``PhysicsDdot`` with the luni-solar
+  terms: the drag-free D''_g (±4-9 m/day² with the half-month lunar period; in a low-drag year such as 2019
+  -1.5 of ~9 m/day² on average) plus the drag term as a nowcast (the current solar flux is observed when the
+  burn is computed; Kuga's cycle mean takes the forecast's shape re-anchored on it);
 * nlp / nlp-mpc (stand-ins, no solve per sample): a burn when D reaches the top (nlp-mpc: lowered by
   the rise during its 6000 s execution latency), sized so that the arc's lowest point under the
   forecast D'' touches the bottom (nlp-mpc: 2.5 % of the band width above it) -- the structure of the
-  minimum-fuel plan while D'' > 0 (with constant D'' it is Kuga's Eq 11 optimum). The forecast is the
-  nominal profile's D'' with its drag part re-anchored on the observed/forecast decay ratio of the last
-  3 days (a sample's solar, drag-area and storm errors are otherwise unknown to it). Re-planning is
+  minimum-fuel plan while D'' > 0 (with constant D'' it is Kuga's Eq 11 optimum). nlp-mpc plans 90 days ahead
+  (``MPC_HORIZON_S``): when that arc would outlast the horizon, one burn holds the band over it and the plan
+  (cost ΣΔa + the Δa owed for the final drift rate, the same for every plan; the regularisation picks the
+  smallest burn) brings the arc back to the top at the horizon's end (low-drag years: 2019's arcs ~85-97 days).
+  The forecast is the nominal profile's D'' with its drag part re-anchored on the observed/forecast decay ratio
+  of the last 3 days (a sample's solar, drag-area and storm errors are otherwise unknown to it). Re-planning is
   represented by checks of the current arc from the lock-out's end, each half-way to its predicted bottom
   (at least a day apart): when its predicted bottom
   leaves the band by more than 0.5 % of it, a correction (a lowering burn) puts it back at the reserve,
@@ -60,7 +66,7 @@ The control is applied analytically, mirroring the closed loop's controllers:
 Accuracy: benchmarks/budget.py runs the fast model and the closed-loop truth simulator on the same
 case (results in benchmarks/results/budget.md).
 
-Size (~730 lines, ~65 of them this docstring): ``simulate_fast`` is one function of ~270 lines on purpose:
+Size (~790 lines, ~75 of them this docstring): ``simulate_fast`` is one function of ~300 lines on purpose:
 its nested helpers (``d_at``, ``crossing``, ``size_min_fuel``, ...) share the current arc's state through the
 closure, and the order of the random draws is part of the Monte Carlo's reproducibility; the basis and the
 controller description are what it reads.
@@ -144,6 +150,8 @@ ONE_MICROMETRE_M = 1e-6  # m, D on the band edge to round-off is inside it
 CORRECTION_TOLERANCE = 0.005  # nlp laws: a correction when the predicted bottom is this fraction of the band below it
 RATIO_WINDOW_S = 3 * SECONDS_PER_DAY  # s, nlp laws: the forecast is re-anchored on the decay of these last days
 CHECK_MIN_S = SECONDS_PER_DAY  # s, nlp laws: the shortest interval between two checks of the current arc
+TRUTH_RATE_SPAN_S = 5 * SECONDS_PER_DAY  # s, the drag-free truth run that gives the initial D' (truth_rate_offset)
+TRUTH_RATE_SAMPLE_S = 600.0  # s, ... its samples
 # the fast model's measured error against closed-loop truth runs of the same law (benchmarks/results/budget.md,
 # moderate/critical x +-3900/+-100 m and CelesTrak 2014/2019 at +-3900 m, 365 days, seed 1): fast - closed loop
 # (nominal runs, forecast = truth): propellant difference in %, maneuver-count difference, days outside CL / fast
@@ -265,8 +273,31 @@ def geometry_task(epoch_iso: str, span_s: float, sat: Satellite, reference: Refe
     xp[0] += da
     xm[0] -= da
     gain = (_drift_rate(mp, ref, 0.0, xp) - _drift_rate(mp, ref, 0.0, xm)) / (2 * da)
-    return {"ddot_g_mps2": ddot, "gain_per_s": gain, "ddot0_mps": _drift_rate(mp, ref, 0.0, x0),
-            "mass0_kg": sat.mass_kg}
+    rate0 = _drift_rate(mp, ref, 0.0, x0)
+    offset = truth_rate_offset(mp.truth, ini, ddot, rate0, step_s)
+    return {"ddot_g_mps2": ddot, "gain_per_s": gain, "ddot0_mps": rate0 + offset, "mass0_kg": sat.mass_kg,
+            "ddot0_truth_offset_mps": offset}
+
+
+def truth_rate_offset(truth: TruthPropagator, ini: Any, ddot_g: FloatArray, rate0_mps: float,
+                      step_s: float = BASIS_STEP_S) -> float:
+    """The truth's initial D' less the mean-element model's (m/s): the orbit-averaged D of a drag-free Cowell run
+    from the closed loop's initial state (``models.truth.initial_state_on_reference``) over TRUTH_RATE_SPAN_S,
+    less the model's drag-free D (D'_0 t + the double integral of D''_g), fitted by a quadratic; its slope.
+
+    The mean elements of the initial osculating state leave a drift-rate offset of a few m/day that depends on
+    the epoch's Sun and Moon (measured, 5 days, drag-free: 2.1 m/day from 2001-01-01, 8.6 from 2014-01-01, 5.9
+    from 2019-01-01; the D'' of the two agree to 0.01 m/day², and the runs with drag give the same slope to
+    0.1 m/day). The closed loop's controllers measure the truth's D'; without the offset the first crossing of
+    the band comes late (0.8 days in 2019, ~240 m of D at ±3.9 km)."""
+    from analytics.targeting import execute
+
+    tb = np.arange(ddot_g.size) * step_s
+    span = min(TRUTH_RATE_SPAN_S, float(tb[-1]))
+    run = execute(truth, ini.y0, ini.track, float(ini.mean.u_rad), (), span, sample_s=TRUTH_RATE_SAMPLE_S)
+    _, i2 = _cumulative(np.asarray(ddot_g, dtype=np.float64), step_s)
+    resid = np.asarray(run.drift_m) - (rate0_mps * run.t_s + np.interp(run.t_s, tb, i2))
+    return float(np.polyfit(run.t_s, resid, 2)[1])
 
 
 def reduced_truth(sat: Satellite, epoch: datetime, profile: SolarProfile, ref: ReferenceOrbit) -> TruthPropagator:

@@ -158,3 +158,32 @@ def test_fast_model_error_is_the_benchmark_table() -> None:
             assert row is not None, (case, law)
             assert prop == pytest.approx(row[0], abs=0.005), (case, law)
             assert count == row[2] - row[1], (case, law)
+
+
+def test_basis_drift_follows_the_cowell_truth_from_the_closed_loops_initial_state() -> None:
+    """The fast model's free drift (D'_0 t + the double integral of D''_g + γ' a_dot) against the orbit-averaged D
+    of the Cowell truth (J2..J6, NRLMSIS 2.1, Sun and Moon) from the closed loop's initial state
+    (``initial_state_on_reference``), 10 days from 2019-01-01: the mean-element model's D'_0 alone is 5.9 m/day
+    off (60 m at day 10; the first burn of 2019 then came 0.8 days late in every law); with the truth's initial
+    rate (``truth_rate_offset``) the two stay within 5 m."""
+    from analytics import targeting
+    from analytics.budget import BudgetSpec, build_basis, load_budget_profile
+    from analytics.scenario import load_profile
+    from models.truth import default_truth, initial_state_on_reference
+
+    days = 10.0
+    prof = load_profile("2019", None, days)
+    spec = BudgetSpec(years=days * DAY / 365.25 / DAY, samples=1, seed=1, start=prof.start, profile=prof,
+                      deadband_m=3900.0, strategy="galski", solar_uncertainty=False, geomagnetic_storms=False)
+    basis = build_basis(spec, load_budget_profile(spec), np.array([0.0]))
+    ini = initial_state_on_reference(spec.ref, prof.start)
+    truth = default_truth(spec.sat, prof.start, prof, spec.ref)
+    run = targeting.execute(truth, ini.y0, ini.track, float(ini.mean.u_rad), (), days * DAY, sample_s=600.0)
+    tb = np.arange(basis.n) * basis.step_s
+    dd = basis.ddot_g_mps2 + basis.gain_per_s * F.sample_adot(basis, None)
+    h = basis.step_s
+    i1 = np.concatenate(([0.0], np.cumsum(0.5 * h * (dd[:-1] + dd[1:]))))
+    i2 = np.concatenate(([0.0], np.cumsum(h * i1[:-1] + h * h * (2.0 * dd[:-1] + dd[1:]) / 6.0)))
+    model = basis.d0_m + basis.ddot0_mps * run.t_s + np.interp(run.t_s, tb, i2)
+    late = run.t_s >= 2 * DAY  # the first orbit-average window is one-sided
+    assert np.max(np.abs(run.drift_m[late] - model[late])) < 5.0
