@@ -162,16 +162,20 @@ FAST_MODEL_ERROR: dict[str, dict[str, Any]] = {
           "cases": list(_CASES), "propellant_diff_pct": prop, "count_diff": count, "days_outside_closed_loop": cl,
           "days_outside_fast": fast, "note": note}
     for law, prop, count, cl, fast, note in (
-        ("nlp-mpc", [-0.07, -0.15, 0.67, -20.02, -0.46, -0.56], [0, 0, 0, -1, -2, -3], [0, 0, 0, 0, 0.53, 0.05],
-         [0, 0, 0, 0, 0, 0], "2019 (solar minimum, 4-5 burns a year): one burn less at the year's end is -20 %; "
-                             "its steady rate differs by -5.7 %"),
-        ("galski", [-0.38, -1.88, -1.03, 2.17, -0.07, -0.45], [0, -1, 0, 0, -1, -2],
-         [89.7, 66.0, 101.5, 118.8, 23.8, 33.2], [74.8, 50.0, 90.3, 113.9, 29.6, 54.4], ""),
-        ("kuga", [1.85, 0.68, -6.00, 5.64, 0.07, -0.22], [0, -1, -1, 0, -2, -6], [42.4, 75.3, 60.9, 85.0, 24.6, 45.6],
-         [74.8, 74.5, 90.5, 113.8, 29.1, 51.5], "2014/2019: a burn more or less at the year's end; steady rates "
-                                                "within 1.2 %"),
-        ("constant", [None, None, None, None, -2.55, None], [None, None, None, None, -18, None],
-         [None, None, None, None, 285.9, None], [None, None, None, None, 94.1, None],
+        ("nlp-mpc", [-2.45, -0.54, -0.11, -0.61, -1.87, -1.31], [-1, -1, -1, 0, -9, -8],
+         [0.0, 0.0, 0.0, 0.0, 1.45, 0.64], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+         "the closed loop's extra burn at ±3.9 km (moderate, critical, 2014) is a lowering correction after a first "
+         "burn sized with a D'' bias harmonic learnt from < 10 days (planner.mpc, bias_period_s): without the "
+         "harmonic it makes the fast model's 10 / 12 / 10 burns; at ±100 m its corrections add 8-9 burns"),
+        ("galski", [-0.11, 0.21, 0.03, -6.25, -0.14, 0.10], [0, 0, 0, 0, 0, 0],
+         [87.59, 75.91, 103.62, 120.49, 23.87, 32.91], [84.67, 40.79, 94.88, 92.79, 26.04, 35.42],
+         "2019: Eq 12 takes D'' at the burn, whose half-month lunar term swings it by ~10 % a day in a low-drag "
+         "year: a trigger 0.5 day apart (the mean-element D'' is 2-4 % off the truth's over an 80-day arc) gives "
+         "a 3 % larger burn and the cycles drift apart"),
+        ("kuga", [-0.06, -0.18, 0.01, -0.91, 0.07, 0.08], [0, 0, 0, 0, 0, 0],
+         [41.93, 72.32, 58.36, 100.96, 24.51, 43.55], [42.67, 71.96, 56.71, 85.25, 29.29, 55.92], ""),
+        ("constant", [None, None, None, None, 2.21, None], [None, None, None, None, 14, None],
+         [None, None, None, None, 336.48, None], [None, None, None, None, 93.96, None],
          "moderate ±100 m only; the closed loop's limit cycle far outside the band is not reproduced"),
     )
 }
