@@ -166,7 +166,7 @@ FAST_MODEL_ERROR: dict[str, dict[str, Any]] = {
          [0.0, 0.0, 0.0, 0.0, 1.45, 0.64], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
          "the closed loop's extra burn at ±3.9 km (moderate, critical, 2014) is a lowering correction after a first "
          "burn sized with a D'' bias harmonic learnt from < 10 days (planner.mpc, bias_period_s): without the "
-         "harmonic it makes the fast model's 10 / 12 / 10 burns; at ±100 m its corrections add 8-9 burns"),
+         "harmonic it makes the fast model's 10 / 12 / 10 burns (moderate ±100 m: 66 burns instead of 73)"),
         ("galski", [-0.11, 0.21, 0.03, -6.25, -0.14, 0.10], [0, 0, 0, 0, 0, 0],
          [87.59, 75.91, 103.62, 120.49, 23.87, 32.91], [84.67, 40.79, 94.88, 92.79, 26.04, 35.42],
          "2019: Eq 12 takes D'' at the burn, whose half-month lunar term swings it by ~10 % a day in a low-drag "
