@@ -214,9 +214,9 @@ def print_accuracy_all(rows: list[dict[str, Any]]) -> None:
           "navigator, seed 1, 365 days from 2001-01-01; `2014`/`2019`: CelesTrak observed years from 1 January), "
           "the law's own closed-loop controller (nlp-mpc: the receding-horizon NLP, planner/mpc.py). Fast model: the "
           "nominal run (no Monte Carlo draws) of the same law (analytics/fast_model.py; nlp-mpc: its stand-in, the "
-          "minimum-fuel arc with nlp-mpc's reserves); forecast = truth profile in both. Differences: fast - closed "
-          "loop. Steady rate = propellant of burns 2..N over t_N - t_1 (free of where the cycle stands on day "
-          "365).\n")
+          "minimum-fuel arc with nlp-mpc's reserves and 90-day horizon); forecast = truth profile in both. "
+          "Differences: fast - closed loop. Steady rate = propellant of burns 2..N over t_N - t_1 (free of where the "
+          "cycle stands on day 365).\n")
     print("| case | law | maneuvers CL / fast | propellant kg CL / fast | diff | steady kg/yr CL / fast (diff) | "
           "days outside CL / fast | CL wall s | fast ms |")
     print("|---|---|---|---|---|---|---|---|---|")
