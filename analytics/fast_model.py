@@ -22,8 +22,10 @@ ingredient comes from ``models.mean_elements.MeanElementPropagator`` with the tr
 (NRLMSIS 2.1 on the profile): ``D''_g`` by the finite difference along the drag-free mean flow that
 ``planner.prediction.ddot_profile_from_mean_model`` uses, ``a_dot`` from ``rates()`` along the
 reference (``planner.ddot.PhysicsDdot``'s geometry; the NRLMSIS table cut to the nodes the mean model
-reads, ``reduced_truth``: the same values, 1/8 of the calls). With D'' piecewise linear on a 1 h grid the
-drift between burns is integrated exactly (cubic arcs), so a year costs a few hundred numpy
+reads, ``reduced_truth``: the same values, 1/8 of the calls). D'_0 is the mean-element model's plus the offset
+a 5-day drag-free Cowell run from the closed loop's initial state shows (``truth_rate_offset``: 2-9 m/day with
+the epoch's Sun and Moon, which the closed loop's navigation measures). With D'' piecewise linear on a 1 h grid
+the drift between burns is integrated exactly (cubic arcs), so a year costs a few hundred numpy
 operations.
 
 The control is applied analytically, mirroring the closed loop's controllers:
@@ -35,19 +37,23 @@ The control is applied analytically, mirroring the closed loop's controllers:
   early, Eq 7), no sooner than the 24 h lockout, the warm-up after a restart and one orbit;
 * size: ``galski`` = Galski Eq 12 with D-ddot at the maneuver, then Eq 13 (the paper's law,
   ``planner.galski.galski_delta_a_m``), with the lagged smoothed D and D-dot; ``kuga`` = Kuga
-  Eq 11 offset for the decay rate at the maneuver minus the current offset (``planner.kuga.optimal``,
-  as ``planner.kuga_control.KugaController``); ``constant`` = a fixed Delta a (no lockout, while the
-  smoothed D-dot is above minus one step's change, as ``planner.galski.ConstantAmplitudeController``).
-  Windows, lockout, warm-up and spacing are ``analytics.scenario``'s. The controller's D-ddot is a
-  nowcast of the drag term (the current solar flux is observed when the burn is computed); the closed
-  loop's ``PhysicsDdot`` also has the luni-solar terms (±4-9 m/day² with the half-month lunar period),
-  which average out over the months a budget spans;
+  Eq 11 offset for the mean decay rate over the cycle it predicts minus the current offset
+  (``planner.kuga.optimal``, the fixed point of ``planner.kuga_control.KugaController._mean_decay_mps``);
+  ``constant`` = a fixed Delta a (no lockout, while the smoothed D-dot is above minus one step's change, as
+  ``planner.galski.ConstantAmplitudeController``). Windows, lockout, warm-up and spacing are
+  ``analytics.scenario``'s. The controllers' D-ddot is the closed loop's ``PhysicsDdot`` with the luni-solar
+  terms: the drag-free D''_g (±4-9 m/day² with the half-month lunar period; in a low-drag year such as 2019
+  -1.5 of ~9 m/day² on average) plus the drag term as a nowcast (the current solar flux is observed when the
+  burn is computed; Kuga's cycle mean takes the forecast's shape re-anchored on it);
 * nlp / nlp-mpc (stand-ins, no solve per sample): a burn when D reaches the top (nlp-mpc: lowered by
   the rise during its 6000 s execution latency), sized so that the arc's lowest point under the
   forecast D'' touches the bottom (nlp-mpc: 2.5 % of the band width above it) -- the structure of the
-  minimum-fuel plan while D'' > 0 (with constant D'' it is Kuga's Eq 11 optimum). The forecast is the
-  nominal profile's D'' with its drag part re-anchored on the observed/forecast decay ratio of the last
-  3 days (a sample's solar, drag-area and storm errors are otherwise unknown to it). Re-planning is
+  minimum-fuel plan while D'' > 0 (with constant D'' it is Kuga's Eq 11 optimum). nlp-mpc plans 90 days ahead
+  (``MPC_HORIZON_S``): when that arc would outlast the horizon, one burn holds the band over it and the plan
+  (cost ΣΔa + the Δa owed for the final drift rate, the same for every plan; the regularisation picks the
+  smallest burn) brings the arc back to the top at the horizon's end (low-drag years: 2019's arcs ~85-97 days).
+  The forecast is the nominal profile's D'' with its drag part re-anchored on the observed/forecast decay ratio
+  of the last 3 days (a sample's solar, drag-area and storm errors are otherwise unknown to it). Re-planning is
   represented by checks of the current arc from the lock-out's end, each half-way to its predicted bottom
   (at least a day apart): when its predicted bottom
   leaves the band by more than 0.5 % of it, a correction (a lowering burn) puts it back at the reserve,
@@ -60,7 +66,7 @@ The control is applied analytically, mirroring the closed loop's controllers:
 Accuracy: benchmarks/budget.py runs the fast model and the closed-loop truth simulator on the same
 case (results in benchmarks/results/budget.md).
 
-Size (~730 lines, ~65 of them this docstring): ``simulate_fast`` is one function of ~270 lines on purpose:
+Size (~790 lines, ~75 of them this docstring): ``simulate_fast`` is one function of ~300 lines on purpose:
 its nested helpers (``d_at``, ``crossing``, ``size_min_fuel``, ...) share the current arc's state through the
 closure, and the order of the random draws is part of the Monte Carlo's reproducibility; the basis and the
 controller description are what it reads.
@@ -137,12 +143,15 @@ STORM_TABLE_AP = 100.0  # the Ap of the storm NRLMSIS table (ln rho taken linear
 MPC_HYSTERESIS_FRACTION = 0.025  # planner.mpc.MpcSettings.hysteresis_fraction
 MPC_LATENCY_S = 6000.0  # s, planner.mpc.MpcSettings.execution_latency_s
 MAX_DELTA_A_M = 1000.0  # m, planner.mpc.MpcSettings.max_delta_a_m
+MPC_HORIZON_S = 90 * SECONDS_PER_DAY  # s, planner.mpc.MpcSettings.horizon_s
 # s, nlp laws: after a burn the arc's predicted bottom is checked at the lock-out's end, then this long after
 # each check (the fast model's stand-in for re-planning every 6 h: a correction is decided on days of data)
 ONE_MICROMETRE_M = 1e-6  # m, D on the band edge to round-off is inside it
 CORRECTION_TOLERANCE = 0.005  # nlp laws: a correction when the predicted bottom is this fraction of the band below it
 RATIO_WINDOW_S = 3 * SECONDS_PER_DAY  # s, nlp laws: the forecast is re-anchored on the decay of these last days
 CHECK_MIN_S = SECONDS_PER_DAY  # s, nlp laws: the shortest interval between two checks of the current arc
+TRUTH_RATE_SPAN_S = 5 * SECONDS_PER_DAY  # s, the drag-free truth run that gives the initial D' (truth_rate_offset)
+TRUTH_RATE_SAMPLE_S = 600.0  # s, ... its samples
 # the fast model's measured error against closed-loop truth runs of the same law (benchmarks/results/budget.md,
 # moderate/critical x +-3900/+-100 m and CelesTrak 2014/2019 at +-3900 m, 365 days, seed 1): fast - closed loop
 # (nominal runs, forecast = truth): propellant difference in %, maneuver-count difference, days outside CL / fast
@@ -153,16 +162,20 @@ FAST_MODEL_ERROR: dict[str, dict[str, Any]] = {
           "cases": list(_CASES), "propellant_diff_pct": prop, "count_diff": count, "days_outside_closed_loop": cl,
           "days_outside_fast": fast, "note": note}
     for law, prop, count, cl, fast, note in (
-        ("nlp-mpc", [-0.07, -0.15, 0.67, -20.02, -0.46, -0.56], [0, 0, 0, -1, -2, -3], [0, 0, 0, 0, 0.53, 0.05],
-         [0, 0, 0, 0, 0, 0], "2019 (solar minimum, 4-5 burns a year): one burn less at the year's end is -20 %; "
-                             "its steady rate differs by -5.7 %"),
-        ("galski", [-0.38, -1.88, -1.03, 2.17, -0.07, -0.45], [0, -1, 0, 0, -1, -2],
-         [89.7, 66.0, 101.5, 118.8, 23.8, 33.2], [74.8, 50.0, 90.3, 113.9, 29.6, 54.4], ""),
-        ("kuga", [1.85, 0.68, -6.00, 5.64, 0.07, -0.22], [0, -1, -1, 0, -2, -6], [42.4, 75.3, 60.9, 85.0, 24.6, 45.6],
-         [74.8, 74.5, 90.5, 113.8, 29.1, 51.5], "2014/2019: a burn more or less at the year's end; steady rates "
-                                                "within 1.2 %"),
-        ("constant", [None, None, None, None, -2.55, None], [None, None, None, None, -18, None],
-         [None, None, None, None, 285.9, None], [None, None, None, None, 94.1, None],
+        ("nlp-mpc", [-2.45, -0.54, -0.11, -0.61, -1.87, -1.31], [-1, -1, -1, 0, -9, -8],
+         [0.0, 0.0, 0.0, 0.0, 1.45, 0.64], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+         "the closed loop's extra burn at ±3.9 km (moderate, critical, 2014) is a lowering correction after a first "
+         "burn sized with a D'' bias harmonic learnt from < 10 days (planner.mpc, bias_period_s): without the "
+         "harmonic it makes the fast model's 10 / 12 / 10 burns (moderate ±100 m: 66 burns instead of 73)"),
+        ("galski", [-0.11, 0.21, 0.03, -6.25, -0.14, 0.10], [0, 0, 0, 0, 0, 0],
+         [87.59, 75.91, 103.62, 120.49, 23.87, 32.91], [84.67, 40.79, 94.88, 92.79, 26.04, 35.42],
+         "2019: Eq 12 takes D'' at the burn, whose half-month lunar term swings it by ~10 % a day in a low-drag "
+         "year: a trigger 0.5 day apart (the mean-element D'' is 2-4 % off the truth's over an 80-day arc) gives "
+         "a 3 % larger burn and the cycles drift apart"),
+        ("kuga", [-0.06, -0.18, 0.01, -0.91, 0.07, 0.08], [0, 0, 0, 0, 0, 0],
+         [41.93, 72.32, 58.36, 100.96, 24.51, 43.55], [42.67, 71.96, 56.71, 85.25, 29.29, 55.92], ""),
+        ("constant", [None, None, None, None, 2.21, None], [None, None, None, None, 14, None],
+         [None, None, None, None, 336.48, None], [None, None, None, None, 93.96, None],
          "moderate ±100 m only; the closed loop's limit cycle far outside the band is not reproduced"),
     )
 }
@@ -264,8 +277,31 @@ def geometry_task(epoch_iso: str, span_s: float, sat: Satellite, reference: Refe
     xp[0] += da
     xm[0] -= da
     gain = (_drift_rate(mp, ref, 0.0, xp) - _drift_rate(mp, ref, 0.0, xm)) / (2 * da)
-    return {"ddot_g_mps2": ddot, "gain_per_s": gain, "ddot0_mps": _drift_rate(mp, ref, 0.0, x0),
-            "mass0_kg": sat.mass_kg}
+    rate0 = _drift_rate(mp, ref, 0.0, x0)
+    offset = truth_rate_offset(mp.truth, ini, ddot, rate0, step_s)
+    return {"ddot_g_mps2": ddot, "gain_per_s": gain, "ddot0_mps": rate0 + offset, "mass0_kg": sat.mass_kg,
+            "ddot0_truth_offset_mps": offset}
+
+
+def truth_rate_offset(truth: TruthPropagator, ini: Any, ddot_g: FloatArray, rate0_mps: float,
+                      step_s: float = BASIS_STEP_S) -> float:
+    """The truth's initial D' less the mean-element model's (m/s): the orbit-averaged D of a drag-free Cowell run
+    from the closed loop's initial state (``models.truth.initial_state_on_reference``) over TRUTH_RATE_SPAN_S,
+    less the model's drag-free D (D'_0 t + the double integral of D''_g), fitted by a quadratic; its slope.
+
+    The mean elements of the initial osculating state leave a drift-rate offset of a few m/day that depends on
+    the epoch's Sun and Moon (measured, 5 days, drag-free: 2.1 m/day from 2001-01-01, 8.6 from 2014-01-01, 5.9
+    from 2019-01-01; the D'' of the two agree to 0.01 m/day², and the runs with drag give the same slope to
+    0.1 m/day). The closed loop's controllers measure the truth's D'; without the offset the first crossing of
+    the band comes late (0.8 days in 2019, ~240 m of D at ±3.9 km)."""
+    from analytics.targeting import execute
+
+    tb = np.arange(ddot_g.size) * step_s
+    span = min(TRUTH_RATE_SPAN_S, float(tb[-1]))
+    run = execute(truth, ini.y0, ini.track, float(ini.mean.u_rad), (), span, sample_s=TRUTH_RATE_SAMPLE_S)
+    _, i2 = _cumulative(np.asarray(ddot_g, dtype=np.float64), step_s)
+    resid = np.asarray(run.drift_m) - (rate0_mps * run.t_s + np.interp(run.t_s, tb, i2))
+    return float(np.polyfit(run.t_s, resid, 2)[1])
 
 
 def reduced_truth(sat: Satellite, epoch: datetime, profile: SolarProfile, ref: ReferenceOrbit) -> TruthPropagator:
@@ -371,6 +407,7 @@ class FastControl:
     drag_scales_with_mass: bool = True
     top_latency_s: float = 0.0  # nlp-mpc: the top lowered by the rise during the execution latency
     bottom_reserve_m: float = 0.0  # nlp-mpc: arcs after a burn keep this above the bottom
+    plan_horizon_s: float | None = None  # nlp-mpc: the receding horizon (planner.mpc.MpcSettings.horizon_s)
     drift0_m: float = 0.0
 
     @property
@@ -489,9 +526,10 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
     isp = ctl.isp_s * isp_factor
     noisy = rng is not None
     nlp_law = ctl.strategy in ("nlp", "nlp-mpc")
-    if nlp_law:  # the planner's forecast: the nominal table (no sample error), re-anchored at each burn
-        adot_f = np.interp(tf, tb_grid, sample_adot(basis, None))
-        dd_f = gain * adot_f
+    # the controllers' forecast: the nominal table (no sample error); the nlp laws re-anchor it at each burn
+    adot_f = np.interp(tf, tb_grid, sample_adot(basis, None))
+    dd_f = gain * adot_f
+    if nlp_law:
         i1f, i2f = _cumulative(dd_f, h)
         s_truth, s_fore = np.cumsum(adot), np.cumsum(adot_f)
 
@@ -573,11 +611,12 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
     t_allowed = ctl.first_obs_s + ctl.warmup_s
     e_d = sig_d * rng.standard_normal() if noisy else 0.0  # type: ignore[union-attr]
     def size_min_fuel(t0: float, d0: float, v0: float, r: float, target: float, lo: float, hi: float,
-                      bottom_only: bool = False) -> float:
+                      bottom_only: bool = False, bottom_target: bool = False) -> float:
         """Delta a in [lo, hi] that puts the arc's lowest point under the forecast D'' (drag part x r, the
         recent ratio of the observed to the forecast decay) at ``target``; NaN when Delta a = lo already
         brings the arc down to the target (no burn needed). ``bottom_only``: the lowest point of the arc
-        without a burn instead."""
+        without a burn instead. ``bottom_target`` (a burn at the top, nlp-mpc): at most the Delta a that brings the
+        arc back to the top at the receding horizon's end (``FastControl.plan_horizon_s``)."""
         a1g, a2g = cell(t0, dd_g, i1g, i2g)
         a1f, a2f = cell(t0, dd_f, i1f, i2f)
         k0 = min(int(t0 // h) + 1, n - 1)
@@ -602,6 +641,10 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
                 continue
             if float(np.min(arc + gain * lo * tau)) <= target:
                 return math.nan  # Delta a = lo already reaches the target: no burn
+            da_h = math.inf  # nlp-mpc: the burn that brings the arc back to the top at the plan's horizon
+            if ctl.plan_horizon_s is not None and ctl.plan_horizon_s <= float(tau[-1]):
+                d_h = float(np.interp(ctl.plan_horizon_s, tau, arc))
+                da_h = (band - d_h) / (gain * ctl.plan_horizon_s)
             # f(x) = min_t(arc + gain x tau) - target is concave, piecewise linear and decreasing in x: Newton
             # from the left overshoots to the right of the root once, then converges monotonically (exact)
             da = lo
@@ -614,8 +657,28 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
                     break
                 da = nxt
             if k1 == n or int(np.argmin(arc + gain * da * tau)) < tau.size - 1:
-                return da
+                # a full-depth arc longer than the horizon: one burn holds the band over the whole horizon, and the
+                # plan's smallest such burn returns the arc to the top at its end (MPC_HORIZON_S)
+                return min(da, max(da_h, lo)) if bottom_target else da
             w_steps *= 2
+
+    def ddot_forecast(t: FloatArray, ratio: float) -> FloatArray:
+        """The controllers' D'' forecast at ``t``: drag-free part + the nominal drag part x ``ratio``."""
+        return np.asarray(np.interp(t, tf, dd_g) + ratio * np.interp(t, tf, dd_f))
+
+    def kuga_mean_decay(t0: float, ddot_now: float, adot_now: float) -> float:
+        """``planner.kuga_control.KugaController._mean_decay_mps``: Eq 12's mean decay rate between the maneuvers,
+        the forecast D'' averaged over the cycle it predicts (fixed point from the nowcast, 4 passes, 49 points),
+        over Galski's Eq 13 gain. The forecast's drag part is re-anchored on the nowcast."""
+        if not ddot_now > 0.0:
+            return math.nan
+        k0 = min(int(t0 // h), n - 1)
+        ratio = adot_now / float(adot_f[k0]) if adot_f[k0] < 0.0 else 1.0
+        dd = ddot_now
+        for _ in range(4):
+            cycle = kuga.optimal(dd / ctl.gain_ctrl_per_s, 2.0 * band, ctl.a_ref_m).interval_s
+            dd = float(np.mean(np.maximum(ddot_forecast(t0 + np.linspace(0.0, cycle, 49), ratio), 1e-12)))
+        return dd / ctl.gain_ctrl_per_s
 
     def lag_of(t: float, tau: float) -> float:
         """Mean age of a smoother's window: tau once full, half the time since the restart before."""
@@ -680,18 +743,22 @@ def simulate_fast(basis: DriftBasis, ctl: FastControl, horizon_s: float, ln_scal
             v_est = v_at(max(t_trig - lag_of(t_trig, ctl.lag_ddot_s), t_b)) + e_v
         k_now = min(int(t_trig // h), n - 2)
         adot_now = float(adot[k_now] + (adot[k_now + 1] - adot[k_now]) * (t_trig - k_now * h) / h)
-        if ctl.drag_scales_with_mass:
+        # the controllers' D'' (planner.ddot.PhysicsDdot with the luni-solar terms, as analytics.scenario builds it):
+        # the whole D'' of the mean-element model at the reference, the drag part a nowcast (the current flux)
+        if ctl.drag_scales_with_mass:  # the nowcast is of the observed decay
             adot_now *= c
-        ddot_ctrl = ctl.gain_ctrl_per_s * adot_now  # nowcast of the drag D'' (no luni-solar term)
+        ddot_g_now = float(dd_g[k_now] + (dd_g[k_now + 1] - dd_g[k_now]) * (t_trig - k_now * h) / h)
+        ddot_ctrl = ddot_g_now + gain * adot_now
         if correction:
             pass
         elif nlp_law:
             da = size_min_fuel(t_trig, d_est, v_est, ratio_at(t_trig), -band + ctl.bottom_reserve_m, 0.0,
-                               MAX_DELTA_A_M)
+                               MAX_DELTA_A_M, bottom_target=True)
         elif ctl.strategy == "galski":
             da = galski_delta_a_m(d_est, v_est, ddot_ctrl, -band, ref)
         elif ctl.strategy == "kuga":
-            target = kuga.optimal(adot_now, 2.0 * band, ctl.a_ref_m).offset_m if adot_now < 0 else math.nan
+            decay = kuga_mean_decay(t_trig, ddot_ctrl, adot_now)
+            target = kuga.optimal(decay, 2.0 * band, ctl.a_ref_m).offset_m if decay < 0 else math.nan
             da = target - v_est / ctl.gain_ctrl_per_s
         else:
             # planner.galski.ConstantAmplitudeController: steps only while the smoothed D-dot is above
