@@ -138,9 +138,13 @@ def optimal_prediction(ref: Any, ddot: DdotProfile, x0: DriftState, plan: Plan, 
                            np.asarray(track.d_m, dtype=float), np.asarray(track.d_dot_mps) / model.gain_per_s)
 
 
-def plan_options(req: PlanRequest, strategy: str, margin_m: float = 0.0) -> PlanOptions:
+def plan_options(req: PlanRequest, strategy: str, margin_m: float = 0.0,
+                 first_clearance_m: float | None = None) -> PlanOptions:
     """The request's constraints as planner options (times in s since the epoch); ``margin_m`` adds a
-    navigation-like margin (the targeting round's allowance for the in-arc model error)."""
+    navigation-like margin (the targeting round's allowance for the in-arc model error). ``first_clearance_m``:
+    the initial state's distance to the band; the first arc's margin is cut to it where it is less (a state
+    inside the band but within the margin, e.g. a chained budget period that starts where the last one's
+    arc met the margin, is a legal start that needs its first burn at once, not an infeasible one)."""
     c = req.constraints
     ep = req.epoch
 
@@ -148,7 +152,11 @@ def plan_options(req: PlanRequest, strategy: str, margin_m: float = 0.0) -> Plan
         return ((iv.start - ep).total_seconds(), (iv.end - ep).total_seconds())
 
     sigma = math.hypot(c.navigation_sigma_m, margin_m / 3.0)
-    margins = Margins(xi=c.decay_uncertainty, epsilon_m=c.execution_error_m, sigma_d_m=sigma, n_sigma=c.n_sigma)
+    sigma0 = None
+    if first_clearance_m is not None and c.n_sigma > 0.0 and c.n_sigma * sigma > first_clearance_m:
+        sigma0 = max(first_clearance_m, 0.0) / c.n_sigma
+    margins = Margins(xi=c.decay_uncertainty, epsilon_m=c.execution_error_m, sigma_d_m=sigma, n_sigma=c.n_sigma,
+                      sigma_d0_m=sigma0)
     return PlanOptions(strategy="milp" if strategy == "milp" else "nlp", propellant_budget_kg=req.fuel_budget_kg,
                        e_tolerance=req.eccentricity_tolerance, min_spacing_s=c.min_spacing_hours * 3600.0,
                        windows=None if c.windows is None else [secs(w) for w in c.windows],
@@ -221,7 +229,8 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
 
     def solve(ddot: DdotProfile, gain_per_s: float, x: DriftState, margin_m: float) -> Plan:
         p = plan_optimal(sc.ref, ddot.t_s, ddot.ddot_mps2, x.d_m, x.d_dot_mps, sc.band_m, sc.horizon_s,
-                         satellite=sc.satellite, options=plan_options(req, strategy, margin_m), ex0=x.ex,
+                         satellite=sc.satellite, options=plan_options(req, strategy, margin_m,
+                                                                      min(hi - x.d_m, x.d_m - lo)), ex0=x.ex,
                          ey0=x.ey, gain_per_s=gain_per_s)
         return replace(p, maneuvers=centre_free_pairs(p.maneuvers, float(sc.mean0.u_rad), sc.ref.u_dot))
 

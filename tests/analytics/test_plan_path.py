@@ -208,3 +208,16 @@ def test_second_round_takes_its_initial_rate_from_the_truth_coast() -> None:
             assert miss > 10.0, "the mean-element Ḋ0 should miss on this state (else the test shows nothing)"
     # a coast shorter than a day (a first burn at once) keeps the year-long fit's rate
     assert _coast_rate(Run, model, x0, 0.5 * 86400.0, period, v_fit_mps=1.25e-4) == 1.25e-4
+
+
+def test_state_inside_the_band_but_within_the_targeting_margin_is_a_legal_start() -> None:
+    """A targeted plan keeps a margin inside the band (1 % of the half band, ≥ 7 m: 10 m here). A state 3 m from the
+    top with D rising (D'' > 0, Galski Eq 5) is inside the band: the plan must burn at once, not answer infeasible
+    (before: 'the initial drift D0 ... is outside [...] by 0.0 m', which broke every chained budget period that
+    started where the previous one's arc met the margin). Judged by the truth: the plan holds the band."""
+    reg = default_registry()
+    st = {"kind": "on_reference", "epoch": "2001-01-01T00:00:00Z", "drift_m": 997.0}
+    res = run_strategy(reg.strategies["nlp"], reg.verifier, _request(horizon_days=30.0, initial_state=st))
+    assert res.status in ("optimal", "degraded", "unverified"), res.message
+    assert res.maneuvers and res.maneuvers[0].reference_epoch_s < 86400.0
+    assert res.verification.summary["worst_excess_m"] < 0.02 * 1000.0, res.verification.message
