@@ -43,6 +43,7 @@ from models.ltdn import MINUTES_PER_RAD, jd_tt, local_time_offset_min, ltdn_drif
 from models.propagator import Burn, ForceModel, TruthPropagator
 from planner.ltdn_bound import out_of_plane_bounds
 from planner.ltdn_law import conservative_from_drift
+from planner.ltdn_opt import plan_out_of_plane
 from planner.ltdn_schedule import plan_ltdn
 
 YEAR_S = 365.25 * SECONDS_PER_DAY
@@ -50,6 +51,7 @@ MAX_SPAN_S = 10 * YEAR_S
 MAX_POINTS = 2000
 ANCHOR_S = 86400.0  # s: the burn-free run that anchors the closed loop's averaged Ω and i at t = 0
 MAX_MARGIN_FRACTION = 0.5  # the periodic margin takes at most half the band
+OPTIMISED_STRATEGIES = ("nlp", "milp")  # their plane changes come from planner.ltdn_opt, the others' from the law
 
 
 def ltdn_part(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> LtdnPlan:
@@ -72,15 +74,22 @@ def ltdn_part(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> LtdnPlan:
     phase_t, phase = _truth_phase(outcome, sc)
     lo_p, hi_p = periodic_ltdn_excursion_min(drift)
     margin = min(max(-lo_p, hi_p), MAX_MARGIN_FRACTION * band)
-    sched = plan_ltdn(offset0_min=offset0, bias0_rad=bias0, i_dot_rad_per_s=drift.i_dot_rad_per_s,
-                      gain_min_per_s_per_rad=k, d_raan_dot_d_i=drift.sensitivity.d_raan_dot_d_i,
-                      half_band_min=band - margin, horizon_s=sc.horizon_s, a_m=sc.ref.a_m,
-                      nodal_day_s=sc.ref.nodal_day_s,
-                      u0_rad=float(sc.mean0.u_rad), u_dot_rad_s=float(sc.ref.u_dot),
-                      mass_kg=sc.satellite.mass_kg, satellite=sc.satellite, xi=xi,
-                      revs_per_day=float(sc.ref.revs_per_day), d_u_dot_d_i=drift.sensitivity.d_u_dot_d_i,
-                      d_raan_dot_d_a=drift.sensitivity.d_raan_dot_d_a, i_rad=float(sc.mean0.i_rad),
-                      phase_t_s=phase_t, phase_rad=phase)
+    common: dict[str, Any] = dict(
+        offset0_min=offset0, bias0_rad=bias0, i_dot_rad_per_s=drift.i_dot_rad_per_s, gain_min_per_s_per_rad=k,
+        d_raan_dot_d_i=drift.sensitivity.d_raan_dot_d_i, half_band_min=band - margin, horizon_s=sc.horizon_s,
+        a_m=sc.ref.a_m, nodal_day_s=sc.ref.nodal_day_s, u0_rad=float(sc.mean0.u_rad), u_dot_rad_s=float(sc.ref.u_dot),
+        mass_kg=sc.satellite.mass_kg, satellite=sc.satellite, xi=xi, revs_per_day=float(sc.ref.revs_per_day),
+        d_u_dot_d_i=drift.sensitivity.d_u_dot_d_i, d_raan_dot_d_a=drift.sensitivity.d_raan_dot_d_a,
+        i_rad=float(sc.mean0.i_rad), phase_t_s=phase_t, phase_rad=phase)
+    program: dict[str, Any] | None = None
+    if req.strategy in OPTIMISED_STRATEGIES:  # the optimal planners optimise their plane changes too
+        c = req.constraints
+        cap = c.out_of_plane_max_delta_i_deg
+        sched, sol = plan_out_of_plane(**common, min_spacing_s=c.out_of_plane_min_spacing_days * SECONDS_PER_DAY,
+                                       max_delta_i_rad=None if cap is None else math.radians(cap))
+        program = {"planner": "planner.ltdn_opt (optimal out-of-plane program)", **sol.to_dict()}
+    else:  # the closed-form law (kuga, galski, constant)
+        sched = plan_ltdn(**common)
     t = sched.t_s
     offs = sched.offset_min.copy()
     method = ("mean-element model: the local-time parabola of models.ltdn (J2 secular rates; the truth's Sun and "
@@ -109,7 +118,9 @@ def ltdn_part(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> LtdnPlan:
         law={**conservative_from_drift(drift, band - margin, xi).to_dict(), "drift": drift.to_dict(),
              "averaged_over_days": span / SECONDS_PER_DAY, "periodic_margin_min": margin,
              "periodic_excursion_min": [lo_p, hi_p], "planning_half_band_min": band - margin,
-             "out_of_plane_bounds": bounds},
+             "out_of_plane_bounds": bounds,
+             "planner": "planner.ltdn_schedule (the conservative law)" if program is None else program["planner"],
+             **({"program": program} if program is not None else {})},
         method=method, t_days=(t[keep] / SECONDS_PER_DAY).tolist(), offset_min=offs[keep].tolist(),
         max_excursion_min=float(np.max(np.abs(offs))), days_outside_band=outside_days,
         inside_band=not bool(np.any(bad)), message=sched.message,

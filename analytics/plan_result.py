@@ -219,6 +219,8 @@ def present_plan(req: PlanRequest, outcome: PlanOutcome, sc: Case,
     fb = outcome.provenance.get("fuel_bound") or {}
     bound_kg = fb.get("lower_kg") if fb.get("status") == "optimal" else None
     gap = (spent / bound_kg - 1.0) if bound_kg else None
+    ob = outcome.ltdn.report.law.get("out_of_plane_bounds", {}) if outcome.ltdn is not None else {}
+    ob_ok = ob.get("status") == "optimal"  # planner.ltdn_bound's lower bounds (the nominal LTDN parabola)
     inp = [r for r in rows if r.kind == "in-plane"]
     outp = [r for r in rows if r.kind == "out-of-plane"]
     summary = PlanSummaryOut(
@@ -231,6 +233,8 @@ def present_plan(req: PlanRequest, outcome: PlanOutcome, sc: Case,
         fuel_remaining_kg=None if sc.fuel_budget_kg is None else sc.fuel_budget_kg - spent,
         total_delta_a_m=float(sum(r.delta_a_m for r in inp)), horizon_days=req.horizon_days,
         propellant_lower_bound_kg=bound_kg, propellant_gap_to_bound_fraction=gap,
+        out_of_plane_count_lower_bound=ob.get("min_maneuvers") if ob_ok else None,
+        out_of_plane_dv_lower_bound_mps=ob.get("lower_dv_mps") if ob_ok else None,
     )
     inf_out = None if infeasibility is None else InfeasibilityOut(
         constraint=infeasibility.constraint, epoch_s=infeasibility.epoch_s,

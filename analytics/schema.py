@@ -468,6 +468,12 @@ class PlanConstraints(_Request):
     decay_uncertainty: float = phys(0.0, 0.0, 0.9, "-", "ξ: relative error of the D'' forecast (Kuga Eq 13)")
     execution_error_m: float = phys(0.0, 0.0, 500.0, "m", "ε: execution error of a burn's Δa (Kuga Eq 14)")
     n_sigma: float = phys(3.0, 0.0, 10.0, "-", "how many σ of navigation error the band keeps free")
+    out_of_plane_min_spacing_days: float = phys(
+        30.0, 0.0, 3650.0, "days", "nlp/milp with ltdn_band_min: minimum time between two out-of-plane maneuvers "
+        "(planner.ltdn_opt)")
+    out_of_plane_max_delta_i_deg: float | None = phys(
+        None, 0.0, 5.0, "deg", "nlp/milp with ltdn_band_min: largest inclination change of one out-of-plane maneuver",
+        lo_open=True)
 
 
 class RehearsalOptions(_Request):
@@ -903,6 +909,8 @@ class PlanSummaryOut(_Response):
     out_of_plane_count: int = 0
     out_of_plane_dv_mps: Finite = 0.0
     out_of_plane_propellant_kg: Finite = 0.0
+    out_of_plane_count_lower_bound: int | None = None
+    out_of_plane_dv_lower_bound_mps: Finite | None = None
 
 
 class LtdnOut(_Response):

@@ -120,6 +120,86 @@ def _with_compensation(b: OutOfPlaneBurn, dv_t: float, mass_kg: float, sat: Sate
     return dv, dur, propellant_for_dv(mass_kg, dv, sat.isp_s) if dv > 0 else 0.0
 
 
+@dataclass(frozen=True)
+class NodeBurnGeometry:
+    """What turns a bias change at a decision time into node burns (:func:`make_maneuver`): the parabola's
+    constants, the ground-track phase, the drift-rate compensation (see :func:`plan_ltdn`'s arguments)."""
+
+    offset0_min: float
+    bias0_rad: float
+    gain_min_per_s_per_rad: float
+    l2_min_per_s2: float
+    a_m: float
+    u0_rad: float
+    u_dot_rad_s: float
+    satellite: Satellite
+    revs_per_day: float
+    dadi_m_per_rad: float  # mean a per rad of Δi that keeps the ground track's drift rate
+    da_node_m_per_rad: float  # mean a per rad the plane change makes by itself at the node
+    rho: float  # bias per unit Δi from the compensation's Δa (∂Ω̇/∂a Δa_c / ∂Ω̇/∂i)
+    rotation: bool  # each burn's ΔV turns the velocity without changing its size
+    phase_t_s: np.ndarray | None
+    phase_rad: np.ndarray | None
+
+
+def node_burn_geometry(*, offset0_min: float, bias0_rad: float, gain_min_per_s_per_rad: float, l2_min_per_s2: float,
+                       d_raan_dot_d_i: float, a_m: float, nodal_day_s: float, u0_rad: float, u_dot_rad_s: float,
+                       satellite: Satellite, revs_per_day: float = 0.0, d_u_dot_d_i: float = 0.0,
+                       d_raan_dot_d_a: float = 0.0, i_rad: float | None = None, phase_t_s: np.ndarray | None = None,
+                       phase_rad: np.ndarray | None = None) -> NodeBurnGeometry:
+    d_rate = d_raan_dot_d_i + (d_u_dot_d_i / revs_per_day if revs_per_day > 0 else 0.0)  # ∂(Ω̇ + u̇/ν)/∂i
+    dadi = d_rate * nodal_day_s * a_m / (3.0 * math.pi)  # m of a per rad of i keeping the D rate
+    da_node = node_burn_mean_a_change_per_rad(a_m, i_rad) if i_rad is not None else 0.0  # made by the Δi itself
+    rho = d_raan_dot_d_a * dadi / d_raan_dot_d_i if d_raan_dot_d_i else 0.0  # bias per Δi from the Δa_c
+    return NodeBurnGeometry(offset0_min, bias0_rad, gain_min_per_s_per_rad, l2_min_per_s2, a_m, u0_rad, u_dot_rad_s,
+                            satellite, revs_per_day, dadi, da_node, rho, i_rad is not None, phase_t_s, phase_rad)
+
+
+def make_maneuver(g: NodeBurnGeometry, t: float, ell: float, bias: float, new_bias: float, mass_kg: float,
+                  reason: str) -> OutOfPlaneManeuver:
+    """The out-of-plane maneuver decided at ``t`` (LTDN offset ``ell``) that takes the bias from ``bias`` to
+    ``new_bias``: its Δi split into node burns from the first node after ``t``, each with its tangential part."""
+    di = (new_bias - bias) / (1.0 + g.rho)
+    burns = split_plane_change(di, g.a_m, mass_kg, g.satellite)
+    k, l2 = g.gain_min_per_s_per_rad, g.l2_min_per_s2
+    if g.phase_t_s is not None and g.phase_rad is not None:
+        ell_free = g.offset0_min + k * g.bias0_rad * t + 0.5 * l2 * t * t  # ℓ had no maneuver been made
+        u_lag = g.revs_per_day * (ell - ell_free) / MINUTES_PER_RAD - float(np.interp(t, g.phase_t_s, g.phase_rad))
+    else:
+        u_lag = g.revs_per_day * (ell - g.offset0_min) / MINUTES_PER_RAD  # rad
+    times = _node_times(t, len(burns), g.u0_rad - u_lag, g.u_dot_rad_s)
+    v = math.sqrt(MU_EARTH / g.a_m)
+    da_c = g.dadi_m_per_rad * di
+    dv_t = v * (da_c - g.da_node_m_per_rad * di) / (2.0 * g.a_m) / len(burns)
+    nb = []
+    mass = mass_kg
+    for (tb, node), burn in zip(times, burns, strict=True):
+        bb = out_of_plane_burn(burn.delta_i_rad, g.a_m, mass, g.satellite, node)  # type: ignore[arg-type]
+        dv_tb = dv_t + (rotation_tangential_mps(bb.dv_impulsive_mps, bb.delta_i_rad) if g.rotation else 0.0)
+        dv, dur, dm = _with_compensation(bb, dv_tb, mass, g.satellite)
+        nb.append(NodeBurn(t_s=tb, node=bb.node, u_rad=bb.u_rad, delta_i_rad=bb.delta_i_rad,
+                           dv_rtn_mps=(0.0, dv_tb, bb.dv_normal_mps), dv_mps=dv, duration_s=dur, propellant_kg=dm))
+        mass -= dm
+    return OutOfPlaneManeuver(epoch_s=t, delta_i_rad=di, coupled_delta_a_m=da_c, burns=tuple(nb),
+                              offset_at_burn_min=ell, bias_after_rad=new_bias, reason=reason)
+
+
+def piecewise_prediction(pieces: list[tuple[float, float, float]], k: float, l2: float, horizon_s: float,
+                         sample_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """ℓ(t) sampled every ``sample_s`` over the horizon from the parabola's pieces ``(t_start, ℓ_start, bias)``
+    (sorted, the first at 0)."""
+    ts = np.arange(0.0, horizon_s + 0.5 * sample_s, sample_s)
+    ts[-1] = min(ts[-1], horizon_s)
+    offs = np.empty_like(ts)
+    starts = np.array([p[0] for p in pieces])
+    for j, tt in enumerate(ts):
+        q = int(np.searchsorted(starts, tt, side="right") - 1)
+        t_s, l_s, b_s = pieces[max(q, 0)]
+        dt = tt - t_s
+        offs[j] = l_s + k * b_s * dt + 0.5 * l2 * dt * dt
+    return ts, offs
+
+
 def plan_ltdn(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s: float, gain_min_per_s_per_rad: float,
               d_raan_dot_d_i: float, half_band_min: float, horizon_s: float, a_m: float, nodal_day_s: float,
               u0_rad: float, u_dot_rad_s: float, mass_kg: float, satellite: Satellite, xi: float = 0.05,
@@ -159,11 +239,11 @@ def plan_ltdn(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s: float, g
         opt = math.sqrt(max(0.0, 2.0 * abs(far - ell) * abs(idot) / abs(k)))
         return -sgn * max(0.0, math.sqrt(1.0 - law.xi) * opt - law.epsilon_rad)
 
-    v = math.sqrt(MU_EARTH / a_m)
-    d_rate = d_raan_dot_d_i + (d_u_dot_d_i / revs_per_day if revs_per_day > 0 else 0.0)  # ∂(Ω̇ + u̇/ν)/∂i
-    dadi = d_rate * nodal_day_s * a_m / (3.0 * math.pi)  # m of a per rad of i keeping the D rate
-    da_node = node_burn_mean_a_change_per_rad(a_m, i_rad) if i_rad is not None else 0.0  # made by the Δi itself
-    rho = d_raan_dot_d_a * dadi / d_raan_dot_d_i if d_raan_dot_d_i else 0.0  # bias per Δi from the Δa_c
+    geom = node_burn_geometry(offset0_min=offset0_min, bias0_rad=bias0_rad, gain_min_per_s_per_rad=k, l2_min_per_s2=l2,
+                              d_raan_dot_d_i=d_raan_dot_d_i, a_m=a_m, nodal_day_s=nodal_day_s, u0_rad=u0_rad,
+                              u_dot_rad_s=u_dot_rad_s, satellite=satellite, revs_per_day=revs_per_day,
+                              d_u_dot_d_i=d_u_dot_d_i, d_raan_dot_d_a=d_raan_dot_d_a, i_rad=i_rad,
+                              phase_t_s=phase_t_s, phase_rad=phase_rad)
     mans: list[OutOfPlaneManeuver] = []
     t, ell, bias, mass = 0.0, offset0_min, bias0_rad, mass_kg
     pieces: list[tuple[float, float, float]] = []  # (t_start, ℓ_start, bias)
@@ -196,29 +276,9 @@ def plan_ltdn(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s: float, g
                 reason = f"bias {math.degrees(bias):+.4f}° takes the LTDN past {far:+g} min"
         first = at_boundary = False
         if new_bias is not None:
-            di = (new_bias - bias) / (1.0 + rho)
-            burns = split_plane_change(di, a_m, mass, satellite)
-            if phase_t_s is not None and phase_rad is not None:
-                ell_free = offset0_min + k * bias0_rad * t + 0.5 * l2 * t * t  # ℓ had no maneuver been made
-                u_lag = (revs_per_day * (ell - ell_free) / MINUTES_PER_RAD
-                         - float(np.interp(t, phase_t_s, phase_rad)))
-            else:
-                u_lag = revs_per_day * (ell - offset0_min) / MINUTES_PER_RAD  # rad
-            times = _node_times(t, len(burns), u0_rad - u_lag, u_dot_rad_s)
-            da_c = dadi * di
-            dv_t = v * (da_c - da_node * di) / (2.0 * a_m) / len(burns)
-            nb = []
-            for (tb, node), burn in zip(times, burns, strict=True):
-                bb = out_of_plane_burn(burn.delta_i_rad, a_m, mass, satellite, node)  # type: ignore[arg-type]
-                dv_tb = dv_t + (rotation_tangential_mps(bb.dv_impulsive_mps, bb.delta_i_rad) if i_rad is not None
-                                else 0.0)
-                dv, dur, dm = _with_compensation(bb, dv_tb, mass, satellite)
-                nb.append(NodeBurn(t_s=tb, node=bb.node, u_rad=bb.u_rad, delta_i_rad=bb.delta_i_rad,
-                                   dv_rtn_mps=(0.0, dv_tb, bb.dv_normal_mps), dv_mps=dv, duration_s=dur,
-                                   propellant_kg=dm))
-                mass -= dm
-            mans.append(OutOfPlaneManeuver(epoch_s=t, delta_i_rad=di, coupled_delta_a_m=da_c, burns=tuple(nb),
-                                           offset_at_burn_min=ell, bias_after_rad=new_bias, reason=reason))
+            man = make_maneuver(geom, t, ell, bias, new_bias, mass, reason)
+            mass -= man.propellant_kg
+            mans.append(man)
             bias = new_bias
             l1 = k * bias
         pieces.append((t, ell, bias))
@@ -241,16 +301,7 @@ def plan_ltdn(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s: float, g
         ell = ell + l1 * tau + 0.5 * l2 * tau * tau  # the nominal ℓ there (inside the band by ξ of the curvature's)
         bias = bias + idot * tau
         at_boundary = True
-    # prediction of the piecewise parabola
-    ts = np.arange(0.0, horizon_s + 0.5 * sample_s, sample_s)
-    ts[-1] = min(ts[-1], horizon_s)
-    offs = np.empty_like(ts)
-    starts = np.array([p[0] for p in pieces])
-    for j, tt in enumerate(ts):
-        q = int(np.searchsorted(starts, tt, side="right") - 1)
-        t_s, l_s, b_s = pieces[max(q, 0)]
-        dt = tt - t_s
-        offs[j] = l_s + k * b_s * dt + 0.5 * l2 * dt * dt
+    ts, offs = piecewise_prediction(pieces, k, l2, horizon_s, sample_s)
     if len(mans) >= _MAX_MANEUVERS:
         messages.append(f"stopped at {_MAX_MANEUVERS} maneuvers")
     msg = (f"{len(mans)} out-of-plane maneuvers (conservative LTDN law, ξ = {law.xi:g}, ±{b:g} min; "
