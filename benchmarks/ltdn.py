@@ -11,7 +11,10 @@
    out-of-plane counts, ΔV and propellant, and the LTDN excursion in the open-loop truth (both kinds of burns in
    one Cowell run) beside the mean-element model's.
 
-    PYTHONPATH=. python -m benchmarks.ltdn [--sections year,cycles,plan] > benchmarks/results/ltdn.md
+5. The out-of-plane part alone (``--sections oop``): the optimal planners' program (planner.ltdn_opt) against the
+   bound (planner.ltdn_bound) and the closed-form law, CBERS and a 15 + 1/5, 13:30 SSO, 3 and 5 years (seconds).
+
+    PYTHONPATH=. python -m benchmarks.ltdn [--sections year,cycles,plan,oop,closed] > benchmarks/results/ltdn.md
 """
 
 from __future__ import annotations
@@ -260,6 +263,80 @@ def closed_section(years: float, law: str, navigation: bool, seed: int, referenc
           f"{r.summary['unexecuted_commands']}; node burns unexecuted: {r.summary['node_burns_unexecuted']}.\n")
 
 
+OOP_ORBITS = (("CBERS 14 + 9/26, 10:30", {"kind": "repeat", "N": 14, "P": 9, "Q": 26, "ltdn": "10:30"}),
+              ("15 + 1/5, 13:30 (tests/analytics/test_any_satellite.py)",
+               {"kind": "repeat", "N": 15, "P": 1, "Q": 5, "ltdn": "13:30"}))
+
+
+def oop_section(years_list: tuple[float, ...] = (3.0, 5.0)) -> None:
+    """The out-of-plane part alone (analytics.ltdn_plan.ltdn_part with no in-plane burns, as a budget's): the
+    optimal planners' program (strategy nlp: planner.ltdn_opt) against the bound (planner.ltdn_bound) and the
+    closed-form law (strategy kuga: planner.ltdn_schedule), ±10 min from 2001-01-01, CBERS satellite."""
+    from analytics.case import build_case
+    from analytics.ltdn_plan import ltdn_part
+    from analytics.outcome import PlanOutcome
+    from analytics.schema import PlanRequest
+    from planner.ltdn_opt import impulsive_dv_mps
+    from planner.plan import Plan, PlanStatus
+
+    print("## 5. Out-of-plane ΔV: the optimal program against the bound and the law\n")
+    print("`ltdn_part` of a request with `ltdn_band_min` 10 from 2001-01-01 (moderate profile, CBERS satellite), no "
+          "in-plane burns: strategy nlp → planner.ltdn_opt (ξ = 0.05 robust, 30-day slots, the band less the "
+          "periodic margin), strategy kuga → the conservative law (planner.ltdn_schedule); the bound "
+          "(planner.ltdn_bound) is the nominal parabola's over the full band. ΔV: impulsive Σ 2V sin(|Δi|/2) over "
+          "the node burns (commanded, with finite-burn loss and the tangential parts, in brackets). Model check: "
+          "largest |ℓ| of the plan in the mean-element model.\n")
+    print("| orbit | years | i̇ °/yr | ℓ0 min | bound Σ|Δi| ° / ΔV m/s | program: maneuvers, Σ|Δi| °, ΔV m/s "
+          "| program ξ = 0 | law: maneuvers, Σ|Δi| °, ΔV m/s | program / bound | law / bound | model max |ℓ| "
+          "program / law, min | wall s |")
+    print("|" + "---|" * 12)
+    for name, ref in OOP_ORBITS:
+        for years in years_list:
+            row: dict[str, tuple[int, float, float, float, float]] = {}
+            t0 = time.perf_counter()
+            ob: dict[str, float] = {}
+            i_dot = ell0 = math.nan
+            for label, strategy, xi in (("program", "nlp", 0.05), ("program0", "nlp", 0.0), ("law", "kuga", 0.05)):
+                req = PlanRequest.model_validate({
+                    "horizon_days": years * 365.25, "strategy": strategy, "reference": ref,
+                    "solar_profile": {"kind": "preset", "name": "moderate"}, "rehearsal": {"enabled": False},
+                    "ltdn_band_min": 10.0, "ltdn_drift_uncertainty": xi})
+                sc = build_case(req, with_profile=False)
+                part = ltdn_part(req, PlanOutcome(plan=Plan(strategy=strategy, status=PlanStatus.OPTIMAL,
+                                                            horizon_s=sc.horizon_s), scenario=sc), sc)
+                ms = part.schedule.maneuvers
+                row[label] = (len(ms), math.degrees(sum(abs(m.delta_i_rad) for m in ms)),
+                              impulsive_dv_mps(part.schedule, sc.ref.a_m), sum(m.total_dv_mps for m in ms),
+                              part.report.max_excursion_min)
+                ob = part.report.law["out_of_plane_bounds"]
+                i_dot, ell0 = part.report.inclination_rate_deg_per_year, part.report.initial_offset_min
+            wall = time.perf_counter() - t0
+            p, p0, lw = row["program"], row["program0"], row["law"]
+            lo = ob["lower_dv_mps"]
+            print(f"| {name} | {years:g} | {i_dot:+.4f} | {ell0:+.2f} | {ob['lower_delta_i_deg']:.4f} / {lo:.3f} | "
+                  f"{p[0]}, {p[1]:.4f}, {p[2]:.3f} ({p[3]:.3f}) | {p0[0]}, {p0[1]:.4f}, {p0[2]:.3f} | "
+                  f"{lw[0]}, {lw[1]:.4f}, {lw[2]:.3f} ({lw[3]:.3f}) | {p[2] / lo:.3f} | {lw[2] / lo:.3f} | "
+                  f"{p[4]:.2f} / {lw[4]:.2f} | {wall:.0f} |")
+    print()
+
+
+def _highs_banner_to_stderr() -> None:
+    """HiGHS prints its banner on stdout when the first solver object of a process is made (planner.ltdn_opt,
+    planner.milp): make that one here with stdout sent to stderr, so the markdown stays clean."""
+    import os
+
+    import highspy
+
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        highspy.Highs()  # type: ignore[no-untyped-call]
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sections", default="year,cycles,plan")
@@ -273,6 +350,7 @@ def main() -> None:
     ap.add_argument("--closed-reference", action="store_true", help="also the loop without the node burns")
     args = ap.parse_args()
     sections = set(args.sections.split(","))
+    _highs_banner_to_stderr()
     t0 = time.perf_counter()
     print("# LTDN model and laws against the Cowell truth\n")
     extra = (f" --plan-years {args.plan_years:g} --plan-strategy {args.plan_strategy}"
@@ -288,6 +366,8 @@ def main() -> None:
         year_section()
     if "plan" in sections:
         plan_section(args.plan_years, args.plan_strategy, args.plan_epoch)
+    if "oop" in sections:
+        oop_section()
     if "closed" in sections:
         closed_section(args.closed_years, args.closed_law, not args.closed_noise_free, args.closed_seed,
                        args.closed_reference)

@@ -22,7 +22,9 @@ Methods
   (``ℓ`` is affine in i̇ at fixed burns, so the whole interval is then inside: a robust open-loop plan, as the
   conservative law's ξ), tightened on the curvature's side by the sag ``|l2| (1 + ξ) h²/8`` so the parabola
   between grid points stays inside too (``planner.ltdn_bound``'s upper-bound argument); (b) a per-maneuver cap
-  ``|Δi_j| ≤ max_delta_i_rad`` when given; (c) the spacing, by the decision slots.
+  ``|Δi_j| ≤ max_delta_i_rad`` when given; (c) the spacing, by the decision slots; (d) a start outside the band
+  (the planning band is the request's less a periodic margin) is brought inside within ``RECOVERY_S`` (30 days, as
+  the law; at most the horizon) and goes no further out meanwhile.
 * **Fewer maneuvers.** The optimal face is wide (burn times are degenerate, a vertex may carry a 1e-4° dust
   maneuver): up to ``SPARSE_ROUNDS`` re-weighted L1 rounds (Candès, Wakin & Boyd 2008) minimise ``Σ w_j|x_j|``,
   ``w_j = 1/(|x_j| + ε)``, subject to the same constraints and ``Σ|x_j| ≤ (1 + 1e-6) S*``: fewer, larger maneuvers
@@ -71,6 +73,7 @@ cp: Any = _cvxpy  # cvxpy's atoms are lazy module attributes that mypy cannot se
 MDEG = math.radians(1e-3)  # rad per millidegree
 DEFAULT_GRID_S = 5 * DAY
 DEFAULT_MIN_SPACING_S = 30 * DAY
+RECOVERY_S = 30 * DAY  # a start outside the band is back inside within this (planner.ltdn_schedule.RECOVERY_S)
 _MAX_POINTS = 4000
 _CHECK_TOL_MIN = 1e-4  # min: the hourly check of the band (the grid band holds to the solver's tolerance)
 _ZERO_MDEG = 1e-4  # a bias change below 1e-7° is the solver's noise, not a maneuver
@@ -164,7 +167,12 @@ def optimise_bias_changes(*, offset0_min: float, bias0_rad: float, i_dot_rad_per
     x = cp.Variable(dec.size)
     scales = (1.0,) if x_i == 0.0 else (1.0 - x_i, 1.0 + x_i)
     sag = abs(l2) * max(scales) * h * h / 8.0
-    lo, hi = (-b, b - sag) if l2 < 0 else (-b + sag, b)
+    # a start outside the band is brought in within RECOVERY_S (the law's 30 days, at most the horizon), going no
+    # further out meanwhile
+    recovery = min(RECOVERY_S / DAY, tau[-1])
+    wide = np.where(tau[1:] < recovery - 1e-9, max(b, abs(ell0)), b)
+    lo = -wide + (sag if l2 > 0 else 0.0)
+    hi = wide - (sag if l2 < 0 else 0.0)
     # ℓ is monotone in the drift's scale at every t ≥ 0: the top of the band binds for the scale that lifts ℓ most,
     # the bottom for the one that lowers it most (the other two rows are implied)
     s_top, s_bottom = (min(scales), max(scales)) if l2 < 0 else (max(scales), min(scales))
@@ -231,11 +239,13 @@ def optimise_bias_changes(*, offset0_min: float, bias0_rad: float, i_dot_rad_per
     tt = np.linspace(0.0, tau[-1], int(round(tau[-1] * 24)) + 1)
     burns = (np.clip(tt[:, None] - t_days[None, :], 0.0, None) * k) @ xs
     ell = ell0 + r0 * tt + 0.5 * l2 * tt**2 + burns
-    worst = max(float(np.max(np.abs(ell0 + r0 * tt + 0.5 * l2 * s * tt**2 + burns))) for s in scales)
+    # the band after the recovery (in the first step or the recovery no further out than the start, plus the sag)
+    allowed = np.where(tt < max(tau[1], recovery - 1e-9), max(b, abs(ell0)) + sag, b)
+    worst = max(float(np.max(np.abs(ell0 + r0 * tt + 0.5 * l2 * s * tt**2 + burns) - allowed)) for s in scales)
     total = float(np.sum(np.abs(xs))) * MDEG
-    if worst > b + _CHECK_TOL_MIN:  # the solver's claim is not taken on trust
+    if worst > _CHECK_TOL_MIN:  # the solver's claim is not taken on trust
         return done(PlanStatus.NUMERICAL, np.zeros(0), np.zeros(0), math.nan, worst,
-                    f"out-of-plane program: {raw}, but its burns leave the band by {worst - b:.4f} min in the "
+                    f"out-of-plane program: {raw}, but its burns leave the band by {worst:.4f} min in the "
                     "independent check")
     msg = (f"{xs.size} out-of-plane maneuvers by {solver} ({raw}): Σ|Δδi| {math.degrees(total):.4f}°, band ±{b:g} min "
            f"for i̇ × {', '.join(f'{s:g}' for s in scales)}, grid {h:g} days"

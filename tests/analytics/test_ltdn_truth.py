@@ -139,8 +139,10 @@ def test_plan_without_or_with_mis_signed_node_burns_fails_on_the_truth_ltdn(faul
     assert not s["ltdn_within_band"] and s["days_outside_ltdn_band"] > 0.5
     assert s["ltdn_min_excursion_min"] < -10.21
     assert "truth LTDN leaves" in ver.message
-    if fault == "mis-signed":  # the inclination falls instead of rising
-        assert s["inclination_final_deg"] < s["inclination_initial_deg"] - 0.05
+    if fault == "mis-signed":  # the inclination falls instead of rising (by most of the planned Δi)
+        planned_di = math.degrees(sum(m.delta_i_rad for m in sched.maneuvers))
+        assert planned_di > 0.02
+        assert s["inclination_final_deg"] < s["inclination_initial_deg"] - 0.8 * planned_di
 
 
 def test_out_of_plane_burns_are_the_finite_burns_impulse_equivalents():
