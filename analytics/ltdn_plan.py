@@ -183,12 +183,73 @@ def target_with_node_burns(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> 
     new_run = execute(prop, sc.y0, sc.track, u0, ms, sc.horizon_s, scales, e0_dev=sc.e0_dev, extra_burns=oop)
     lo, hi = sc.band_m
     dt = float(new_run.t_s[1] - new_run.t_s[0])
-    info = {**tg.to_dict(), "out_of_plane_burns": len(oop), "margin_m": margin,
+    info: dict[str, Any] = {**tg.to_dict(), "out_of_plane_burns": len(oop), "margin_m": margin,
             "truth_min_drift_m": float(new_run.drift_m.min()), "truth_max_drift_m": float(new_run.drift_m.max()),
             "truth_time_outside_band_s": float(np.sum((new_run.drift_m < lo) | (new_run.drift_m > hi))) * dt,
             "wall_s": time.perf_counter() - wall}
     plan = replace(outcome.plan, maneuvers=scaled(ms, scales, " (again, with the out-of-plane node burns)"))
-    return replace(outcome, plan=plan, truth_run=new_run, provenance={**prov, "node_burn_targeting": info})
+    out = replace(outcome, plan=plan, truth_run=new_run, provenance={**prov, "node_burn_targeting": info})
+    if info["truth_time_outside_band_s"] > 0.0 and req.strategy in OPTIMISED_STRATEGIES:
+        out = _resolve_with_node_burns(req, out, sc, prop, oop, margin)
+    return out
+
+
+def _resolve_with_node_burns(req: PlanRequest, outcome: PlanOutcome, sc: Case, prop: Any, oop: list[Burn],
+                             margin_m: float) -> PlanOutcome:
+    """The optimal strategy solved again on the D'' and dḊ/dΔa identified from the truth run *with* the node burns
+    (``analytics.targeting.identify``, as the strategy's own second round does on its in-plane-only run), twice the
+    margin, and targeted in the truth with the node burns; kept when its truth D spends less time outside the band.
+
+    Why: the plane change moves the LTDN's path by minutes (CBERS, 3 years: +7.5 min after two years), and with it
+    the solar inclination drift (≈ 1 % per minute of LTDN, §1 of docs/ltdn.md) and the density the drag sees at that
+    local time, hence D'' by ≈ 1 %: ≈ 70 m on a 7.8 km, 50-day arc, which the burns' sizes alone (their epochs
+    fixed) cannot take up. The strategy's model was identified without the node burns."""
+    from analytics.strategies import DDOT_STEP_S, optimal_prediction, solve_optimal
+    from analytics.targeting import TARGET_TOL_M, execute, identify, scaled, target_in_truth
+    from planner.plan import PlanStatus
+    from planner.prediction import DdotProfile, DriftState, PredictionModel
+
+    wall = time.perf_counter()
+    run = outcome.truth_run
+    info: dict[str, Any] = dict(outcome.provenance["node_burn_targeting"])
+    ms = sorted(outcome.plan.maneuvers, key=lambda m: m.epoch_s)
+    ep = np.array([m.epoch_s for m in ms])
+    da = np.array([m.delta_a_m for m in ms])
+    prof_id, _, v0_id, gam_id, rms = identify(run.t_s, run.drift_m, ep, da, sc.horizon_s + DDOT_STEP_S)
+    x0 = outcome.provenance.get("initial_drift_state", {})
+    x = DriftState(0.0, sc.drift0_m, v0_id, float(x0.get("ex", sc.mean0.ex)), float(x0.get("ey", sc.mean0.ey)))
+    ddot = DdotProfile(np.asarray(prof_id.t_s, dtype=float), prof_id.ddot_mps2,
+                       source=f"{prof_id.source}, identified with the out-of-plane node burns")
+    m2 = 2.0 * margin_m
+    resolved = solve_optimal(req, req.strategy, sc, ddot, gam_id, x, m2)
+    rec: dict[str, Any] = {"identified_fit_rms_m": rms, "margin_m": m2, "status": resolved.status.value,
+                           "maneuvers": len(resolved.maneuvers)}
+    if not resolved.maneuvers or resolved.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED):
+        info["resolve"] = {**rec, "kept": False, "wall_s": time.perf_counter() - wall}
+        return replace(outcome, provenance={**outcome.provenance, "node_burn_targeting": info})
+    ms2 = sorted(resolved.maneuvers, key=lambda m: m.epoch_s)
+    model = replace(PredictionModel.from_reference(sc.ref, ddot), gain_per_s=gam_id)
+    ends = np.array([*(m.epoch_s for m in ms2[1:]), sc.horizon_s])
+    d_next = model.predict(x, ms2, ends).d_m
+    u0 = float(sc.mean0.u_rad)
+    tg = target_in_truth(prop, sc.y0, sc.track, u0, ms2, d_next, sc.horizon_s, sc.band_m, gam_id, 0.5 * m2,
+                         tol_m=max(TARGET_TOL_M, 0.25 * m2), e0_dev=sc.e0_dev, extra_burns=oop)
+    scales = list(tg.scales) + [1.0] * (len(ms2) - len(tg.scales))
+    run2 = execute(prop, sc.y0, sc.track, u0, ms2, sc.horizon_s, scales, e0_dev=sc.e0_dev, extra_burns=oop)
+    lo, hi = sc.band_m
+    out2 = float(np.sum((run2.drift_m < lo) | (run2.drift_m > hi))) * float(run2.t_s[1] - run2.t_s[0])
+    kept = out2 < float(info["truth_time_outside_band_s"])
+    rec |= {**tg.to_dict(), "truth_min_drift_m": float(run2.drift_m.min()),
+            "truth_max_drift_m": float(run2.drift_m.max()), "truth_time_outside_band_s": out2, "kept": kept,
+            "wall_s": time.perf_counter() - wall}
+    info["resolve"] = rec
+    prov = {**outcome.provenance, "node_burn_targeting": info}
+    if not kept:
+        return replace(outcome, provenance=prov)
+    plan = replace(outcome.plan, maneuvers=scaled(ms2, scales, " (re-solved on the model identified with the "
+                                                               "out-of-plane node burns)"))
+    pred = optimal_prediction(sc.ref, ddot, x, resolved, sc.horizon_s, gam_id)
+    return replace(outcome, plan=plan, truth_run=run2, prediction=pred, provenance=prov)
 
 
 # --- the truth check ------------------------------------------------------------------------------------

@@ -170,9 +170,22 @@ def _fuel_bound(req: PlanRequest, sc: Case, prof: DdotProfile, gain: float, x0: 
             "grid_step_s": fb.grid_step_s, "solve_s": fb.solve_s, "solver": fb.solver, "message": fb.message}
 
 
+def solve_optimal(req: PlanRequest, strategy: str, sc: Case, ddot: DdotProfile, gain_per_s: float, x: DriftState,
+                  margin_m: float) -> Plan:
+    """One nlp / milp solve of the case on a D'' profile and gain, from drift state ``x``, ``margin_m`` inside the
+    band, its free-phase pairs centred (the solve of :func:`_optimal`'s rounds, and of
+    ``analytics.ltdn_plan``'s re-solve on the model identified with the node burns)."""
+    from analytics.targeting import centre_free_pairs
+
+    p = plan_optimal(sc.ref, ddot.t_s, ddot.ddot_mps2, x.d_m, x.d_dot_mps, sc.band_m, sc.horizon_s,
+                     satellite=sc.satellite, options=plan_options(req, strategy, margin_m), ex0=x.ex,
+                     ey0=x.ey, gain_per_s=gain_per_s)
+    return replace(p, maneuvers=centre_free_pairs(p.maneuvers, float(sc.mean0.u_rad), sc.ref.u_dot))
+
+
 def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
     """nlp / milp from the caller's state, targeted in the truth (see the module docstring)."""
-    from analytics.targeting import TARGET_TOL_M, centre_free_pairs, execute, identify, scaled, target_in_truth
+    from analytics.targeting import TARGET_TOL_M, execute, identify, scaled, target_in_truth
     from models.truth import InitialState
 
     sc = build_case(req, with_profile=True)
@@ -189,10 +202,7 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
     lo, hi = sc.band_m
 
     def solve(ddot: DdotProfile, gain_per_s: float, x: DriftState, margin_m: float) -> Plan:
-        p = plan_optimal(sc.ref, ddot.t_s, ddot.ddot_mps2, x.d_m, x.d_dot_mps, sc.band_m, sc.horizon_s,
-                         satellite=sc.satellite, options=plan_options(req, strategy, margin_m), ex0=x.ex,
-                         ey0=x.ey, gain_per_s=gain_per_s)
-        return replace(p, maneuvers=centre_free_pairs(p.maneuvers, float(sc.mean0.u_rad), sc.ref.u_dot))
+        return solve_optimal(req, strategy, sc, ddot, gain_per_s, x, margin_m)
 
     # a plan to be targeted in the truth keeps a margin inside the band from its first solve: the prediction
     # model's in-arc error (a few 0.1 % of D'') would otherwise put every arc that touches the edge outside it
