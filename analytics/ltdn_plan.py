@@ -200,10 +200,11 @@ def _resolve_with_node_burns(req: PlanRequest, outcome: PlanOutcome, sc: Case, p
     (``analytics.targeting.identify``, as the strategy's own second round does on its in-plane-only run), twice the
     margin, and targeted in the truth with the node burns; kept when its truth D spends less time outside the band.
 
-    Why: the plane change moves the LTDN's path by minutes (CBERS, 3 years: +7.5 min after two years), and with it
-    the solar inclination drift (≈ 1 % per minute of LTDN, §1 of docs/ltdn.md) and the density the drag sees at that
-    local time, hence D'' by ≈ 1 %: ≈ 70 m on a 7.8 km, 50-day arc, which the burns' sizes alone (their epochs
-    fixed) cannot take up. The strategy's model was identified without the node burns."""
+    Why (docs/ltdn.md §9): the plane change moves the LTDN's path by minutes (CBERS: 8 min 700 days after a 0.024°
+    change), and with it the solar inclination drift (≈ 1 % per minute of LTDN) and the density the drag sees at
+    that local time: measured in the truth, D'' moves by ≈ 0.08 m/day² (≈ 0.3 % of the drag's), tens of metres on
+    a 50-day arc across the band, which the burns' sizes alone (their epochs fixed) cannot take up. The strategy's
+    model was identified without the node burns."""
     from analytics.strategies import DDOT_STEP_S, optimal_prediction, solve_optimal
     from analytics.targeting import TARGET_TOL_M, execute, identify, scaled, target_in_truth
     from planner.plan import PlanStatus
