@@ -202,6 +202,17 @@ def plan_section(years: float, strategy: str = "kuga", epoch: str | None = None)
               f"({nbt['truth_runs']} truth runs, {nbt['wall_s']:.0f} s): size corrections "
               f"{min(corr, default=0):+.4f}..{max(corr, default=0):+.4f}, truth D {nbt['truth_min_drift_m']:.0f} .. "
               f"{nbt['truth_max_drift_m']:.0f} m.\n")
+        rs = nbt.get("resolve")
+        if rs:
+            corr = rs.get("size_corrections", [])
+            print(f"That run left the band, so the strategy was solved again on the model identified from it (with the "
+                  f"node burns; fit rms {rs['identified_fit_rms_m']:.1f} m, margin {rs['margin_m']:.0f} m): "
+                  f"{rs['status']}, {rs['maneuvers']} in-plane maneuvers"
+                  + (f", targeted with the node burns ({rs['truth_runs']} truth runs; size corrections "
+                     f"{min(corr, default=0):+.4f}..{max(corr, default=0):+.4f}), truth D "
+                     f"{rs['truth_min_drift_m']:.0f} .. {rs['truth_max_drift_m']:.0f} m, "
+                     f"{rs['truth_time_outside_band_s'] / 86400:.2f} days outside" if "truth_runs" in rs else "")
+                  + f"; {'kept' if rs['kept'] else 'not kept'} ({rs['wall_s']:.0f} s).\n")
     if lt is not None:
         print(f"LTDN block (check: {lt.check}): initial offset {lt.initial_offset_min:+.2f} min, i̇ "
               f"{lt.inclination_rate_deg_per_year:.4f}°/yr; mean-element model: largest excursion "
@@ -218,13 +229,15 @@ def plan_section(years: float, strategy: str = "kuga", epoch: str | None = None)
                      is not None else "") + ".\n")
 
 
-def closed_section(years: float, law: str, navigation: bool, seed: int, reference: bool) -> None:
-    """The LTDN schedule's node burns executed in the closed loop (analytics.ltdn_plan.closed_loop_with_ltdn)."""
+def closed_section(years: float, law: str, navigation: bool, seed: int, reference: bool,
+                   oop_strategy: str = "kuga") -> None:
+    """The LTDN schedule's node burns executed in the closed loop (analytics.ltdn_plan.closed_loop_with_ltdn);
+    ``oop_strategy`` kuga: the law's schedule, nlp: the optimal program's (planner.ltdn_opt)."""
     from analytics.ltdn_plan import closed_loop_with_ltdn
     from analytics.schema import PlanRequest
 
     req = PlanRequest.model_validate({
-        "horizon_days": years * 365.25, "strategy": "kuga", "deadband": {"min_m": -3900.0, "max_m": 3900.0},
+        "horizon_days": years * 365.25, "strategy": oop_strategy, "deadband": {"min_m": -3900.0, "max_m": 3900.0},
         "solar_profile": {"kind": "preset", "name": "moderate"}, "rehearsal": {"enabled": False},
         "ltdn_band_min": 10.0})
     def progress(f: float) -> None:
@@ -238,8 +251,9 @@ def closed_section(years: float, law: str, navigation: bool, seed: int, referenc
         runs.append(("without them", closed_loop_with_ltdn(req, law=law, navigation=navigation, seed=seed,
                                                             execute_node_burns=False)))
     nav = "GPS + Kalman navigation" if navigation else "noise-free navigation"
+    src = "the law (planner.ltdn_schedule)" if oop_strategy == "kuga" else "the optimal program (planner.ltdn_opt)"
     print(f"## 4. A {years:g}-year CBERS closed loop: {law} law, {nav} (seed {seed}), ±3.9 km, moderate profile, "
-          f"ltdn_band_min 10, from {req.epoch:%Y-%m-%d}\n")
+          f"ltdn_band_min 10, from {req.epoch:%Y-%m-%d}; out-of-plane schedule from {src}\n")
     print("| run | in-plane count | in-plane ΔV m/s | in-plane kg | out-of-plane maneuvers / node burns | "
           "out-of-plane ΔV m/s | out-of-plane kg | total ΔV m/s | total kg | truth D min..max m | days outside "
           "±3.9 km | truth LTDN min..max min | days outside ±10 min | node-burn distance from node, deg | "
@@ -348,6 +362,8 @@ def main() -> None:
     ap.add_argument("--closed-noise-free", action="store_true", help="closed loop without navigation noise")
     ap.add_argument("--closed-seed", type=int, default=1)
     ap.add_argument("--closed-reference", action="store_true", help="also the loop without the node burns")
+    ap.add_argument("--closed-oop", default="kuga", choices=["kuga", "nlp"],
+                    help="out-of-plane schedule of the loop: kuga = the law's, nlp = the optimal program's")
     args = ap.parse_args()
     sections = set(args.sections.split(","))
     _highs_banner_to_stderr()
@@ -358,7 +374,8 @@ def main() -> None:
     if "closed" in sections:
         extra += (f" --closed-years {args.closed_years:g} --closed-law {args.closed_law} --closed-seed "
                   f"{args.closed_seed}" + (" --closed-noise-free" if args.closed_noise_free else "")
-                  + (" --closed-reference" if args.closed_reference else ""))
+                  + (" --closed-reference" if args.closed_reference else "")
+                  + (f" --closed-oop {args.closed_oop}" if args.closed_oop != "kuga" else ""))
     print(f"Command: `PYTHONPATH=. python -m benchmarks.ltdn --sections {args.sections}{extra}`\n")
     print(f"Machine: {platform.machine()}, Python {sys.version.split()[0]}; run "
           f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC.\n")
@@ -370,7 +387,7 @@ def main() -> None:
         oop_section()
     if "closed" in sections:
         closed_section(args.closed_years, args.closed_law, not args.closed_noise_free, args.closed_seed,
-                       args.closed_reference)
+                       args.closed_reference, args.closed_oop)
     if "cycles" not in sections:
         print(f"Wall {time.perf_counter() - t0:.0f} s.")
         return
