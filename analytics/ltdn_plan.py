@@ -15,8 +15,11 @@ orbit-averaged node (:func:`truth_ltdn`) against the band; :func:`with_truth_che
 plan's LTDN block, whose ``check`` then says ``truth``. (5) Before it, :func:`target_with_node_burns` re-targets a
 truth-targeted in-plane plan (nlp, milp) in a truth run that executes the node burns too (the plane change's
 drift-rate step, ``models.ltdn.drift_rate_change_per_rad``, is cancelled by the node burns' tangential parts to
-≈ 0.5 %; the truth takes up the rest). (6) :func:`closed_loop_with_ltdn`: the schedule executed in Galski &
-Orlando's closed loop (``analytics.closed_loop.simulate``'s ``node_burns``), both bands judged on the truth. The
+≈ 0.5 %; the truth takes up the rest); when that run still leaves the band, the strategy is solved again on the model
+identified from it (:func:`_resolve_with_node_burns`). The out-of-plane maneuvers themselves come from the optimal
+program (``planner.ltdn_opt``) for nlp / milp and from the law (``planner.ltdn_schedule``) otherwise.
+(6) :func:`closed_loop_with_ltdn`: the schedule executed in Galski & Orlando's closed loop
+(``analytics.closed_loop.simulate``'s ``node_burns``), both bands judged on the truth. The
 plan's LTDN block also carries the out-of-plane bounds (``planner.ltdn_bound``).
 
 Truth execution of a node burn: the truth applies impulses; a finite burn of duration τ centred on the node
