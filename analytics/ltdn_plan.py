@@ -15,8 +15,11 @@ orbit-averaged node (:func:`truth_ltdn`) against the band; :func:`with_truth_che
 plan's LTDN block, whose ``check`` then says ``truth``. (5) Before it, :func:`target_with_node_burns` re-targets a
 truth-targeted in-plane plan (nlp, milp) in a truth run that executes the node burns too (the plane change's
 drift-rate step, ``models.ltdn.drift_rate_change_per_rad``, is cancelled by the node burns' tangential parts to
-≈ 0.5 %; the truth takes up the rest). (6) :func:`closed_loop_with_ltdn`: the schedule executed in Galski &
-Orlando's closed loop (``analytics.closed_loop.simulate``'s ``node_burns``), both bands judged on the truth. The
+≈ 0.5 %; the truth takes up the rest); when that run still leaves the band, the strategy is solved again on the model
+identified from it (:func:`_resolve_with_node_burns`). The out-of-plane maneuvers themselves come from the optimal
+program (``planner.ltdn_opt``) for nlp / milp and from the law (``planner.ltdn_schedule``) otherwise.
+(6) :func:`closed_loop_with_ltdn`: the schedule executed in Galski & Orlando's closed loop
+(``analytics.closed_loop.simulate``'s ``node_burns``), both bands judged on the truth. The
 plan's LTDN block also carries the out-of-plane bounds (``planner.ltdn_bound``).
 
 Truth execution of a node burn: the truth applies impulses; a finite burn of duration τ centred on the node
@@ -43,6 +46,7 @@ from models.ltdn import MINUTES_PER_RAD, jd_tt, local_time_offset_min, ltdn_drif
 from models.propagator import Burn, ForceModel, TruthPropagator
 from planner.ltdn_bound import out_of_plane_bounds
 from planner.ltdn_law import conservative_from_drift
+from planner.ltdn_opt import plan_out_of_plane
 from planner.ltdn_schedule import plan_ltdn
 
 YEAR_S = 365.25 * SECONDS_PER_DAY
@@ -50,6 +54,7 @@ MAX_SPAN_S = 10 * YEAR_S
 MAX_POINTS = 2000
 ANCHOR_S = 86400.0  # s: the burn-free run that anchors the closed loop's averaged Ω and i at t = 0
 MAX_MARGIN_FRACTION = 0.5  # the periodic margin takes at most half the band
+OPTIMISED_STRATEGIES = ("nlp", "milp")  # their plane changes come from planner.ltdn_opt, the others' from the law
 
 
 def ltdn_part(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> LtdnPlan:
@@ -72,15 +77,22 @@ def ltdn_part(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> LtdnPlan:
     phase_t, phase = _truth_phase(outcome, sc)
     lo_p, hi_p = periodic_ltdn_excursion_min(drift)
     margin = min(max(-lo_p, hi_p), MAX_MARGIN_FRACTION * band)
-    sched = plan_ltdn(offset0_min=offset0, bias0_rad=bias0, i_dot_rad_per_s=drift.i_dot_rad_per_s,
-                      gain_min_per_s_per_rad=k, d_raan_dot_d_i=drift.sensitivity.d_raan_dot_d_i,
-                      half_band_min=band - margin, horizon_s=sc.horizon_s, a_m=sc.ref.a_m,
-                      nodal_day_s=sc.ref.nodal_day_s,
-                      u0_rad=float(sc.mean0.u_rad), u_dot_rad_s=float(sc.ref.u_dot),
-                      mass_kg=sc.satellite.mass_kg, satellite=sc.satellite, xi=xi,
-                      revs_per_day=float(sc.ref.revs_per_day), d_u_dot_d_i=drift.sensitivity.d_u_dot_d_i,
-                      d_raan_dot_d_a=drift.sensitivity.d_raan_dot_d_a, i_rad=float(sc.mean0.i_rad),
-                      phase_t_s=phase_t, phase_rad=phase)
+    common: dict[str, Any] = dict(
+        offset0_min=offset0, bias0_rad=bias0, i_dot_rad_per_s=drift.i_dot_rad_per_s, gain_min_per_s_per_rad=k,
+        d_raan_dot_d_i=drift.sensitivity.d_raan_dot_d_i, half_band_min=band - margin, horizon_s=sc.horizon_s,
+        a_m=sc.ref.a_m, nodal_day_s=sc.ref.nodal_day_s, u0_rad=float(sc.mean0.u_rad), u_dot_rad_s=float(sc.ref.u_dot),
+        mass_kg=sc.satellite.mass_kg, satellite=sc.satellite, xi=xi, revs_per_day=float(sc.ref.revs_per_day),
+        d_u_dot_d_i=drift.sensitivity.d_u_dot_d_i, d_raan_dot_d_a=drift.sensitivity.d_raan_dot_d_a,
+        i_rad=float(sc.mean0.i_rad), phase_t_s=phase_t, phase_rad=phase)
+    program: dict[str, Any] | None = None
+    if req.strategy in OPTIMISED_STRATEGIES:  # the optimal planners optimise their plane changes too
+        c = req.constraints
+        cap = c.out_of_plane_max_delta_i_deg
+        sched, sol = plan_out_of_plane(**common, min_spacing_s=c.out_of_plane_min_spacing_days * SECONDS_PER_DAY,
+                                       max_delta_i_rad=None if cap is None else math.radians(cap))
+        program = {"planner": "planner.ltdn_opt (optimal out-of-plane program)", **sol.to_dict()}
+    else:  # the closed-form law (kuga, galski, constant)
+        sched = plan_ltdn(**common)
     t = sched.t_s
     offs = sched.offset_min.copy()
     method = ("mean-element model: the local-time parabola of models.ltdn (J2 secular rates; the truth's Sun and "
@@ -109,7 +121,9 @@ def ltdn_part(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> LtdnPlan:
         law={**conservative_from_drift(drift, band - margin, xi).to_dict(), "drift": drift.to_dict(),
              "averaged_over_days": span / SECONDS_PER_DAY, "periodic_margin_min": margin,
              "periodic_excursion_min": [lo_p, hi_p], "planning_half_band_min": band - margin,
-             "out_of_plane_bounds": bounds},
+             "out_of_plane_bounds": bounds,
+             "planner": "planner.ltdn_schedule (the conservative law)" if program is None else program["planner"],
+             **({"program": program} if program is not None else {})},
         method=method, t_days=(t[keep] / SECONDS_PER_DAY).tolist(), offset_min=offs[keep].tolist(),
         max_excursion_min=float(np.max(np.abs(offs))), days_outside_band=outside_days,
         inside_band=not bool(np.any(bad)), message=sched.message,
@@ -172,12 +186,74 @@ def target_with_node_burns(req: PlanRequest, outcome: PlanOutcome, sc: Case) -> 
     new_run = execute(prop, sc.y0, sc.track, u0, ms, sc.horizon_s, scales, e0_dev=sc.e0_dev, extra_burns=oop)
     lo, hi = sc.band_m
     dt = float(new_run.t_s[1] - new_run.t_s[0])
-    info = {**tg.to_dict(), "out_of_plane_burns": len(oop), "margin_m": margin,
+    info: dict[str, Any] = {**tg.to_dict(), "out_of_plane_burns": len(oop), "margin_m": margin,
             "truth_min_drift_m": float(new_run.drift_m.min()), "truth_max_drift_m": float(new_run.drift_m.max()),
             "truth_time_outside_band_s": float(np.sum((new_run.drift_m < lo) | (new_run.drift_m > hi))) * dt,
             "wall_s": time.perf_counter() - wall}
     plan = replace(outcome.plan, maneuvers=scaled(ms, scales, " (again, with the out-of-plane node burns)"))
-    return replace(outcome, plan=plan, truth_run=new_run, provenance={**prov, "node_burn_targeting": info})
+    out = replace(outcome, plan=plan, truth_run=new_run, provenance={**prov, "node_burn_targeting": info})
+    if info["truth_time_outside_band_s"] > 0.0 and req.strategy in OPTIMISED_STRATEGIES:
+        out = _resolve_with_node_burns(req, out, sc, prop, oop, margin)
+    return out
+
+
+def _resolve_with_node_burns(req: PlanRequest, outcome: PlanOutcome, sc: Case, prop: Any, oop: list[Burn],
+                             margin_m: float) -> PlanOutcome:
+    """The optimal strategy solved again on the D'' and dḊ/dΔa identified from the truth run *with* the node burns
+    (``analytics.targeting.identify``, as the strategy's own second round does on its in-plane-only run), twice the
+    margin, and targeted in the truth with the node burns; kept when its truth D spends less time outside the band.
+
+    Why (docs/ltdn.md §9): the plane change moves the LTDN's path by minutes (CBERS: 8 min 700 days after a 0.024°
+    change), and with it the solar inclination drift (≈ 1 % per minute of LTDN) and the density the drag sees at
+    that local time: measured in the truth, D'' moves by ≈ 0.08 m/day² (≈ 0.3 % of the drag's), tens of metres on
+    a 50-day arc across the band, which the burns' sizes alone (their epochs fixed) cannot take up. The strategy's
+    model was identified without the node burns."""
+    from analytics.strategies import DDOT_STEP_S, optimal_prediction, solve_optimal
+    from analytics.targeting import TARGET_TOL_M, execute, identify, scaled, target_in_truth
+    from planner.plan import PlanStatus
+    from planner.prediction import DdotProfile, DriftState, PredictionModel
+
+    wall = time.perf_counter()
+    run = outcome.truth_run
+    info: dict[str, Any] = dict(outcome.provenance["node_burn_targeting"])
+    ms = sorted(outcome.plan.maneuvers, key=lambda m: m.epoch_s)
+    ep = np.array([m.epoch_s for m in ms])
+    da = np.array([m.delta_a_m for m in ms])
+    prof_id, _, v0_id, gam_id, rms = identify(run.t_s, run.drift_m, ep, da, sc.horizon_s + DDOT_STEP_S)
+    x0 = outcome.provenance.get("initial_drift_state", {})
+    x = DriftState(0.0, sc.drift0_m, v0_id, float(x0.get("ex", sc.mean0.ex)), float(x0.get("ey", sc.mean0.ey)))
+    ddot = DdotProfile(np.asarray(prof_id.t_s, dtype=float), prof_id.ddot_mps2,
+                       source=f"{prof_id.source}, identified with the out-of-plane node burns")
+    m2 = 2.0 * margin_m
+    resolved = solve_optimal(req, req.strategy, sc, ddot, gam_id, x, m2)
+    rec: dict[str, Any] = {"identified_fit_rms_m": rms, "margin_m": m2, "status": resolved.status.value,
+                           "maneuvers": len(resolved.maneuvers)}
+    if not resolved.maneuvers or resolved.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED):
+        info["resolve"] = {**rec, "kept": False, "wall_s": time.perf_counter() - wall}
+        return replace(outcome, provenance={**outcome.provenance, "node_burn_targeting": info})
+    ms2 = sorted(resolved.maneuvers, key=lambda m: m.epoch_s)
+    model = replace(PredictionModel.from_reference(sc.ref, ddot), gain_per_s=gam_id)
+    ends = np.array([*(m.epoch_s for m in ms2[1:]), sc.horizon_s])
+    d_next = model.predict(x, ms2, ends).d_m
+    u0 = float(sc.mean0.u_rad)
+    tg = target_in_truth(prop, sc.y0, sc.track, u0, ms2, d_next, sc.horizon_s, sc.band_m, gam_id, 0.5 * m2,
+                         tol_m=max(TARGET_TOL_M, 0.25 * m2), e0_dev=sc.e0_dev, extra_burns=oop)
+    scales = list(tg.scales) + [1.0] * (len(ms2) - len(tg.scales))
+    run2 = execute(prop, sc.y0, sc.track, u0, ms2, sc.horizon_s, scales, e0_dev=sc.e0_dev, extra_burns=oop)
+    lo, hi = sc.band_m
+    out2 = float(np.sum((run2.drift_m < lo) | (run2.drift_m > hi))) * float(run2.t_s[1] - run2.t_s[0])
+    kept = out2 < float(info["truth_time_outside_band_s"])
+    rec |= {**tg.to_dict(), "truth_min_drift_m": float(run2.drift_m.min()),
+            "truth_max_drift_m": float(run2.drift_m.max()), "truth_time_outside_band_s": out2, "kept": kept,
+            "wall_s": time.perf_counter() - wall}
+    info["resolve"] = rec
+    prov = {**outcome.provenance, "node_burn_targeting": info}
+    if not kept:
+        return replace(outcome, provenance=prov)
+    plan = replace(outcome.plan, maneuvers=scaled(ms2, scales, " (re-solved on the model identified with the "
+                                                               "out-of-plane node burns)"))
+    pred = optimal_prediction(sc.ref, ddot, x, resolved, sc.horizon_s, gam_id)
+    return replace(outcome, plan=plan, truth_run=run2, prediction=pred, provenance=prov)
 
 
 # --- the truth check ------------------------------------------------------------------------------------

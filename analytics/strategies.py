@@ -201,17 +201,23 @@ def _coast_rate(run: Any, model: PredictionModel, x0: DriftState, t_first_s: flo
     return float(r @ tc / (tc @ tc))
 
 
+def solve_optimal(req: PlanRequest, strategy: str, sc: Case, ddot: DdotProfile, gain_per_s: float, x: DriftState,
+                  margin_m: float) -> Plan:
+    """One nlp / milp solve of the case on a D'' profile and gain, from drift state ``x``, ``margin_m`` inside the
+    band, its free-phase pairs centred (the solve of :func:`_optimal`'s rounds, and of
+    ``analytics.ltdn_plan``'s re-solve on the model identified with the node burns)."""
+    from analytics.targeting import centre_free_pairs
+
+    lo, hi = sc.band_m
+    p = plan_optimal(sc.ref, ddot.t_s, ddot.ddot_mps2, x.d_m, x.d_dot_mps, sc.band_m, sc.horizon_s,
+                     satellite=sc.satellite, options=plan_options(req, strategy, margin_m, min(hi - x.d_m, x.d_m - lo)),
+                     ex0=x.ex, ey0=x.ey, gain_per_s=gain_per_s)
+    return replace(p, maneuvers=centre_free_pairs(p.maneuvers, float(sc.mean0.u_rad), sc.ref.u_dot))
+
+
 def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
     """nlp / milp from the caller's state, targeted in the truth (see the module docstring)."""
-    from analytics.targeting import (
-        TARGET_TOL_M,
-        burn_times,
-        centre_free_pairs,
-        execute,
-        identify,
-        scaled,
-        target_in_truth,
-    )
+    from analytics.targeting import TARGET_TOL_M, burn_times, execute, identify, scaled, target_in_truth
     from models.truth import InitialState
 
     sc = build_case(req, with_profile=True)
@@ -228,11 +234,7 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
     lo, hi = sc.band_m
 
     def solve(ddot: DdotProfile, gain_per_s: float, x: DriftState, margin_m: float) -> Plan:
-        p = plan_optimal(sc.ref, ddot.t_s, ddot.ddot_mps2, x.d_m, x.d_dot_mps, sc.band_m, sc.horizon_s,
-                         satellite=sc.satellite, options=plan_options(req, strategy, margin_m,
-                                                                      min(hi - x.d_m, x.d_m - lo)), ex0=x.ex,
-                         ey0=x.ey, gain_per_s=gain_per_s)
-        return replace(p, maneuvers=centre_free_pairs(p.maneuvers, float(sc.mean0.u_rad), sc.ref.u_dot))
+        return solve_optimal(req, strategy, sc, ddot, gain_per_s, x, margin_m)
 
     # a plan to be targeted in the truth keeps a margin inside the band from its first solve: the prediction
     # model's in-arc error (a few 0.1 % of D'') would otherwise put every arc that touches the edge outside it
@@ -262,10 +264,14 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
             out = float(np.sum((run.drift_m < lo) | (run.drift_m > hi))) * float(run.t_s[1] - run.t_s[0])
             ep = np.array([m.epoch_s for m in ms])
             da = np.array([m.delta_a_m * s for m, s in zip(ms, scales, strict=True)])
-            prof_id, _, v0_id, gam_id, rms = identify(run.t_s, run.drift_m, ep, da, sc.horizon_s + DDOT_STEP_S)
-            bias = {"ddot_scale": float(np.mean(prof_id.ddot(grid[grid <= sc.horizon_s])) /
+            try:
+                prof_id, _, v0_id, gam_id, rms = identify(run.t_s, run.drift_m, ep, da, sc.horizon_s + DDOT_STEP_S)
+                bias: dict[str, Any] = {
+                    "ddot_scale": float(np.mean(prof_id.ddot(grid[grid <= sc.horizon_s])) /
                                         np.mean(prof.ddot(grid[grid <= sc.horizon_s]))),
                     "gain_ratio": gam_id / model.gain_per_s, "fit_rms_m": rms}
+            except InputError as exc:  # a fit whose D'' leaves DdotProfile's range (a 5-year LTDN plan did): no
+                prof_id, bias = None, {"error": str(exc)}  # second round on it; the round is still returned
             rounds.append({"round": rnd, "margin_m": margin, "maneuvers": len(ms), **tg.to_dict(),
                            "truth_min_drift_m": float(run.drift_m.min()),
                            "truth_max_drift_m": float(run.drift_m.max()),
@@ -273,7 +279,7 @@ def _optimal(req: PlanRequest, strategy: str) -> PlanOutcome:
             if kept is None or out <= kept[0]:  # a second round that does worse in the truth is not returned
                 # (plan: the model's own solution before the truth corrections, kept for the prediction)
                 kept = (out, replace(plan, maneuvers=scaled(ms, scales)), plan, run, model, x_plan, rnd)
-            if out == 0.0 or rnd == 1:
+            if out == 0.0 or rnd == 1 or prof_id is None:
                 break
             # second round: the model identified from this truth run, and twice the margin (the in-arc error of
             # the first round's model went past it)

@@ -221,3 +221,21 @@ def test_state_inside_the_band_but_within_the_targeting_margin_is_a_legal_start(
     assert res.status in ("optimal", "degraded", "unverified"), res.message
     assert res.maneuvers and res.maneuvers[0].reference_epoch_s < 86400.0
     assert res.verification.summary["worst_excess_m"] < 0.02 * 1000.0, res.verification.message
+
+
+def test_a_failed_identification_leaves_the_first_round_standing(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The identification of a truth run can fit a D'' outside DdotProfile's range (a 5-year LTDN plan fitted
+    -1.23e-6 m/s²); the InputError then crashed the plan. Now the round is returned as targeted, the error named in
+    its provenance, and no second round is planned on the failed fit."""
+    import analytics.targeting as targeting
+    from models.errors import InputError
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise InputError("ddot_mps2[1503] = -1.229e-06 m/s^2 is outside the allowed range [-1e-06, 1e-06] m/s^2")
+
+    monkeypatch.setattr(targeting, "identify", broken)
+    reg = default_registry()
+    res = run_strategy(reg.strategies["nlp"], reg.verifier, _request(horizon_days=30.0))
+    rounds = res.provenance["truth_targeting"]["rounds"]
+    assert len(rounds) == 1 and "outside the allowed range" in rounds[0]["identified_bias"]["error"]
+    assert res.status in ("optimal", "unverified") and res.maneuvers
