@@ -1,16 +1,19 @@
 """Closed loop in seconds (issue 18): closed-loop years of today's code side by side with a baseline revision.
 
-Each case is the command line's closed-loop year (``trackkeeper simulate --profile moderate --deadband-m X
---law L --days 365 --seed 1``: full truth, GPS + navigator at 180 s, NRLMSIS 2.1, physics D'' forecast)
-run in a fresh subprocess, once with this working tree and once with the baseline revision extracted by
-``git archive`` into a temporary directory (its own numba cache, kept between runs). Each subprocess first
-runs a 0.2-day loop of the same law (numba cache loads, imports), then times the year: wall and CPU seconds
-(``time.process_time``) of ``analytics.scenario.run_scenario``, maneuver count, days outside the band. Runs
-of the two trees alternate so that the load of this shared machine hits both alike; the ratio is the
-baseline's CPU seconds over today's.
+Each case is the command line's closed-loop year (``trackkeeper simulate --profile P --deadband-m X
+--law L --days 365 --seed S``, P moderate or critical, S from ``--seeds``: full truth, GPS + navigator at
+180 s, NRLMSIS 2.1, physics D'' forecast) run in a fresh subprocess, once with this working tree and once with
+the baseline revision extracted by ``git archive`` into a temporary directory (its own numba cache, kept
+between runs). Each subprocess first runs a 0.2-day loop of the same law (numba cache loads, imports), then
+times the year: wall and CPU seconds (``time.process_time``) of ``analytics.scenario.run_scenario``, maneuver
+count, days outside the band. Runs of the two trees alternate (``--case-workers 2``: side by side) so that
+the load of this shared machine hits both alike; the ratio is the baseline's CPU seconds over today's. The
+nlp-mpc rows also give the count lower bound of the truth's D'' over the year and issue 18's count target
+max(LB + 1, 1.1 LB).
 
-    PYTHONPATH=. python -m benchmarks.closed_loop_speed [--baseline efbbd86] [--reps 1] \
-        [--cases nlp3900,nlp100,galski] [--out benchmarks/results/closed_loop_speed.md]
+    PYTHONPATH=. python -m benchmarks.closed_loop_speed [--baseline efbbd86] [--reps 1] [--seeds 1,2] \
+        [--cases nlp3900,nlp100,galski,nlp3900c,nlp100c] [--case-workers 2] \
+        [--out benchmarks/results/closed_loop_speed.md]
 
 ``--out`` rewrites the table part of the file and keeps its notes from the line "<!-- notes: ... -->" on.
 
@@ -27,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import subprocess
@@ -39,20 +43,24 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 _NOTES = "<!-- notes: from here on kept by closed_loop_speed --out -->"  # --out keeps the file from this line on
 
-# key: (label, law, band m, target s of work)
-CASES: dict[str, tuple[str, str, float, float]] = {
-    "nlp3900": ("nlp-mpc year, moderate ±3900 m, seed 1", "nlp-mpc", 3900.0, 5.0),
-    "nlp100": ("nlp-mpc year, moderate ±100 m, seed 1", "nlp-mpc", 100.0, 8.0),
-    "galski": ("Galski year, moderate ±3900 m, seed 1", "galski", 3900.0, 4.0),
+# key: (label, law, band m, target s of work, profile)
+CASES: dict[str, tuple[str, str, float, float, str]] = {
+    "nlp3900": ("nlp-mpc year, moderate ±3900 m", "nlp-mpc", 3900.0, 5.0, "moderate"),
+    "nlp100": ("nlp-mpc year, moderate ±100 m", "nlp-mpc", 100.0, 8.0, "moderate"),
+    "galski": ("Galski year, moderate ±3900 m", "galski", 3900.0, 4.0, "moderate"),
+    "nlp3900c": ("nlp-mpc year, critical ±3900 m", "nlp-mpc", 3900.0, 5.0, "critical"),
+    "nlp100c": ("nlp-mpc year, critical ±100 m", "nlp-mpc", 100.0, 8.0, "critical"),
 }
 
 _CHILD = r"""
 import json, sys, time
 from analytics.scenario import Scenario, run_scenario
 law, band = sys.argv[1], float(sys.argv[2])
-run_scenario(Scenario(law=law, profile="moderate", deadband_m=band, days=0.2, seed=1))  # warm-up
+profile = sys.argv[3] if len(sys.argv) > 3 else "moderate"
+seed = int(sys.argv[4]) if len(sys.argv) > 4 else 1
+run_scenario(Scenario(law=law, profile=profile, deadband_m=band, days=0.2, seed=seed))  # warm-up
 w, c = time.perf_counter(), time.process_time()
-res = run_scenario(Scenario(law=law, profile="moderate", deadband_m=band, days=365.0, seed=1))
+res = run_scenario(Scenario(law=law, profile=profile, deadband_m=band, days=365.0, seed=seed))
 wall, cpu = time.perf_counter() - w, time.process_time() - c
 s = res.summary
 print("RESULT " + json.dumps({"wall_s": wall, "cpu_s": cpu, "count": s["maneuver_count"],
@@ -87,8 +95,8 @@ print("RESULT " + json.dumps({"wall_s": time.perf_counter() - w, "cpu_s": time.p
 """
 
 
-def truth_count_bound(band_m: float, days: float = 365.0) -> int:
-    """The proven count lower bound of the truth's D'' (moderate, the default epoch) at ±band_m over the year."""
+def truth_count_bound(band_m: float, days: float = 365.0, profile: str = "moderate") -> int:
+    """The proven count lower bound of the truth's D'' (the profile, the default epoch) at ±band_m over the year."""
     import numpy as np
 
     from analytics.scenario import DEFAULT_EPOCH, load_profile
@@ -106,7 +114,7 @@ def truth_count_bound(band_m: float, days: float = 365.0) -> int:
     )
 
     sat, ref = satellite_mod.preset("cbers"), design_reference(14, 9, 26, 10.5)
-    prof = load_profile("moderate", DEFAULT_EPOCH, days)
+    prof = load_profile(profile, DEFAULT_EPOCH, days)
     mp, ini = mean_element_model(default_truth(sat, DEFAULT_EPOCH, prof, ref), ref)
     grid = np.arange(0.0, days * 86400.0 + 2 * 3600.0, 3600.0)
     ddot = ddot_profile_from_mean_model(mp, ini, grid, hold_reference_a=True)
@@ -197,13 +205,13 @@ def baseline_tree(rev: str) -> Path:
     return dest
 
 
-def run_case(tree: Path, law: str, band: float) -> dict[str, Any]:
+def run_case(tree: Path, law: str, band: float, profile: str = "moderate", seed: int = 1) -> dict[str, Any]:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(tree)
     env["NUMBA_CACHE_DIR"] = str(tree / ".numba_cache") if tree != ROOT else env.get(
         "NUMBA_CACHE_DIR", str(ROOT / ".numba_cache"))
-    proc = subprocess.run([sys.executable, "-c", _CHILD, law, str(band)], cwd=tree, env=env, capture_output=True,
-                          text=True)
+    proc = subprocess.run([sys.executable, "-c", _CHILD, law, str(band), profile, str(seed)], cwd=tree, env=env,
+                          capture_output=True, text=True)
     for line in proc.stdout.splitlines():
         if line.startswith("RESULT "):
             out: dict[str, Any] = json.loads(line[7:])
@@ -215,11 +223,19 @@ def _fmt(x: float) -> str:
     return f"{x:.1f}"
 
 
+def _count_target(bound: int) -> int:
+    """Issue 18's count target for a bound: max(LB + 1, 1.1 LB), rounded down."""
+    return max(bound + 1, int(math.floor(1.1 * bound + 1e-9)))
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--baseline", default="efbbd86", help="git revision of the baseline")
     ap.add_argument("--reps", type=int, default=1)
-    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--cases", default="nlp3900,nlp100,galski")
+    ap.add_argument("--seeds", default="1", help="seeds of the cases (comma-separated)")
+    ap.add_argument("--case-workers", type=int, default=1,
+                    help="case runs at a time (the baseline's and today's run of a case side by side)")
     ap.add_argument("--out", default=None, help="also write the markdown here")
     ap.add_argument("--forecast-seeds", default="", help="seeds of the forecast-error runs (none: not run)")
     ap.add_argument("--workers", type=int, default=2, help="forecast-error runs at a time")
@@ -229,50 +245,73 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     keys = [k.strip() for k in args.cases.split(",") if k.strip()]
     seeds = [int(x) for x in args.forecast_seeds.split(",") if x.strip()]
+    case_seeds = [int(x) for x in args.seeds.split(",") if x.strip()]
     for k in keys:
         if k not in CASES:
             ap.error(f"--cases: '{k}' is not one of {', '.join(CASES)}")
     base = baseline_tree(args.baseline) if keys else ROOT  # the forecast-error runs alone need no baseline
     load0 = os.getloadavg()
     t_start = datetime.now(UTC)
-    results: dict[str, dict[str, list[dict[str, Any]]]] = {k: {"baseline": [], "today": []} for k in keys}
+    from concurrent.futures import ThreadPoolExecutor
+
+    runs = [(k, seed) for k in keys for seed in case_seeds]
+    results: dict[tuple[str, int], dict[str, list[dict[str, Any]]]] = {r: {"baseline": [], "today": []}
+                                                                       for r in runs}
+    jobs = []
     for rep in range(args.reps):
-        for k in keys:
-            _, law, band, _ = CASES[k]
+        for k, seed in runs:
             order = [("baseline", base), ("today", ROOT)]
             if rep % 2:
                 order.reverse()
-            for name, tree in order:
-                r = run_case(tree, law, band)
-                results[k][name].append(r)
-                print(f"{k} {name}: {json.dumps(r)}", file=sys.stderr, flush=True)
+            jobs += [(k, seed, name, tree) for name, tree in order]
+
+    def one(job: tuple[str, int, str, Path]) -> None:
+        k, seed, name, tree = job
+        _, law, band, _, profile = CASES[k]
+        r = run_case(tree, law, band, profile, seed)
+        results[(k, seed)][name].append(r)
+        print(f"{k} seed {seed} {name}: {json.dumps(r)}", file=sys.stderr, flush=True)
+
+    with ThreadPoolExecutor(max(1, args.case_workers)) as ex:
+        list(ex.map(one, jobs))
     load1 = os.getloadavg()
-    rows = []
+    bounds: dict[tuple[str, float], int] = {}
     for k in keys:
-        label, _, _, target = CASES[k]
-        b, t = results[k]["baseline"], results[k]["today"]
+        _, law, band, _, profile = CASES[k]
+        if law == "nlp-mpc" and (profile, band) not in bounds:
+            bounds[(profile, band)] = truth_count_bound(band, 365.0, profile)
+    rows = []
+    for k, seed in runs:
+        label, law, band, target, profile = CASES[k]
+        b, t = results[(k, seed)]["baseline"], results[(k, seed)]["today"]
         bw, bc = min(r["wall_s"] for r in b), min(r["cpu_s"] for r in b)
         tw, tc = min(r["wall_s"] for r in t), min(r["cpu_s"] for r in t)
         counts = f"{'/'.join(str(r['count']) for r in b)} → {'/'.join(str(r['count']) for r in t)}"
-        outside = " → ".join("/".join(f"{r['days_outside']:.2f}" for r in rs) for rs in (b, t))
+        outside = " → ".join("/".join(f"{r['days_outside']:.3f}" for r in rs) for rs in (b, t))
+        sda = " → ".join("/".join(f"{r['total_delta_a_m']:.3f}" for r in rs) for rs in (b, t))
         same = all(rb["total_delta_a_m"] == rt["total_delta_a_m"] for rb, rt in zip(b, t, strict=True))
-        rows.append(f"| {label} | {_fmt(bw)} | {_fmt(bc)} | {_fmt(tw)} | {_fmt(tc)} | {bc / tc:.1f}× | "
-                    f"≤ {target:g} | {counts} | {outside} | {'yes' if same else 'no'} |")
+        lb = bounds.get((profile, band))
+        lb_s = "" if lb is None else f"{lb} (≤ {_count_target(lb)})"
+        rows.append(f"| {label}, seed {seed} | {_fmt(bw)} | {_fmt(bc)} | {_fmt(tw)} | {_fmt(tc)} | {bc / tc:.1f}× | "
+                    f"≤ {target:g} | {counts} | {lb_s} | {outside} | {sda} | {'yes' if same else 'no'} |")
     lines = [
         "# Closed loop in seconds (issue 18)", "",
         f"Command: `PYTHONPATH=. python -m benchmarks.closed_loop_speed --baseline {args.baseline} --reps "
-        f"{args.reps}` ({t_start:%Y-%m-%d %H:%M} UTC; python {platform.python_version()}, {platform.machine()}, "
+        f"{args.reps} --cases {','.join(keys)} --seeds {args.seeds} --case-workers {args.case_workers}` "
+        f"({t_start:%Y-%m-%d %H:%M} UTC; python {platform.python_version()}, {platform.machine()}, "
         f"{os.cpu_count()} cores shared with other jobs; load average (1, 5, 15 min) "
         f"{load0[0]:.2f}, {load0[1]:.2f}, {load0[2]:.2f} at the start, {load1[0]:.2f}, {load1[1]:.2f}, "
         f"{load1[2]:.2f} at the end).", "",
-        "Each case is `trackkeeper simulate --profile moderate --deadband-m X --law L --days 365 --seed 1` "
+        "Each case is `trackkeeper simulate --profile P --deadband-m X --law L --days 365 --seed S` "
         "(`analytics.scenario.run_scenario`), run in a fresh subprocess after a 0.2-day warm-up loop, with "
-        f"the baseline revision `{args.baseline}` (git archive) and today's tree alternately; seconds are the "
-        f"best of {args.reps} run(s), the ratio is baseline CPU over today's CPU; the target is today's CPU "
-        "seconds (issue 18). 'identical ΣΔa': the maneuver sizes summed to the last digit.", "",
+        f"the baseline `{args.baseline}` and today's tree ({args.case_workers} run(s) at a time, a case's two "
+        f"trees side by side); seconds are the best of {args.reps} run(s), the ratio is baseline CPU over today's "
+        "CPU; the target is today's CPU seconds (issue 18). LB: the proven count lower bound of the truth's D'' "
+        "over the year (`planner.bounds`), in brackets the count target max(LB + 1, 1.1 LB). 'identical ΣΔa': the "
+        "maneuver sizes summed to the last digit.", "",
         "| case | baseline wall s | baseline CPU s | today wall s | today CPU s | CPU ratio | target s | "
-        "count (baseline → today) | days outside (baseline → today) | identical ΣΔa |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "count (baseline → today) | LB (count target) | days outside (baseline → today) | ΣΔa m | identical ΣΔa |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
         *rows, "",
     ]
     if seeds:

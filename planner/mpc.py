@@ -149,6 +149,8 @@ class MpcSettings:
     keep_min_lead_s: float = 5 * DAY  # ... only while the plan's first burn is at least this far
     keep_max_age_s: float = 7 * DAY  # ... and the plan at most this old
     keep_tolerance_fraction: float = 0.01  # ... and the estimate within this fraction of the band of its prediction
+    keep_near_burns: bool = True  # event-triggered re-planning before a burn too (NlpMpcController._kept_plan)
+    keep_guard_s: float = 3 * 3600.0  # ... a kept plan's first burn, moved by the estimate's change, this far clear
     learn_ddot_ratio: bool = True  # learn the ratio of the observed to the forecast D̈ (NlpMpcController._learn_ratio)
     ratio_tau_s: float = 20 * DAY  # ... its memory (exponential forgetting of the samples)
     bias_period_s: float | None = 27 * DAY  # ... and an error harmonic of this period (solar rotation); None: none
@@ -180,6 +182,7 @@ class MpcSettings:
                   ("keep_min_lead_s", self.keep_min_lead_s, 3 * DAY, 3660 * DAY),
                   ("keep_max_age_s", self.keep_max_age_s, 0.0, 3660 * DAY),
                   ("keep_tolerance_fraction", self.keep_tolerance_fraction, 0.0, 0.1),
+                  ("keep_guard_s", self.keep_guard_s, 0.0, 30 * DAY),
                   ("ratio_tau_s", self.ratio_tau_s, 3600.0, 3660 * DAY),
                   ("ratio_prior_sigma", self.ratio_prior_sigma, 1e-3, 10.0),
                   ("ratio_min_interval_s", self.ratio_min_interval_s, 600.0, 30 * DAY),
@@ -202,7 +205,7 @@ class MpcSettings:
             raise InputError(f"settings.ratio_bounds = {self.ratio_bounds!r} is outside the allowed range: "
                              "0 < low <= 1 <= high <= 100")
         for name in ("robust", "learn_gain", "fit_across_burns", "plan_with_ddot_offset", "keep_coasting_plans",
-                     "learn_ddot_ratio"):
+                     "learn_ddot_ratio", "keep_near_burns"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"settings.{name} = {getattr(self, name)!r} is not a bool")
         if g is not None and not (isinstance(g, int | float) and math.isfinite(g) and -1e-3 <= g < 0.0):
@@ -748,33 +751,69 @@ class NlpMpcController:
                                           time.perf_counter() - wall, self.gain_per_s, c_hat, arc_min, ratio))
 
     def _kept_plan(self, t_now: float, problem: ControlProblem) -> Plan | None:
-        """The last solved plan, if a re-plan now could not change what the controller does
-        (``keep_coasting_plans``): it was solved with the same gain, no burn since and the D̈ ratio within
-        ``keep_tolerance_fraction`` of today's, its first burn is at
-        least ``keep_min_lead_s`` away (so the next decision comes ``coast_replan_s`` later either way, and no
-        command is due), it is at most ``keep_max_age_s`` old, the band's top is the same within the tolerance,
-        and the estimate agrees with its prediction for now: |ΔD| and |ΔḊ| × (time to its first burn) within
-        ``keep_tolerance_fraction`` of the band width. Off with a known mission end."""
+        """The last solved plan, if a re-plan now could not change what the controller does (event-triggered
+        re-planning). Common conditions: it was solved with the same gain, no burn since, the D̈ bias θ within
+        ``keep_tolerance_fraction`` of today's, it is at most ``keep_max_age_s`` old, and its first burn is after
+        now. Off with a known mission end. Then either rule:
+
+        * coasting (``keep_coasting_plans``): its first burn is at least ``keep_min_lead_s`` away (so the next
+          decision comes ``coast_replan_s`` later either way, and no command is due), the band's top and bottom are
+          the same within the tolerance, and the estimate agrees with its prediction for now: |ΔD| and
+          |ΔḊ| × (time to its first burn) within ``keep_tolerance_fraction`` of the band width;
+        * before a burn (``keep_near_burns``): a decision only acts through the command it schedules (a first burn
+          due before the next decision time) and the next decision time it sets (6 h once the first burn is at most
+          2 days away, else 1 day). The first burn of the plan ends the first arc where the track, rising at Ḋ_b
+          there, meets the first arc's upper limit U (the band's top less the first arc's navigation envelope).
+          The change since the solve moves that meeting by at most δt = (|ΔD| + |ΔḊ| τ + |ΔU|)/Ḋ_b (τ the time to
+          the burn, ΔD, ΔḊ the estimate against the plan's prediction for now, ΔU at the burn). The plan is kept
+          when, moved by ±δt, its first burn (less the command lead) is more than ``keep_guard_s`` after the next
+          decision time and more than ``keep_guard_s`` from the 2-day threshold of that time: a re-plan would
+          then schedule nothing and set the same next decision time. Only for a rising track (Ḋ_b > 0) and
+          |ΔD| + |ΔḊ| τ + |ΔU| within a tenth of the band.
+        """
         st = self.settings
         plan, last, solved = self.last_plan, self.last_problem, self._solved
-        if not st.keep_coasting_plans or plan is None or last is None or solved is None or st.mission_end_s is not None:
+        if plan is None or last is None or solved is None or st.mission_end_s is not None or not (
+                st.keep_coasting_plans or st.keep_near_burns):
             return None
         if plan.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) or not plan.maneuvers:
             return None
         t_solved, gain, last_burn, theta = solved
-        lead = plan.maneuvers[0].epoch_s - t_now
-        min_lead = max(st.keep_min_lead_s, st.coast_replan_s + 2 * DAY)  # a fresh plan would coast a full interval
-        if gain != self.gain_per_s or last_burn != self._last_burn_t or lead < min_lead \
+        first = plan.maneuvers[0]
+        t_b = first.epoch_s
+        lead = t_b - t_now
+        if gain != self.gain_per_s or last_burn != self._last_burn_t or lead <= 0.0 \
                 or float(np.max(np.abs(theta - self.bias_theta))) > st.keep_tolerance_fraction \
                 or t_now - t_solved > st.keep_max_age_s:
             return None
-        tol = st.keep_tolerance_fraction * (st.d_max_m - st.d_min_m)
-        if abs(problem.d_max_m - last.d_max_m) > tol or abs(problem.d_min_m - last.d_min_m) > tol:
-            return None
-        pred = last.model.predict(last.x0, [], [t_now])  # coasting: its first burn is after t_now
+        pred = last.model.predict(last.x0, [], [t_now, t_b])  # coasting: its first burn is after t_now
         dd = abs(problem.x0.d_m - float(pred.d_m[0]))
         dv = abs(problem.x0.d_dot_mps - float(pred.d_dot_mps[0]))
-        return plan if dd <= tol and dv * lead <= tol else None
+        width = st.d_max_m - st.d_min_m
+        tol = st.keep_tolerance_fraction * width
+        min_lead = max(st.keep_min_lead_s, st.coast_replan_s + 2 * DAY)  # a fresh plan would coast a full interval
+        if st.keep_coasting_plans and lead >= min_lead and abs(problem.d_max_m - last.d_max_m) <= tol \
+                and abs(problem.d_min_m - last.d_min_m) <= tol and dd <= tol and dv * lead <= tol:
+            return plan
+        if not st.keep_near_burns:
+            return None
+        v_b = float(pred.d_dot_mps[1])
+        if not v_b > 0.0:
+            return None
+
+        def upper(p: ControlProblem) -> float:  # the first arc's upper limit at the first burn
+            return p.d_max_m - float(p.margins.envelope(p.model.numpy_ops(), p.model.gain_per_s, p.x0.t_s, t_b, False))
+
+        shift = dd + dv * lead + abs(upper(problem) - upper(last))
+        if shift > 0.1 * width:
+            return None
+        dt = shift / v_b
+        nxt = t_now + (st.replan_interval_s if lead <= 2 * DAY else
+                       max(st.replan_interval_s, min(st.coast_replan_s, lead - DAY)))
+        cmd_lead = self.command_lead_s if (first.delta_ex or first.delta_ey) else 0.0
+        if t_b - cmd_lead - dt - st.keep_guard_s <= nxt or abs(lead - 2 * DAY) <= dt + st.keep_guard_s:
+            return None
+        return plan
 
     def _learn_ratio(self, t_now: float, span: float, fit: _Fit) -> None:
         """The ratio ρ of the observed to the forecast D̈, learnt from the controller's own navigation: between two

@@ -18,15 +18,12 @@ REF = design_reference(14, 9, 26, 10.5)
 C = 7.4e-9  # m/s², a moderate-activity D'' at CBERS (≈ 55 m/day²)
 
 
-def _run(block: int) -> tuple[list[tuple[float, float]], NlpMpcController]:
-    t_grid = np.arange(0.0, 40 * DAY, 6 * 3600.0)
-    dd = C * (1.0 + 0.3 * np.sin(2 * np.pi * t_grid / (27 * DAY)))
-    plant = PredictionModel.from_reference(REF, DdotProfile(t_grid, 1.05 * dd))
-    # a short fit window so that the window's front is trimmed many times inside the blocks
-    ctl = NlpMpcController(MpcSettings(-100.0, 100.0, replan_interval_s=12 * 3600.0, fit_window_s=1.5 * DAY), REF,
-                           DdotProfile(t_grid, dd))
-    times = np.arange(180.0, 12 * DAY, 180.0)
-    noise = np.random.default_rng(3).normal(0.0, 20.0, times.size)
+def run_on_prediction_plant(ctl: NlpMpcController, plant: PredictionModel, days: float, block: int,
+                            seed: int) -> list[tuple[float, float]]:
+    """A closed loop of ``ctl`` on a prediction-model plant: D with a 2u ripple of 150 m and 20 m noise every 180 s,
+    handed over ``block`` observations at a time (1: ``observe``); the commanded (time, Δa) in order."""
+    times = np.arange(180.0, days * DAY, 180.0)
+    noise = np.random.default_rng(seed).normal(0.0, 20.0, times.size)
     x0 = DriftState(0.0, 0.0, 0.0, REF.ex, REF.ey)
     burns: list[tuple[float, float, float, float]] = []
     i = 0
@@ -49,7 +46,17 @@ def _run(block: int) -> tuple[list[tuple[float, float]], NlpMpcController]:
         burns.append((float(tb[j]), cmd.delta_a_m, cmd.delta_ex, cmd.delta_ey))
         ctl.notify_executed(cmd, float(tb[j]))
         i += j + 1
-    return [(b[0], b[1]) for b in burns], ctl
+    return [(b[0], b[1]) for b in burns]
+
+
+def _run(block: int) -> tuple[list[tuple[float, float]], NlpMpcController]:
+    t_grid = np.arange(0.0, 40 * DAY, 6 * 3600.0)
+    dd = C * (1.0 + 0.3 * np.sin(2 * np.pi * t_grid / (27 * DAY)))
+    plant = PredictionModel.from_reference(REF, DdotProfile(t_grid, 1.05 * dd))
+    # a short fit window so that the window's front is trimmed many times inside the blocks
+    ctl = NlpMpcController(MpcSettings(-100.0, 100.0, replan_interval_s=12 * 3600.0, fit_window_s=1.5 * DAY), REF,
+                           DdotProfile(t_grid, dd))
+    return run_on_prediction_plant(ctl, plant, 12.0, block, 3), ctl
 
 
 def test_observe_block_equals_observe_one_by_one() -> None:
