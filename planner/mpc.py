@@ -336,7 +336,7 @@ class NlpMpcController:
         self._solved: tuple[float, float, float, FloatArray] | None = None  # (t, gain, last burn, bias θ), last solve
         self._options = options or PlanOptions(n_starts=settings.n_starts, time_limit_s=5.0,
                                                min_spacing_s=settings.min_spacing_s, first_burn_late_weight=1.0,
-                                               terminal="drift_rate", max_iter=300)
+                                               terminal="drift_rate", max_iter=300, mu_strategy="monotone")
 
     @property
     def command_lead_s(self) -> float:
