@@ -53,7 +53,8 @@ def _finite_plan(plan) -> None:  # type: ignore[no-untyped-def]
     assert math.isfinite(plan.total_dv_mps) and math.isfinite(plan.propellant_kg)
 
 
-def test_constant_ddot_plan_meets_the_kuga_count_and_the_minimum_delta_a() -> None:
+@pytest.mark.parametrize("mu", ["adaptive", "monotone"])  # IPOPT's barrier rule (PlanOptions.mu_strategy)
+def test_constant_ddot_plan_meets_the_kuga_count_and_the_minimum_delta_a(mu: str) -> None:
     """Constant D'' from just after a right-boundary maneuver: count == lower bound == floor(T / Δt) (Kuga
     Eq 12); no burn exceeds Kuga's 2 δa0 (Eq 11); and the total Δa reaches its analytic minimum. With
     Ḋ(0) = −sqrt(2 D'' W) and any final state inside the band, Ḋ(T) ≤ +sqrt(2 D'' W), so
@@ -64,7 +65,7 @@ def test_constant_ddot_plan_meets_the_kuga_count_and_the_minimum_delta_a() -> No
     horizon = (37 + 0.3) * law.interval_s
     t = np.array([0.0, horizon])
     plan = plan_optimal(REF, t, np.array([C, C]), 100.0, -math.sqrt(2 * C * w), (-100.0, 100.0), horizon, SAT,
-                        PlanOptions(min_spacing_s=0.0))
+                        PlanOptions(min_spacing_s=0.0, mu_strategy=mu))  # type: ignore[arg-type]
     assert plan.status == PlanStatus.OPTIMAL
     assert plan.maneuver_count == plan.count_lower_bound == 37
     assert plan.count_gap == 0

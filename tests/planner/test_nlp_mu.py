@@ -1,10 +1,10 @@
 """PlanOptions.mu_strategy (IPOPT's barrier update; 'monotone' is the receding horizon's, planner.mpc): the monotone
 rule reaches the same optimum as the adaptive one: the analytic count and minimum ΣΔa of a constant-D'' horizon
-(Kuga Eq 12, the bound of tests/planner/test_nlp.py), and the adaptive rule's plan on an MPC-style re-plan."""
+(Kuga Eq 12: test_constant_ddot_plan_meets_the_kuga_count_and_the_minimum_delta_a in tests/planner/test_nlp.py,
+run with both rules), and the adaptive rule's plan on an MPC-style re-plan."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 import numpy as np
@@ -12,31 +12,13 @@ import pytest
 
 from models.errors import InputError
 from models.reference import design_reference
-from models.satellite import preset
-from planner import kuga
-from planner.nlp import PlanOptions, plan_optimal, solve_problem
+from planner.nlp import PlanOptions, solve_problem
 from planner.plan import PlanStatus
 from planner.prediction import ControlProblem, DdotProfile, DriftState, PredictionModel
 
 DAY = 86400.0
 REF = design_reference(14, 9, 26, 10.5)
-SAT = preset("cbers")
 C = 7.4e-9  # m/s², moderate activity at CBERS
-
-
-def test_monotone_barrier_meets_the_kuga_count_and_the_minimum_delta_a() -> None:
-    """Constant D'' from just after a right-boundary maneuver: count = floor(T / Δt) (Kuga Eq 12) and
-    ΣΔa ≥ (D'' T − 2 sqrt(2 D'' W)) / |γ| (within 0.5 %)."""
-    w = 200.0
-    model = PredictionModel.from_reference(REF, DdotProfile.constant(C, DAY))
-    law = kuga.optimal(C / model.gain_per_s, w, REF.a_m)
-    horizon = (37 + 0.3) * law.interval_s
-    t = np.array([0.0, horizon])
-    plan = plan_optimal(REF, t, np.array([C, C]), 100.0, -math.sqrt(2 * C * w), (-100.0, 100.0), horizon, SAT,
-                        PlanOptions(min_spacing_s=0.0, mu_strategy="monotone"))
-    assert plan.status == PlanStatus.OPTIMAL and plan.maneuver_count == 37
-    da_min = (C * horizon - 2 * math.sqrt(2 * C * w)) / abs(model.gain_per_s)
-    assert da_min * (1 - 1e-6) <= plan.total_delta_a_m <= da_min * (1 + 5e-3)
 
 
 def test_monotone_and_adaptive_barrier_give_the_same_receding_horizon_plan() -> None:
