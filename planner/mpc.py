@@ -89,6 +89,7 @@ import numpy.typing as npt
 from models.drift import drift_rate_change_per_delta_a
 from models.errors import InputError
 from models.reference import ReferenceOrbit
+from planner.bounds import count_lower_bound
 from planner.controller import ManeuverCommand, Observation
 from planner.greedy import greedy_plan
 from planner.nlp import PlanOptions, SolverCache, solve_problem
@@ -223,7 +224,7 @@ class MpcDecision:
     sigma_d_dot_mps: float
     status: str
     count: int
-    count_lower_bound: int | None
+    count_lower_bound: int | None  # of the decisions that command a burn (None for the others: not computed)
     first_burn_s: float | None
     first_delta_a_m: float | None
     solve_s: float
@@ -706,11 +707,12 @@ class NlpMpcController:
         if kept is not None:  # event-triggered re-planning: the coasting plan still holds (see _kept_plan)
             plan = kept
         else:
-            plan = solve_problem(problem, options, self._cache, strategy_label="nlp-mpc")
+            # the count lower bound only for the decisions that command (below): most re-plans only confirm the coast
+            plan = solve_problem(problem, options, self._cache, strategy_label="nlp-mpc", with_lower_bound=False)
             if plan.status not in (PlanStatus.OPTIMAL, PlanStatus.DEGRADED) and problem.margins.lower_reserve_m > 0.0:
                 # the reserve is a preference: without room for it (e.g. already above D_max − reserve) plan without
                 problem = replace(problem, margins=replace(margins, lower_reserve_m=0.0))
-                plan = solve_problem(problem, options, self._cache, strategy_label="nlp-mpc")
+                plan = solve_problem(problem, options, self._cache, strategy_label="nlp-mpc", with_lower_bound=False)
             self.last_problem = problem
             self.last_plan = plan
             self._solved = (t_now, self.gain_per_s, self._last_burn_t, theta)
@@ -730,14 +732,17 @@ class NlpMpcController:
                 first = Maneuver(first_g.t_s, first_g.delta_a_m, first_g.delta_ex, first_g.delta_ey)
                 usable, source = True, "greedy fallback"
                 second_t = g.burns[1].t_s if len(g.burns) > 1 else math.inf
+        lower_bound = plan.count_lower_bound
         if usable:
             self._pending = None
             lead = self.command_lead_s if first is not None and (first.delta_ex or first.delta_ey) else 0.0
             if first is not None and first.epoch_s - lead <= horizon_next:
                 da = max(-st.max_delta_a_m, min(st.max_delta_a_m, first.delta_a_m))
+                if lower_bound is None:
+                    lower_bound = count_lower_bound(problem).count
                 self._pending = _Pending(max(first.epoch_s - lead, earliest), da, first.delta_ex, first.delta_ey,
                                          f"nlp-mpc ({source}): first of {plan.maneuver_count} planned burns "
-                                         f"(lower bound {plan.count_lower_bound}), {plan.status}")
+                                         f"(lower bound {lower_bound}), {plan.status}")
         self._next_decision_t = horizon_next
         arc_min = math.nan
         if first is not None and usable:
@@ -746,7 +751,7 @@ class NlpMpcController:
             arc_min = float(np.min(model.predict(problem.x0, [first], t_arc).d_m))
         self.decisions.append(MpcDecision(t_now, d_hat, v_hat, s_d, s_v, "kept" if kept is not None else
                                           str(plan.status), plan.maneuver_count,
-                                          plan.count_lower_bound, None if first is None else first.epoch_s,
+                                          lower_bound, None if first is None else first.epoch_s,
                                           None if first is None else first.delta_a_m,
                                           time.perf_counter() - wall, self.gain_per_s, c_hat, arc_min, ratio))
 

@@ -968,15 +968,19 @@ def _phase1(problem: ControlProblem, built: _Built, ws: WarmStart) -> tuple[Infe
 
 def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, cache: SolverCache | None = None,
                   satellite: Satellite | None = None, lower_bound: LowerBound | None = None,
-                  warm_start: WarmStart | None = None, strategy_label: str | None = None) -> Plan:
-    """Plan for a :class:`~planner.prediction.ControlProblem` (see :func:`plan_optimal`)."""
+                  warm_start: WarmStart | None = None, strategy_label: str | None = None,
+                  with_lower_bound: bool = True) -> Plan:
+    """Plan for a :class:`~planner.prediction.ControlProblem` (see :func:`plan_optimal`). ``with_lower_bound=False``
+    skips the count lower bound (``planner.bounds``, a diagnostic: the plan's ``count_lower_bound`` is then None),
+    for re-plans whose plan may never be used (the receding horizon computes it for the decisions that command)."""
     opts = options or PlanOptions()
     cache = cache if cache is not None else SolverCache()
     t_wall = time.perf_counter()
     diag: dict[str, Any] = {}
-    lb = lower_bound if lower_bound is not None else count_lower_bound(problem)
-    diag["lower_bound"] = {"count": lb.count, "proven": lb.proven, "kuga_cover": lb.kuga_cover,
-                           "wall_s": lb.relaxed_greedy.wall_s, "notes": lb.notes}
+    lb = lower_bound if lower_bound is not None else count_lower_bound(problem) if with_lower_bound else None
+    if lb is not None:
+        diag["lower_bound"] = {"count": lb.count, "proven": lb.proven, "kuga_cover": lb.kuga_cover,
+                               "wall_s": lb.relaxed_greedy.wall_s, "notes": lb.notes}
     strategy = strategy_label or f"optimal-{opts.strategy}"
     greedy = greedy_plan(problem)
     diag["greedy"] = {"count": greedy.count, "feasible": greedy.feasible, "total_dv_mps": greedy.total_dv_mps,
@@ -1174,10 +1178,10 @@ def _versions() -> dict[str, str]:
 
 
 def _finish(problem: ControlProblem, opts: PlanOptions, strategy: str, status: PlanStatus,
-            mans: tuple[Maneuver, ...], inf: Infeasibility | None, message: str, lb: LowerBound,
+            mans: tuple[Maneuver, ...], inf: Infeasibility | None, message: str, lb: LowerBound | None,
             diag: dict[str, Any], t_wall: float, satellite: Satellite | None) -> Plan:
     diag["wall_s"] = time.perf_counter() - t_wall
-    if mans and status not in (PlanStatus.INFEASIBLE,):
+    if mans and lb is not None and status not in (PlanStatus.INFEASIBLE,):
         diag["count_gap"] = len(mans) - lb.count
     prov = {
         "versions": _versions(),
@@ -1187,7 +1191,8 @@ def _finish(problem: ControlProblem, opts: PlanOptions, strategy: str, status: P
         "satellite": None if satellite is None else satellite.name,
     }
     return Plan(strategy=strategy, status=status, horizon_s=problem.horizon_s, maneuvers=mans, message=message,
-                infeasibility=inf, count_lower_bound=lb.count, provenance=prov, diagnostics=diag)
+                infeasibility=inf, count_lower_bound=None if lb is None else lb.count, provenance=prov,
+                diagnostics=diag)
 
 
 # --------------------------------------------------------------------------------------------------

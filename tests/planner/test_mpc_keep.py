@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 
 from models.reference import design_reference
+from planner.bounds import count_lower_bound
 from planner.mpc import MpcSettings, NlpMpcController
 from planner.nlp import solve_problem
 from planner.plan import PlanStatus
@@ -83,3 +84,20 @@ def test_kept_plan_is_refused_when_the_estimate_moves_its_first_burn() -> None:
     # another gain (a burn was learnt) or a burn since: re-plan
     ctl._solved = (0.0, 1.01 * ctl.gain_per_s, -math.inf, ctl.bias_theta)
     assert ctl._kept_plan(t2, at(t2)) is None
+
+
+def test_the_count_lower_bound_is_computed_for_the_commanding_decisions_only() -> None:
+    """``solve_problem(with_lower_bound=False)`` gives the same plan without the bound; the controller computes it
+    (planner.bounds.count_lower_bound of the decision's problem) for the decisions that command a burn."""
+    t_grid = np.arange(0.0, 40 * DAY, 6 * 3600.0)
+    model = PredictionModel.from_reference(REF, DdotProfile(t_grid, np.full(t_grid.size, C)))
+    problem = ControlProblem(model, DriftState(0.0, -90.0, 0.0, REF.ex, REF.ey), -100.0, 100.0, 30 * DAY,
+                             min_spacing_s=DAY)
+    with_lb, without = (solve_problem(problem, with_lower_bound=b) for b in (True, False))
+    assert without.count_lower_bound is None and with_lb.count_lower_bound == count_lower_bound(problem).count
+    assert with_lb.maneuvers == without.maneuvers and with_lb.status == without.status
+    burns, ctl = _run(True)
+    commanding = [d for d in ctl.decisions if d.count_lower_bound is not None]
+    assert len(commanding) == len(burns) == len(ctl.executed)
+    for d, cmd in zip(commanding, ctl.executed, strict=True):
+        assert f"(lower bound {d.count_lower_bound})" in cmd.reason and 0 < d.count_lower_bound <= d.count
