@@ -111,14 +111,31 @@ class SumDdot:
 
 class TabulatedDdot:
     """Any DdotModel sampled once on a uniform grid and interpolated linearly (the closed loop asks
-    every 180 s; the underlying models cost 20-60 us a call, D-ddot changes on time scales of hours)."""
+    every 180 s; the underlying models cost 20-60 us a call, D-ddot changes on time scales of hours).
 
-    def __init__(self, model: DdotModel, t0_s: float, t1_s: float, step_s: float = 3600.0) -> None:
+    The model is evaluated every ``sample_step_s`` (a whole number of steps, default 3 h = 3 steps) and the
+    ``step_s`` table between those samples is their linear interpolation: the physics D-ddot costs ~0.4 ms an
+    evaluation (three mean-element rate calls), 3.4 s CPU for an hourly year. Its content: daily F10.7 and
+    3-hourly ap steps (kinks at whole 3 h from a midnight epoch, where the samples are) and the half-month lunar
+    and 27-day solar terms. Measured against the hourly evaluation over a year (moderate and critical profiles,
+    the CBERS preset from 2001-01-01, analytics.scenario): linear from 3 h samples is within 5.3e-5 of max |D''| (cubic spline
+    3.9e-4: the kinks), from 6 h 2.4e-4; the table's own 1 h linear interpolation and the model's 3 % arc error
+    against the truth are larger. ``sample_step_s=step_s``: every node evaluated."""
+
+    def __init__(self, model: DdotModel, t0_s: float, t1_s: float, step_s: float = 3600.0,
+                 sample_step_s: float | None = 3 * 3600.0) -> None:
         if not (math.isfinite(t0_s) and math.isfinite(t1_s) and t1_s > t0_s and step_s > 0):
             raise InputError(f"span: {t0_s!r}..{t1_s!r} s with step {step_s!r} s must be finite, increasing")
+        every = 1 if sample_step_s is None else int(round(sample_step_s / step_s))
+        if sample_step_s is not None and not (math.isfinite(sample_step_s) and every >= 1
+                                              and abs(every * step_s - sample_step_s) <= 1e-9 * sample_step_s):
+            raise InputError(f"sample_step_s = {sample_step_s!r} s is outside the allowed values: a whole number "
+                             f"(>= 1) of steps of {step_s!r} s, or None")
         n = int(math.ceil((t1_s - t0_s) / step_s)) + 1
         self.t_s = t0_s + step_s * np.arange(n)
-        self.values = np.array([model.ddot_mps2(float(t)) for t in self.t_s])
+        idx = np.unique(np.append(np.arange(0, n, every), n - 1))  # the evaluated nodes (always the last)
+        vals = np.array([model.ddot_mps2(float(t)) for t in self.t_s[idx]])
+        self.values = vals if idx.size == n else np.interp(self.t_s, self.t_s[idx], vals)
         if not np.all(np.isfinite(self.values)):
             raise InputError("ddot model: non-finite D-ddot on the tabulation grid")
         self.source = model

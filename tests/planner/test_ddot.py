@@ -290,3 +290,33 @@ def test_tabulated_ddot_is_numpy_interp_bit_for_bit() -> None:
                             [tab.t_s[-1], tab.t_s[0], -1.0, 1e9]])
     for t in times:
         assert tab.ddot_mps2(float(t)) == float(np.interp(float(t), tab.t_s, tab.values))
+
+
+def test_tabulated_physics_ddot_from_3_hour_samples_matches_the_hourly_table(ref):
+    """TabulatedDdot evaluates the model every 3 h and fills its hourly nodes linearly. Reference: the same table
+    with every hourly node evaluated (``sample_step_s=None``), for the physics D-ddot (drag + luni-solar) of the
+    moderate preset (daily F10.7, the 27-day oscillation, the half-month lunar term) over 30 days: within 1e-4 of
+    max |D''| (measured 5.3e-5 over a year); the evaluated nodes are the model's values exactly."""
+    from planner.ddot import TabulatedDdot
+
+    epoch = datetime(2001, 1, 1, tzinfo=UTC)
+    prof = preset("moderate", start=epoch, days=33)
+    mp, ini = mean_element_model(default_truth(prop_sat(), epoch, prof, ref), ref)
+    phys = PhysicsDdot(mp, ref, ini.mean.as_array(), luni_solar=True)
+    hourly = TabulatedDdot(phys, 0.0, 30 * DAY, sample_step_s=None)
+    fast = TabulatedDdot(phys, 0.0, 30 * DAY)
+    assert np.array_equal(fast.t_s, hourly.t_s)
+    assert np.array_equal(fast.values[::3], hourly.values[::3]) and fast.values[-1] == hourly.values[-1]
+    scale = float(np.max(np.abs(hourly.values)))
+    err = float(np.max(np.abs(fast.values - hourly.values)))
+    assert 0.0 < err <= 1e-4 * scale, err / scale
+    # a model with content faster than the samples is not what this table is for: 3 h samples of a 10 h wave
+    class _Fast:
+        def ddot_mps2(self, t_s: float) -> float:
+            return 1e-8 * (1.0 + 0.5 * math.sin(2 * math.pi * t_s / 36000.0))
+
+    bad = TabulatedDdot(_Fast(), 0.0, DAY)
+    good = TabulatedDdot(_Fast(), 0.0, DAY, sample_step_s=None)
+    assert float(np.max(np.abs(bad.values - good.values))) > 0.05 * 1e-8
+    with pytest.raises(InputError, match="sample_step_s"):
+        TabulatedDdot(_Fast(), 0.0, DAY, sample_step_s=5400.0)
