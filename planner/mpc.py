@@ -17,9 +17,12 @@ from the fit's covariance feed the robust margins (``Margins.sigma_d_m``, ``sigm
 Decisions: every ``replan_interval_s`` (6 h) once ``min_fit_s`` of post-burn data exist and the
 lock-out after the last burn (24 h, Galski & Orlando) has passed — every ``coast_replan_s`` (1 day) while
 the next planned burn is more than 2 days away; the plan covers ``horizon_s`` (90 days) with the D̈
-forecast sampled on a ``ddot_step_s`` grid aligned to the simulation epoch (samples are cached). If the
-plan's first burn falls before the next decision time it is scheduled, and the command is issued at the
-first observation at or after its epoch less ``command_lead_s`` (None: 3/4 orbit for two-burn commands, so
+forecast sampled on a ``ddot_step_s`` grid aligned to the simulation epoch (samples are cached). A decision
+whose re-plan could not change the command or the next decision time keeps the last plan instead of solving
+(event-triggered re-planning, ``_kept_plan``: the plan's first burn, moved by what the estimate changed since, stays
+a guard clear of the next decision). If the plan's first burn falls before the next decision time it is
+scheduled, and the command is issued at the first observation at or after its epoch less ``command_lead_s``
+(None: 3/4 orbit for two-burn commands, so
 that the Ḋ jump, centred between the pair, comes at the planned epoch on average; the default 0 lets it
 come 3/4 orbit late on average, which leaves the arc ~10 m above its planned bottom at ±100 m. Measured
 over a closed-loop year (moderate ±100 m, seed 1, 9 s fixes, with the D̈ offset fit and the 5 % hysteresis
