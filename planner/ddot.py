@@ -117,10 +117,10 @@ class TabulatedDdot:
     ``step_s`` table between those samples is their linear interpolation: the physics D-ddot costs ~0.4 ms an
     evaluation (three mean-element rate calls), 3.4 s CPU for an hourly year. Its content: daily F10.7 and
     3-hourly ap steps (kinks at whole 3 h from a midnight epoch, where the samples are) and the half-month lunar
-    and 27-day solar terms. Measured against the hourly evaluation over a year (moderate and critical profiles,
-    the CBERS preset from 2001-01-01, analytics.scenario): linear from 3 h samples is within 5.3e-5 of max |D''| (cubic spline
-    3.9e-4: the kinks), from 6 h 2.4e-4; the table's own 1 h linear interpolation and the model's 3 % arc error
-    against the truth are larger. ``sample_step_s=step_s``: every node evaluated."""
+    and 27-day solar terms. Measured against the hourly evaluation over a year (moderate and critical presets, the
+    CBERS preset from 2001-01-01 as analytics.scenario): linear from 3 h samples is within 5.3e-5 of max |D''|
+    (cubic spline 3.9e-4: the kinks), from 6 h 2.4e-4; CelesTrak 2003 (3-hourly ap storms) 1.3e-3; the model's
+    3 % arc error against the truth is far larger. ``sample_step_s=None`` (or ``step_s``): every node evaluated."""
 
     def __init__(self, model: DdotModel, t0_s: float, t1_s: float, step_s: float = 3600.0,
                  sample_step_s: float | None = 3 * 3600.0) -> None:
