@@ -198,6 +198,11 @@ class PlanOptions:
     first_burn_late_weight: float = 0.0
     terminal: Literal["free", "drift_rate"] = "free"
     samples_per_arc: int = 16
+    # IPOPT's barrier update. 'monotone' (Fiacco-McCormick) is the receding horizon's (planner.mpc): its re-plans
+    # start from a feasible greedy close to the optimum, where the adaptive rule's extra quality-function solves
+    # cost more than they save (moderate ±100 m, 45 days, seed 1: 1632 -> 1087 iterations over 48 solves, 4.8 ->
+    # 3.1 s CPU, the same 11 burns)
+    mu_strategy: Literal["adaptive", "monotone"] = "adaptive"
 
     def __post_init__(self) -> None:
         if self.strategy not in ("nlp", "milp"):
@@ -210,6 +215,9 @@ class PlanOptions:
             raise InputError(f"options.time_limit_s = {self.time_limit_s!r} s is outside the allowed range (0, 3600] s")
         if not (math.isfinite(self.tol) and 1e-12 <= self.tol <= 1e-2):
             raise InputError(f"options.tol = {self.tol!r} is outside the allowed range [1e-12, 1e-2]")
+        if self.mu_strategy not in ("adaptive", "monotone"):
+            raise InputError(f"options.mu_strategy = {self.mu_strategy!r} is outside the allowed values "
+                             "'adaptive', 'monotone'")
         if self.hessian not in ("limited-memory", "exact"):
             raise InputError(f"options.hessian = {self.hessian!r} is outside the allowed values "
                              "'limited-memory', 'exact'")
@@ -316,7 +324,7 @@ def _ipopt_opts(options: PlanOptions) -> dict[str, Any]:
         "ipopt.max_iter": options.max_iter if options.hessian == "exact" else min(options.max_iter, 150),
         "ipopt.max_wall_time": options.time_limit_s,
         "ipopt.linear_solver": "mumps",
-        "ipopt.mu_strategy": "adaptive",
+        "ipopt.mu_strategy": options.mu_strategy,
         "ipopt.hessian_approximation": options.hessian,
         "ipopt.mu_init": 1e-5,  # the warm start is feasible and close: do not push it to the centre
         "ipopt.bound_push": 1e-8,
@@ -807,7 +815,7 @@ def _get_built(problem: ControlProblem, K: int, options: PlanOptions, cache: Sol
                sampled: tuple[int, ...] = ()) -> _Built:
     n_samp = _samples_per_arc(problem.model.ddot, options)
     key = (K, _model_key(problem.model, options), options.fixed_tables, options.tol, options.max_iter,
-           options.time_limit_s, options.hessian, n_samp, sampled)
+           options.time_limit_s, options.hessian, options.mu_strategy, n_samp, sampled)
     built = cache.get(key)
     if built is None:
         built = _build(problem.model, K, options, sampled)
@@ -960,15 +968,19 @@ def _phase1(problem: ControlProblem, built: _Built, ws: WarmStart) -> tuple[Infe
 
 def solve_problem(problem: ControlProblem, options: PlanOptions | None = None, cache: SolverCache | None = None,
                   satellite: Satellite | None = None, lower_bound: LowerBound | None = None,
-                  warm_start: WarmStart | None = None, strategy_label: str | None = None) -> Plan:
-    """Plan for a :class:`~planner.prediction.ControlProblem` (see :func:`plan_optimal`)."""
+                  warm_start: WarmStart | None = None, strategy_label: str | None = None,
+                  with_lower_bound: bool = True) -> Plan:
+    """Plan for a :class:`~planner.prediction.ControlProblem` (see :func:`plan_optimal`). ``with_lower_bound=False``
+    skips the count lower bound (``planner.bounds``, a diagnostic: the plan's ``count_lower_bound`` is then None),
+    for re-plans whose plan may never be used (the receding horizon computes it for the decisions that command)."""
     opts = options or PlanOptions()
     cache = cache if cache is not None else SolverCache()
     t_wall = time.perf_counter()
     diag: dict[str, Any] = {}
-    lb = lower_bound if lower_bound is not None else count_lower_bound(problem)
-    diag["lower_bound"] = {"count": lb.count, "proven": lb.proven, "kuga_cover": lb.kuga_cover,
-                           "wall_s": lb.relaxed_greedy.wall_s, "notes": lb.notes}
+    lb = lower_bound if lower_bound is not None else count_lower_bound(problem) if with_lower_bound else None
+    if lb is not None:
+        diag["lower_bound"] = {"count": lb.count, "proven": lb.proven, "kuga_cover": lb.kuga_cover,
+                               "wall_s": lb.relaxed_greedy.wall_s, "notes": lb.notes}
     strategy = strategy_label or f"optimal-{opts.strategy}"
     greedy = greedy_plan(problem)
     diag["greedy"] = {"count": greedy.count, "feasible": greedy.feasible, "total_dv_mps": greedy.total_dv_mps,
@@ -1166,10 +1178,10 @@ def _versions() -> dict[str, str]:
 
 
 def _finish(problem: ControlProblem, opts: PlanOptions, strategy: str, status: PlanStatus,
-            mans: tuple[Maneuver, ...], inf: Infeasibility | None, message: str, lb: LowerBound,
+            mans: tuple[Maneuver, ...], inf: Infeasibility | None, message: str, lb: LowerBound | None,
             diag: dict[str, Any], t_wall: float, satellite: Satellite | None) -> Plan:
     diag["wall_s"] = time.perf_counter() - t_wall
-    if mans and status not in (PlanStatus.INFEASIBLE,):
+    if mans and lb is not None and status not in (PlanStatus.INFEASIBLE,):
         diag["count_gap"] = len(mans) - lb.count
     prov = {
         "versions": _versions(),
@@ -1179,7 +1191,8 @@ def _finish(problem: ControlProblem, opts: PlanOptions, strategy: str, status: P
         "satellite": None if satellite is None else satellite.name,
     }
     return Plan(strategy=strategy, status=status, horizon_s=problem.horizon_s, maneuvers=mans, message=message,
-                infeasibility=inf, count_lower_bound=lb.count, provenance=prov, diagnostics=diag)
+                infeasibility=inf, count_lower_bound=None if lb is None else lb.count, provenance=prov,
+                diagnostics=diag)
 
 
 # --------------------------------------------------------------------------------------------------
