@@ -237,8 +237,7 @@ class MpcDecision:
     ddot_ratio: float = 1.0  # the learnt ratio of the observed to the forecast D̈ the plan used
 
 
-HARMONIC_MIN_SPAN = 0.5  # the learnt bias harmonic is used once the ratio samples span this share of its period
-HARMONIC_CHI2 = 9.21  # ... and its amplitude is significant: χ² of 2 degrees of freedom at 1 % (scipy.stats.chi2)
+HARMONIC_CHI2 = 9.21  # the learnt bias harmonic is used once its amplitude is significant: χ² of 2 dof at 1 %
 MAX_SIGMA_D_M = 1e5  # m, Margins.sigma_d_m's range
 MAX_SIGMA_D_DOT_MPS = 0.1  # m/s, Margins.sigma_d_dot_mps's range
 
@@ -482,18 +481,16 @@ class NlpMpcController:
         st = self.settings
         if not st.learn_ddot_ratio:
             return np.zeros(3)
-        big = 1e12  # no harmonic: its amplitudes pinned at 0
-        # ... nor while the samples span less than half its period: over a third of a period the cos/sin terms are
-        # nearly collinear with the ratio, and their least squares traded a +17 % ratio against the harmonic
-        # (moderate ±3900 m, day 9 of a perfect forecast: the first burn 7 % too large, a lowering burn 7 days on)
-        span = self.ratio_samples[-1][0] - self.ratio_samples[0][0] if self.ratio_samples else 0.0
-        learnt = st.bias_period_s is not None and span >= HARMONIC_MIN_SPAN * st.bias_period_s
+        big = 1e12  # no harmonic: its amplitudes pinned at 0 ...
+        learnt = st.bias_period_s is not None
         h = 1.0 / st.harmonic_prior_sigma ** 2 if learnt else big
         a = self._bias_m + np.diag([1.0 / st.ratio_prior_sigma ** 2, h, h])
         th = np.linalg.solve(a, self._bias_v)
-        if learnt:  # ... and used only where the data tell it from none: its amplitude's χ² (2 dof) against its
-            # posterior covariance past HARMONIC_CHI2 (a harmonic fitted to the scatter of a perfect forecast's
-            # samples cost burns at ±100 m)
+        if learnt:  # ... used only where the data tell it from none: its amplitude's χ² (2 dof) against its
+            # posterior covariance past HARMONIC_CHI2. Over the first days the cos/sin columns are nearly collinear
+            # with the ratio and their least squares traded a ratio of 1.17 against the harmonic (moderate ±3900 m,
+            # day 9 of a perfect forecast: the first burn 7 % too large, a lowering burn a week later); a harmonic
+            # fitted to the scatter of a perfect forecast's samples also cost burns at ±100 m
             amp = th[1:]
             if float(amp @ np.linalg.solve(np.linalg.inv(a)[1:, 1:], amp)) < HARMONIC_CHI2:
                 th = np.linalg.solve(self._bias_m + np.diag([1.0 / st.ratio_prior_sigma ** 2, big, big]),

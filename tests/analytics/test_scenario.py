@@ -65,9 +65,9 @@ def test_nlp_mpc_told_the_execution_error_keeps_a_reserve_for_it() -> None:
 def test_nlp_mpc_on_a_perfect_forecast_learns_no_bias_before_its_harmonic_is_observable() -> None:
     """Closed loop on the truth (Cowell, NRLMSIS on the moderate profile, GPS and the navigator), the controller's
     forecast the truth's own profile: the learnt D'' bias must stay near none (reference: the mean-element D''
-    model is within 1 % of the truth's, README). Before HARMONIC_MIN_SPAN the 27-day harmonic was fitted from the
-    first days, where its cos/sin columns are nearly collinear with the ratio: on day 9 the plan used a ratio of
-    1.17, its first burn was 7 % too large and a lowering burn followed a week later (11 burns a year, bound 10)."""
+    model is within 1 % of the truth's, README). Before HARMONIC_CHI2 the 27-day harmonic was fitted from the first
+    days, where its cos/sin columns are nearly collinear with the ratio: on day 9 the plan used a ratio of 1.17, its
+    first burn was 7 % too large and a lowering burn followed a week later (11 burns a year, bound 10)."""
     from analytics.closed_loop import SimulationConfig, simulate
     from analytics.scenario import ddot_model, scenario_inputs
 

@@ -434,7 +434,7 @@ def test_mpc_learns_the_ratio_of_observed_to_forecast_ddot() -> None:
 
 def test_mpc_uses_the_error_harmonic_only_where_the_data_show_one() -> None:
     """The 27-day error harmonic of the D'' forecast (MpcSettings.bias_period_s) is used only once its amplitude is
-    significant (χ² of 2 dof past HARMONIC_CHI2) and the samples span half its period. References: the plants. A
+    significant (χ² of 2 dof past HARMONIC_CHI2). References: the plants. A
     forecast whose 27-day oscillation is 9 days out of phase with the plant's (amplitude 2 × 0.3 sin(π/3) ≈ 0.52 of
     the mean D'') gets a harmonic; a perfect forecast with 20 m noise gets none (before the gate, the harmonic fitted
     to the samples' scatter cost 7 burns a year at moderate ±100 m: 73 -> 66)."""
