@@ -246,6 +246,22 @@ class MeanElementsReference(_Tagged):
     eccentricity_y: float = phys(0.0, -0.1, 0.1, "-", "mean e sin(argument of perigee)")
     ltdn: str = Field(default="10:30", pattern=_LTDN_RE, description="local time of the descending node HH:MM")
 
+    @model_validator(mode="after")
+    def _perigee_above_the_floor(self) -> MeanElementsReference:
+        """The perigee a(1 − e) at least LEO_MIN_M (150 km altitude), as the semi-major axis itself: a = 6528 km with
+        e = 0.0625 put the perigee 258 km under the surface and the mean-element propagation failed (fuzz)."""
+        e = math.hypot(self.eccentricity_x, self.eccentricity_y)
+        perigee = self.semi_major_axis_m * (1.0 - e)
+        if perigee < LEO_MIN_M:
+            raise PydanticCustomError(
+                "perigee_range",
+                "reference perigee a(1 - e) = {value:.0f} m (a = {a} m, e = {e:.4g}) is below {floor:.0f} m "
+                "(150 km altitude)",
+                {"value": perigee, "a": self.semi_major_axis_m, "e": e, "floor": LEO_MIN_M,
+                 "allowed": f"a(1 - e) >= {LEO_MIN_M:.0f} m"},
+            )
+        return self
+
 
 ReferenceSpec = Annotated[Union[RepeatReference, MeanElementsReference], Field(discriminator="kind")]  # noqa: UP007
 

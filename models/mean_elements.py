@@ -25,7 +25,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from models import forces as F
+from models.constants import R_EARTH
 from models.ephemeris import moon_position_m, sun_position_m
+from models.errors import Reentry
 from models.propagator import TruthPropagator
 from models.reference import frozen_eccentricity, secular_rates
 
@@ -101,6 +103,7 @@ def _averaged_perturbations(t: float, x: np.ndarray, p: np.ndarray, logrho: np.n
 
 
 MAX_STEP_S = 86400.0  # s, the mean-element integration's largest step
+REENTRY_ALTITUDE_M = 100e3  # m: a mean perigee below this altitude ends the propagation (models.errors.Reentry)
 
 
 class MeanElementPropagator:
@@ -115,6 +118,9 @@ class MeanElementPropagator:
     def rates(self, t: float, x: np.ndarray) -> np.ndarray:
         a, ex, ey, inc = x[0], x[1], x[2], x[3]
         e = math.hypot(ex, ey)
+        if not a * (1.0 - e) > R_EARTH + REENTRY_ALTITUDE_M:  # (also catches a NaN)
+            raise Reentry(f"the mean orbit's perigee a(1 - e) = {a * (1.0 - e):.0f} m fell below "
+                          f"{REENTRY_ALTITUDE_M / 1e3:.0f} km altitude at t = {t / 86400.0:.2f} days: it re-enters")
         sec = secular_rates(a, e, inc)
         rp = self.radius
         pert = _averaged_perturbations(t, x, self.p, self.truth.density.logrho, self.truth.density.expo,

@@ -72,7 +72,7 @@ double integral (computed from the one least-squares solve: the fit is linear in
 F10.7 20 % low or high (a scale error) is a constant ρ (≈ 1.25 or 0.8 on the drag D̈ at moderate activity); a
 9-day phase error of the 27-day oscillation a ρ the forgetting follows with a lag of days.
 
-Size (~770 lines, ~75 of them this docstring): one controller, ``NlpMpcController``, whose estimation
+Size (~910 lines, ~75 of them this docstring): one controller, ``NlpMpcController``, whose estimation
 (the fit), decisions, mission-end handling and gain learning share its state (the observation buffer, the burns
 executed and pending, the learnt gain); ``MpcSettings`` documents each of its parameters. Split, the parts would
 pass that state back and forth.

@@ -92,6 +92,10 @@ CATALOGUE: list[Bad] = [
     Bad("negative area", P, {"satellite": _params(drag_area_m2=-2.0)}, "satellite.drag_area_m2",
         ("-2.0", "[0.001, 1000] m^2")),
     Bad("negative isp", P, {"satellite": _params(isp_s=-1.0)}, "satellite.isp_s", ("-1.0", "[10, 10000] s")),
+    # the fuzz's reentry case: a = 6528137 m, e = 0.0625 (perigee 258 km under the surface)
+    Bad("reference perigee under the floor", P, {"reference": {"kind": "mean_elements", "semi_major_axis_m": 6528137.0,
+                                                              "inclination_deg": 1.0, "eccentricity_x": 0.0625}},
+        "reference", ("6120128", "a(1 - e) >= 6528137 m")),
     # 1e-4 N on 48 t: a 0.1 m/s burn lasts 1.5 years of thrusting (a plan like it ran past the 503 timeout, session 3)
     Bad("thrust too low for the mass", P, {"satellite": _params(mass_kg=48000.0, thrust_n=1e-4)},
         "satellite.thrust_n", ("0.0001", "[0.048, 1e4] N")),
