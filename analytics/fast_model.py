@@ -162,18 +162,18 @@ FAST_MODEL_ERROR: dict[str, dict[str, Any]] = {
           "cases": list(_CASES), "propellant_diff_pct": prop, "count_diff": count, "days_outside_closed_loop": cl,
           "days_outside_fast": fast, "note": note}
     for law, prop, count, cl, fast, note in (
-        ("nlp-mpc", [-2.45, -0.54, -0.11, -0.61, -1.87, -1.31], [-1, -1, -1, 0, -9, -8],
-         [0.0, 0.0, 0.0, 0.0, 1.45, 0.64], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-         "the closed loop's extra burn at ±3.9 km (moderate, critical, 2014) is a lowering correction after a first "
-         "burn sized with a D'' bias harmonic learnt from < 10 days (planner.mpc, bias_period_s): without the "
-         "harmonic it makes the fast model's 10 / 12 / 10 burns (moderate ±100 m: 66 burns instead of 73)"),
-        ("galski", [-0.11, 0.21, 0.03, -6.25, -0.14, 0.10], [0, 0, 0, 0, 0, 0],
-         [87.59, 75.91, 103.62, 120.49, 23.87, 32.91], [84.67, 40.79, 94.88, 92.79, 26.04, 35.42],
+        ("nlp-mpc", [-0.03, -0.58, 0.18, -0.48, 0.44, -0.91], [0, -1, 0, 0, -2, -5],
+         [0.0, 0.0, 0.0, 0.0, 0.01, 1.35], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+         "critical ±3900 m: the closed loop's extra burn is a lowering correction after an early burn; at ±100 m the "
+         "closed loop's corrections and days outside are its navigation's and forecast learning's, which the fast "
+         "model's nominal run does not have"),
+        ("galski", [-0.10, -0.04, -0.02, -6.69, -0.14, -0.12], [0, 0, 0, 0, 0, 0],
+         [87.78, 77.88, 104.31, 121.36, 23.89, 33.16], [84.67, 40.79, 94.88, 92.79, 26.04, 35.42],
          "2019: Eq 12 takes D'' at the burn, whose half-month lunar term swings it by ~10 % a day in a low-drag "
          "year: a trigger 0.5 day apart (the mean-element D'' is 2-4 % off the truth's over an 80-day arc) gives "
          "a 3 % larger burn and the cycles drift apart"),
-        ("kuga", [-0.06, -0.18, 0.01, -0.91, 0.07, 0.08], [0, 0, 0, 0, 0, 0],
-         [41.93, 72.32, 58.36, 100.96, 24.51, 43.55], [42.67, 71.96, 56.71, 85.25, 29.29, 55.92], ""),
+        ("kuga", [-0.21, -0.19, 0.00, -0.90, 0.07, 0.00], [0, 0, 0, 0, 0, 0],
+         [43.80, 70.93, 58.55, 100.99, 24.60, 42.59], [42.67, 71.96, 56.71, 85.25, 29.29, 55.92], ""),
         ("constant", [None, None, None, None, 2.21, None], [None, None, None, None, 14, None],
          [None, None, None, None, 336.48, None], [None, None, None, None, 93.96, None],
          "moderate ±100 m only; the closed loop's limit cycle far outside the band is not reproduced"),
