@@ -93,11 +93,11 @@ def _solve(ell0: float, r0: float, l2: float, k: float, h: np.ndarray, lo: np.nd
     return str(prob.status), (np.asarray(x.value, dtype=float) if x.value is not None else None)
 
 
-def out_of_plane_bounds(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s: float,
-                        gain_min_per_s_per_rad: float, half_band_min: float, horizon_s: float, a_m: float,
-                        grid_step_s: float = 5 * DAY) -> OutOfPlaneBounds:
-    """Bounds on the out-of-plane part (the module): ``offset0_min`` ℓ(0), ``bias0_rad`` δi(0), ``i_dot_rad_per_s``
-    the luni-solar drift, ``gain_min_per_s_per_rad`` k, ``half_band_min`` B, over ``horizon_s``, V from ``a_m``."""
+def checked_ltdn_inputs(offset0_min: float, half_band_min: float, horizon_s: float, grid_step_s: float,
+                        gain_min_per_s_per_rad: float, i_dot_rad_per_s: float, max_points: int
+                        ) -> tuple[float, float, float, float, float, float]:
+    """The inputs every out-of-plane program here shares (this module's bounds, ``planner.ltdn_opt``), checked:
+    (ℓ0 min, B min, horizon s, grid step s, k min/s per rad, i̇ rad/s); InputError naming the field otherwise."""
     ell0 = _real("offset0_min", offset0_min)
     b = _real("half_band_min", half_band_min)
     hz = _real("horizon_s", horizon_s)
@@ -110,11 +110,21 @@ def out_of_plane_bounds(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s
         raise InputError(f"horizon_s = {hz!r} s is outside the allowed range (0, 40 years]")
     if not (3600.0 <= step):
         raise InputError(f"grid_step_s = {step!r} s is below the allowed minimum 3600 s")
-    step = min(step, hz)  # a horizon shorter than one step: one interval
-    if hz / step > _MAX_POINTS:
-        raise InputError(f"grid_step_s = {step!r} s gives more than {_MAX_POINTS} grid points over {hz:g} s")
+    if hz / min(step, hz) > max_points:
+        raise InputError(f"grid_step_s = {step!r} s gives more than {max_points} grid points over {hz:g} s")
     if not (0.0 < abs(k_s) < 1.0):
         raise InputError(f"gain_min_per_s_per_rad = {k_s!r} is outside 0 < |k| < 1 min/s per rad")
+    return ell0, b, hz, step, k_s, idot
+
+
+def out_of_plane_bounds(*, offset0_min: float, bias0_rad: float, i_dot_rad_per_s: float,
+                        gain_min_per_s_per_rad: float, half_band_min: float, horizon_s: float, a_m: float,
+                        grid_step_s: float = 5 * DAY) -> OutOfPlaneBounds:
+    """Bounds on the out-of-plane part (the module): ``offset0_min`` ℓ(0), ``bias0_rad`` δi(0), ``i_dot_rad_per_s``
+    the luni-solar drift, ``gain_min_per_s_per_rad`` k, ``half_band_min`` B, over ``horizon_s``, V from ``a_m``."""
+    ell0, b, hz, step, k_s, idot = checked_ltdn_inputs(offset0_min, half_band_min, horizon_s, grid_step_s,
+                                                      gain_min_per_s_per_rad, i_dot_rad_per_s, _MAX_POINTS)
+    step = min(step, hz)  # a horizon shorter than one step: one interval
     if abs(ell0) > b:
         return OutOfPlaneBounds(PlanStatus.INFEASIBLE, math.nan, math.nan, math.nan, math.nan, 1, step, False,
                                 f"ℓ(0) = {ell0:+.3f} min is outside ±{b:g} min at the epoch: no plan is inside")

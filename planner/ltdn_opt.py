@@ -55,6 +55,7 @@ import numpy as np
 from models.constants import MU_EARTH
 from models.errors import InputError
 from models.satellite import Satellite
+from planner.ltdn_bound import checked_ltdn_inputs
 from planner.ltdn_law import conservative
 from planner.ltdn_schedule import (
     LtdnSchedule,
@@ -128,24 +129,10 @@ def optimise_bias_changes(*, offset0_min: float, bias0_rad: float, i_dot_rad_per
                           max_delta_i_rad: float | None = None) -> OutOfPlaneSolution:
     """The least-Σ|Δi| plane changes that keep ``|ℓ| ≤ half_band_min`` over the horizon (the module)."""
     wall = time.perf_counter()
-    ell0 = _real("offset0_min", offset0_min)
-    b = _real("half_band_min", half_band_min)
-    hz = _real("horizon_s", horizon_s)
-    step = _real("grid_step_s", grid_step_s)
-    k_s = _real("gain_min_per_s_per_rad", gain_min_per_s_per_rad)
-    idot = _real("i_dot_rad_per_s", i_dot_rad_per_s)
+    ell0, b, hz, step, k_s, idot = checked_ltdn_inputs(offset0_min, half_band_min, horizon_s, grid_step_s,
+                                                      gain_min_per_s_per_rad, i_dot_rad_per_s, _MAX_POINTS)
     x_i = _real("xi", xi)
     spacing = _real("min_spacing_s", min_spacing_s)
-    if not (0.0 < b <= 120.0):
-        raise InputError(f"half_band_min = {b!r} min is outside the allowed range (0, 120] min")
-    if not (0.0 < hz <= 40 * 365.25 * DAY):
-        raise InputError(f"horizon_s = {hz!r} s is outside the allowed range (0, 40 years]")
-    if not (3600.0 <= step):
-        raise InputError(f"grid_step_s = {step!r} s is below the allowed minimum 3600 s")
-    if hz / min(step, hz) > _MAX_POINTS:
-        raise InputError(f"grid_step_s = {step!r} s gives more than {_MAX_POINTS} grid points over {hz:g} s")
-    if not (0.0 < abs(k_s) < 1.0):
-        raise InputError(f"gain_min_per_s_per_rad = {k_s!r} is outside 0 < |k| < 1 min/s per rad")
     if not (0.0 <= x_i < 1.0):
         raise InputError(f"xi = {x_i!r} is outside the allowed range [0, 1) (relative accuracy of the LTDN drift)")
     if not (0.0 <= spacing <= 40 * 365.25 * DAY):
